@@ -1,9 +1,9 @@
 """unity_bridge benchmark (specs/rosbridge.md "Where rosbridge_suite falls short": reference figures measured
 on this machine with rosbridge_suite + roslibpy). Prints measured figures and ratios; never fails on time.
 
-  1. ping-pong round trip roslibpy -> bridge -> rospy echo node -> bridge -> roslibpy, p50/p99, idle and
-     with four 100 Hz PoseStamped streams from ROS (subscribed by the client) plus a 90 Hz PoseStamped
-     stream from the client
+  1. ping-pong round trip roslibpy -> bridge -> rospy echo node -> bridge -> roslibpy, p50/p99, idle, with
+     only a 90 Hz PoseStamped stream from the client, and with four 100 Hz PoseStamped streams from ROS
+     (subscribed by the client) plus that 90 Hz stream (all on the pinging client's one connection)
   2. end-to-end messages per second, roslibpy publisher -> bridge -> ROS -> bridge -> roslibpy subscriber: a
      ladder of paced rates and an unpaced flood, each step counted where the publisher's reactor writes the
      frames, at the ROS echo node and at the subscriber; the figure is the highest lossless end-to-end rate
@@ -295,11 +295,16 @@ class Bench:
                 t_next += 1 / 90.0
                 time.sleep(max(0.0, t_next - time.perf_counter()))
         th = threading.Thread(target=hand_stream, daemon=True)
-        time.sleep(0.5)
+        th.start()
+        time.sleep(1.0)
+        # The client's 90 Hz stream alone (as Unity streams the hand while the bridge sends little back): a
+        # client that leaves Nagle on (roslibpy does) holds each frame until the previous one is ACKed.
+        rtts = ping_pong(self.args.pings)
+        res["p50_stream_ms"] = statistics.median(rtts)
+        res["p99_stream_ms"] = rtts[int(0.99 * (len(rtts) - 1))]
         for _ in range(5):
             load.publish(roslibpy.Message({"data": True}))
             time.sleep(0.1)
-        th.start()
         time.sleep(1.0)
         g0, t0 = got[0], time.monotonic()
         rtts = ping_pong(self.args.pings)
@@ -412,6 +417,8 @@ def report(res, args):
     rows = [
         ("ping-pong p50 idle", res["p50_idle_ms"], "ms", REFERENCE["p50_idle_ms"], True),
         ("ping-pong p99 idle", res["p99_idle_ms"], "ms", REFERENCE["p99_idle_ms"], True),
+        ("ping-pong p50, client stream", res["p50_stream_ms"], "ms", None, True),
+        ("ping-pong p99, client stream", res["p99_stream_ms"], "ms", None, True),
         ("ping-pong p50 load", res["p50_load_ms"], "ms", None, True),
         ("ping-pong p99 load", res["p99_load_ms"], "ms", REFERENCE["p99_load_ms"], True),
         ("end-to-end throughput, lossless", res["throughput_msg_s"], "msg/s", REFERENCE["throughput_msg_s"], False),

@@ -13,6 +13,7 @@
   <arg name="client_service_timeout_s" default="10.0"/>
   <arg name="service_call_timeout_s" default="10.0"/>
   <arg name="client_count_topic" default="/client_count"/>
+  <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
   <arg name="node_name" default="unity_bridge"/>
   <arg name="output" default="screen"/>
 
@@ -28,5 +29,6 @@
     <param name="client_service_timeout_s" value="$(arg client_service_timeout_s)"/>
     <param name="service_call_timeout_s" value="$(arg service_call_timeout_s)"/>
     <param name="client_count_topic" value="$(arg client_count_topic)" type="str"/>
+    <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
   </node>
 </launch>

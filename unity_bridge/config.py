@@ -22,6 +22,7 @@ class BridgeConfig:
     max_inbound_backlog: int = 1000   # per client, frames waiting for a slow (registration) op
     client_count_topic: str = "/client_count"  # std_msgs/Int32, latched, as rosbridge; "" = off
     ping_interval_s: float = 20.0     # websocket keep-alive; 0 = off
+    tcp_quickack: bool = True         # ACK every read at once (clients with Nagle on, transport.py)
 
     def validate(self, source="unity_bridge"):
         """Raises ValueError naming the option (and ``source``, e.g. the node name) for a bad value."""
@@ -53,6 +54,8 @@ class BridgeConfig:
             if not all(isinstance(p, str) for p in v):
                 bad(key, f"must be a list of glob strings, got {v!r}")
             setattr(self, key, tuple(v))
+        if not isinstance(self.tcp_quickack, bool):
+            bad("tcp_quickack", f"must be true or false, got {self.tcp_quickack!r}")
         if not isinstance(self.token, str):
             bad("token", "must be a string")
         return self

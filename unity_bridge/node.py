@@ -4,6 +4,7 @@ Starts a rospy node (the adapter needs a master), then serves the websocket unti
 import argparse
 import asyncio
 import concurrent.futures
+import gc
 import logging
 import signal
 import sys
@@ -12,6 +13,18 @@ import threading
 from .config import BridgeConfig, parse_globs
 
 log = logging.getLogger("unity_bridge")
+
+def flag(text):
+    """A boolean option: true/false, yes/no, on/off, 1/0 (argparse's type=bool takes "false" as True)."""
+    if isinstance(text, bool):
+        return text
+    t = str(text).strip().lower()
+    if t in ("true", "yes", "on", "1"):
+        return True
+    if t in ("false", "no", "off", "0"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
 
 OPTIONS = [  # (name, type, help)
     ("address", str, "interface to bind (default 127.0.0.1; 0.0.0.0 = all)"),
@@ -27,6 +40,8 @@ OPTIONS = [  # (name, type, help)
     ("default_queue_length", int, "per-subscription bound when the client asks for queue_length 0"),
     ("client_count_topic", str, "std_msgs/Int32 topic with the number of clients ('' = off)"),
     ("ping_interval_s", float, "websocket keep-alive ping period (0 = off)"),
+    ("tcp_quickack", flag, "acknowledge every TCP read at once (for clients that leave Nagle on; "
+                             "true/false)"),
 ]
 
 
@@ -52,6 +67,11 @@ def build_config(args, get_param):
             continue
         if name.endswith("_glob"):
             v = tuple(parse_globs(v))
+        elif typ is flag:
+            try:
+                v = flag(v)
+            except argparse.ArgumentTypeError:
+                pass  # validate() names the option and the bad value
         elif typ is float and isinstance(v, int):
             v = float(v)
         elif typ is str and not isinstance(v, str):
@@ -113,12 +133,20 @@ def main(argv=None):
                 loop.add_signal_handler(sig, stop.set)
             except (RuntimeError, ValueError):
                 pass
-        rospy.on_shutdown(lambda: loop.call_soon_threadsafe(stop.set))
+        def on_ros_shutdown():
+            if not loop.is_closed():  # rospy also runs this after asyncio.run returned (our own shutdown)
+                loop.call_soon_threadsafe(stop.set)
+        rospy.on_shutdown(on_ros_shutdown)
         server = await WebsocketServer(bridge, cfg).start()
         rospy.set_param("~bound_port", server.port)  # with port 0 (tests): the port actually taken
         where = f"ws://{cfg.address}:{server.port}"
         rospy.loginfo("unity_bridge: listening on %s%s", where, " (token required)" if cfg.token else "")
         print(f"unity_bridge: listening on {where}", flush=True)
+        # Everything made so far (rospy, genpy classes, websockets) lives as long as the process: move it out
+        # of the collector's generations, so a collection walks only what clients create (CPython's gc.freeze,
+        # meant for exactly this: shorter, rarer pauses in a long-running server).
+        gc.collect()
+        gc.freeze()
         await stop.wait()
         server.close()
         await server.server.wait_closed()

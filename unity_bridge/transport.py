@@ -8,16 +8,52 @@ websockets reassembles continuation frames (ROS# sends 1024-byte ones) and enfor
 import asyncio
 import http
 import logging
+import socket
 import threading
 import time
 import urllib.parse
 
-from websockets.asyncio.server import serve
+from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
 
 from .protocol.outbox import Outbox
 
 log = logging.getLogger("unity_bridge")
+
+
+_QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
+
+
+class PromptAckConnection(ServerConnection):
+    """A ServerConnection that acknowledges every TCP segment it reads at once (Linux TCP_QUICKACK).
+
+    Clients that leave Nagle's algorithm on (roslibpy 2.1 through twisted, which never sets TCP_NODELAY;
+    .NET sockets as ROS# uses them default to NoDelay=false) hold back each small frame until the previous
+    one is acknowledged. The kernel delays ACKs of a socket it thinks is interactive by up to 40 ms,
+    unless data flows back to piggyback them; so a client that streams a 90 Hz hand pose and then sends a
+    ping or a contact event waited up to 40 ms (measured: p99 45.7 ms, 8.5 ms with 100 Hz streams back).
+    TCP_QUICKACK is not sticky on Linux (the kernel may return to delayed ACKs), so it is set again after
+    every read; setting it also sends an ACK that is already pending."""
+
+    _ack_sock = None
+
+    def connection_made(self, transport):
+        super().connection_made(transport)
+        sock = transport.get_extra_info("socket")
+        if _QUICKACK is not None and sock is not None and sock.family in (socket.AF_INET, socket.AF_INET6):
+            self._ack_sock = sock
+            self._quickack()
+
+    def data_received(self, data):
+        super().data_received(data)
+        if self._ack_sock is not None:
+            self._quickack()
+
+    def _quickack(self):
+        try:
+            self._ack_sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
+        except OSError:
+            self._ack_sock = None  # closed, or not TCP after all: nothing to acknowledge
 
 
 class WebsocketServer:
@@ -36,6 +72,7 @@ class WebsocketServer:
             ping_interval=cfg.ping_interval_s or None, ping_timeout=cfg.ping_interval_s or None,
             process_request=self._process_request,
             close_timeout=2.0,  # bounded shutdown even when a client never answers the close
+            create_connection=PromptAckConnection if cfg.tcp_quickack else None,
         )
         sock = next(iter(self.server.sockets))
         self.port = sock.getsockname()[1]
