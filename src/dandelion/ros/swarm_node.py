@@ -103,7 +103,9 @@ class SwarmNode:
                                               self.on_health, callback_args=i, queue_size=10))
             self.subs.append(rospy.Subscriber(contract.drone_vibration_topic(c.id), VibrationCommand,
                                               self.on_vibration, callback_args=i, queue_size=10))
-        self.subs.append(rospy.Subscriber(contract.PROXIMITY, Bool, self.on_proximity, queue_size=20))
+        self.proximity_sub = rospy.Subscriber(contract.PROXIMITY, Bool, self.on_proximity, queue_size=20)
+        self.subs.append(self.proximity_sub)
+        self._proximity_sources = 0                        # publishers of proximity seen connected
         self.subs.append(rospy.Subscriber(contract.CONTACT, Contact, self.on_contact, queue_size=20))
         self.srvs = [
             rospy.Service(contract.TAKEOFF, Trigger, lambda r: self.on_service(EventKind.TAKEOFF_REQUEST)),
@@ -167,6 +169,20 @@ class SwarmNode:
         self._proximity = v
         with self.lock:
             self.sup.post(Event(EventKind.PROXIMITY_ENTER if v else EventKind.PROXIMITY_LEAVE), rospy.get_time())
+
+    def watch_proximity_source(self):
+        """Proximity is sent on change only, so there is nothing to time out; but its publisher can go: Unity
+        disconnects from the bridge (which then drops the client's publishers) or the sim node dies. If the
+        last one goes while proximity is true, nobody will ever say false: treat it as false now, so the
+        session ends after the grace period instead of following forever. Called every tick."""
+        n = self.proximity_sub.get_num_connections()
+        gone = n == 0 and self._proximity_sources > 0
+        self._proximity_sources = n
+        if gone and self._proximity:
+            rospy.logwarn("swarm: the last publisher of %s went away (Unity disconnected?) while proximity was "
+                          "true: treating it as false, the session ends after the %.1f s grace period",
+                          contract.PROXIMITY, self.params.machine.grace_s)
+            self.on_proximity(Bool(False))
 
     def on_contact(self, msg):
         why = contact_problem(msg)
@@ -272,6 +288,7 @@ class SwarmNode:
         while not rospy.is_shutdown():
             now = rospy.get_time()
             try:
+                self.watch_proximity_source()
                 with self.lock:
                     out = self.sup.tick(now)
                 self.last_out = out
