@@ -235,7 +235,9 @@ class Bench:
         self.start([sys.executable, os.path.abspath(__file__), "--echo-node"], "echo ready", env)
         import tempfile
         bridge_log = self.stack.enter_context(tempfile.TemporaryFile("w+"))
-        bridge, line = self.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--log-level", "info"],
+        import shlex
+        bridge, line = self.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--log-level", "info",
+                                   *shlex.split(self.args.bridge_args)],
                                   "listening on ws://", env, stderr=bridge_log)
         ws_port = int(line.strip().rsplit(":", 1)[1].split()[0])
         proc = psutil.Process(bridge.pid)
@@ -413,6 +415,7 @@ class Bench:
 
 def report(res, args):
     print(f"unity_bridge benchmark (roslibpy client, rospy echo node; soak {args.soak_s:g} s; "
+          f"{'bridge options ' + args.bridge_args + '; ' if args.bridge_args else ''}"
           f"load average during the run {res['loadavg'][0]:.1f} on {os.cpu_count()} cores)")
     rows = [
         ("ping-pong p50 idle", res["p50_idle_ms"], "ms", REFERENCE["p50_idle_ms"], True),
@@ -460,6 +463,7 @@ def main():
     p.add_argument("--throughput-s", type=float, default=3.0, help="seconds per throughput step")
     p.add_argument("--rates", default="2000,4000,6000,8000,10000,14000",
                    help="paced publisher rates (msg/s) of the throughput ladder; an unpaced flood follows")
+    p.add_argument("--bridge-args", default="", help="extra options for the bridge, e.g. \"--tcp-quickack false\"")
     p.add_argument("--echo-node", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--publisher", nargs=3, help=argparse.SUPPRESS)
     args = p.parse_args()
