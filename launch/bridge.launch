@@ -15,9 +15,15 @@
   <arg name="client_count_topic" default="/client_count"/>
   <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
   <arg name="node_name" default="unity_bridge"/>
+  <!-- impl: unity_bridge (this package) or rosbridge (rosbridge_suite's rosbridge_websocket + rosapi, where a
+       lab has it installed; it gets address, port and the allow-lists; the other options are ours only). -->
+  <arg name="impl" default="unity_bridge" doc="unity_bridge | rosbridge"/>
+  <!-- Anything else stops the launch naming the problem (an undefined arg of that name is the error). -->
+  <arg name="_impl_ok" value="$(eval impl in ('unity_bridge', 'rosbridge') or impl_must_be_unity_bridge_or_rosbridge)"/>
   <arg name="output" default="screen"/>
 
-  <node pkg="dandelion" type="unity_bridge" name="$(arg node_name)" output="$(arg output)" required="false">
+  <node if="$(eval impl == 'unity_bridge')" pkg="dandelion" type="unity_bridge" name="$(arg node_name)"
+        output="$(arg output)" required="false">
     <param name="address" value="$(arg address)"/>
     <param name="port" value="$(arg port)"/>
     <param name="token" value="$(arg token)" type="str"/>
@@ -31,4 +37,12 @@
     <param name="client_count_topic" value="$(arg client_count_topic)" type="str"/>
     <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
   </node>
+
+  <include if="$(eval impl == 'rosbridge')" file="$(find rosbridge_server)/launch/rosbridge_websocket.launch">
+    <arg name="address" value="$(arg address)"/>
+    <arg name="port" value="$(arg port)"/>
+    <arg name="topics_glob" value="$(arg topics_glob)"/>
+    <arg name="services_glob" value="$(arg services_glob)"/>
+    <arg name="params_glob" value="$(arg params_glob)"/>
+  </include>
 </launch>

@@ -14,6 +14,7 @@
   <arg name="bridge" default="true" doc="run the Unity bridge"/>
   <arg name="bridge_address" default="0.0.0.0" doc="address the bridge listens on (Unity connects to ws://host:bridge_port)"/>
   <arg name="bridge_port" default="9090"/>
+  <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
   <arg name="bag" default="true" doc="record the contract topics with rosbag"/>
   <arg name="bag_dir" default="$(env HOME)/.ros" doc="directory of the bags (must exist)"/>
   <arg name="headless" default="true" doc="false: RViz with config/dandelion.rviz"/>
@@ -44,6 +45,7 @@
   </node>
 
   <include if="$(arg bridge)" file="$(find dandelion)/launch/bridge.launch">
+    <arg name="impl" value="$(arg bridge_impl)"/>
     <arg name="address" value="$(arg bridge_address)"/>
     <arg name="port" value="$(arg bridge_port)"/>
   </include>

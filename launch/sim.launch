@@ -17,6 +17,7 @@
   <arg name="haptics" default="true" doc="run the haptics node"/>
   <arg name="bridge" default="true" doc="run the Unity bridge (rosbridge v2 on ws://:bridge_port)"/>
   <arg name="bridge_port" default="9090" doc="0: any free port (set as /unity_bridge/bound_port)"/>
+  <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
   <arg name="base_port" default="19850" doc="UDP port of the first software Crazyflie (cflib's scan range)"/>
   <arg name="takeoff_height_m" default="0.5"/>
@@ -58,6 +59,7 @@
   </node>
 
   <include if="$(arg bridge)" file="$(find dandelion)/launch/bridge.launch">
+    <arg name="impl" value="$(arg bridge_impl)"/>
     <arg name="address" value="$(arg bridge_address)"/>
     <arg name="port" value="$(arg bridge_port)"/>
   </include>

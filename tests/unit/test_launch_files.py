@@ -50,3 +50,22 @@ def test_lab_launch_radio_on_a_machine():
 @pytest.mark.parametrize("name", sorted(f for f in os.listdir(LAUNCH) if f.endswith(".launch")))
 def test_every_launch_file_parses(name):
     assert load(name).nodes
+
+
+def test_bridge_impl_choice():
+    import rospkg
+    cfg = load("sim.launch")
+    assert "unity_bridge" in names(cfg)
+    assert {x.key: x.value for x in cfg.params.values()}["/unity_bridge/tcp_quickack"] is True
+    assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
+    with pytest.raises(Exception, match="impl_must_be_unity_bridge_or_rosbridge"):
+        load("bridge.launch", impl="rosbridge_suite")
+    try:
+        rospkg.RosPack().get_path("rosbridge_server")
+    except rospkg.ResourceNotFound:
+        # Not packaged here: asking for it stops the launch naming the missing package.
+        with pytest.raises(Exception, match="rosbridge_server"):
+            load("lab.launch", bridge_impl="rosbridge")
+    else:
+        cfg = load("lab.launch", bridge_impl="rosbridge")
+        assert "rosbridge_websocket" in names(cfg) and "unity_bridge" not in names(cfg)
