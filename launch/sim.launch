@@ -19,6 +19,9 @@
   <arg name="bridge_port" default="9090" doc="0: any free port (set as /unity_bridge/bound_port)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
   <arg name="base_port" default="19850" doc="UDP port of the first software Crazyflie (cflib's scan range)"/>
+  <arg name="firmware" default="dandelion"
+       doc="software Crazyflies' firmware: dandelion (the paper's modified one: vibro.freq, any frequency at once) | stock (buzzer deck sound.*, host gating below 5 Hz)"/>
+  <arg name="vibration_actuator" default="auto" doc="crazyflie node: auto (modified firmware if the drone has it) | stock | modified"/>
   <arg name="takeoff_height_m" default="0.5"/>
   <arg name="mocap_noise_m" default="0.001"/>
   <!-- The software Crazyflies, their mocap and the nodes share a host: under load a mocap stream can pause
@@ -29,6 +32,7 @@
     <param name="config" value="$(arg crazyflies_yaml)"/>
     <param name="base_port" value="$(arg base_port)"/>
     <param name="mocap_noise_m" value="$(arg mocap_noise_m)"/>
+    <param name="firmware" value="$(arg firmware)"/>
   </node>
 
   <node pkg="dandelion" type="crazyflie" name="crazyflie" output="screen" required="true">
@@ -38,6 +42,7 @@
     <!-- The sim may pick free ports (base_port:=0): take the URIs it actually listens on. -->
     <param name="uris_from" value="/sim_crazyflies"/>
     <param name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
+    <param name="vibration_actuator" value="$(arg vibration_actuator)"/>
   </node>
 
   <include file="$(find dandelion)/launch/swarm.launch">

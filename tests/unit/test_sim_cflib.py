@@ -337,3 +337,29 @@ def test_scan_probe_is_answered(sim):
         c.connect(("127.0.0.1", s.ports[0]))
         c.send(b"\xff")
         assert c.recv(64)
+
+
+def test_dandelion_firmware_vibro_param_through_cflib(sim, tmp_path):
+    """cflib sees the vibro group only on the modified firmware (TOCs cached by CRC side by side), writes
+    render at once, and a clamped value comes back to cflib's cache as the firmware's push."""
+    stock, dand = sim(1, firmware="stock"), sim(1, firmware="dandelion")
+    edges = []
+    dand.add_edge_listener(edges.append)
+    for s, has in ((stock, False), (dand, True), (stock, False), (dand, True)):   # 2nd round: from the cache
+        cf = Crazyflie(rw_cache=str(tmp_path))
+        with SyncCrazyflie(s.uris[0], cf=cf) as scf:
+            scf.wait_for_params()
+            assert ("freq" in scf.cf.param.toc.toc.get("vibro", {})) is has
+            if has and not edges:
+                p = scf.cf.param
+                t0 = time.monotonic()
+                p.set_value("vibro.freq", 3.3)
+                assert wait_until(lambda: len(edges) >= 1, 3)
+                p.set_value("vibro.freq", 1000)
+                assert wait_until(lambda: p.get_value("vibro.freq") == "500.0", 3), p.get_value("vibro.freq")
+                p.set_value("vibro.freq", 0)
+                assert wait_until(lambda: len(edges) >= 3, 3)
+    assert len(glob.glob(str(tmp_path / "*.json"))) == 3       # one log TOC, two param TOCs (CRCs differ)
+    assert [(e.on, round(e.freq_hz, 3), e.source) for e in edges] == \
+        [(True, 3.3, "vibro"), (True, 500.0, "vibro"), (False, 0.0, "sound")]
+    assert edges[0].time_s >= t0 and edges[0].time_s < edges[1].time_s < edges[2].time_s

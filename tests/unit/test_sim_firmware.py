@@ -425,3 +425,98 @@ def test_latency_fault_delays_every_reply():
                 assert time.monotonic() - t0 >= 0.1
     finally:
         s.stop()
+
+
+# ------------------------------------------------------------------ the dandelion (modified) firmware
+def test_dandelion_firmware_adds_the_vibro_params_and_changes_the_toc_crc():
+    stock, dand = new(firmware="stock"), new(firmware="dandelion")
+    assert "vibro.freq" not in stock.param_toc.index and "vibro.duty" not in stock.param_toc.index
+    assert dand.param_toc.fmt(dand.param_toc.index["vibro.freq"]) == "<f"
+    assert dand.param_toc.fmt(dand.param_toc.index["vibro.duty"]) == "<B"
+    assert dand.param(1, "vibro.freq") == 0.0 and dand.param(1, "vibro.duty") == 50
+    for name in ("sound.effect", "sound.freq"):          # the stock deck driver is still in the build
+        assert name in dand.param_toc.index
+    assert dand.param_toc.crc != stock.param_toc.crc and dand.log_toc.crc == stock.log_toc.crc
+    assert build_tocs(firmware="dandelion")[1].crc == dand.param_toc.crc      # stable
+    with pytest.raises(ValueError, match="firmware"):
+        new(firmware="bitcraze")
+
+
+def test_vibro_freq_is_applied_when_the_write_is_handled_not_on_the_sound_tick():
+    s = new(firmware="dandelion")
+    toc = s.param_toc
+    got = []
+    s.add_edge_listener(got.append)
+    s.step(0.013)                        # between two 10 ms sound ticks
+    for f_hz in (3.3, 8.0, 100.0):
+        t = s.now()
+        (echo,) = s.inject(1, T.param_write(toc, "vibro.freq", f_hz))
+        assert echo == T.param_write(toc, "vibro.freq", f_hz)         # echoed unchanged, nothing pushed
+        assert got[-1].time_s == t, "applied when handled: no tick, no delay"
+        assert got[-1].on and got[-1].source == "vibro" and got[-1].duty == 0.5
+        assert got[-1].freq_hz == pytest.approx(f_hz, rel=1e-6)      # float32: exact to 1e-7
+        assert s.truth().vibration_hz[0] == pytest.approx(f_hz, rel=1e-6)
+        s.step(0.2)
+    t = s.now()
+    s.inject(1, T.param_write(toc, "vibro.freq", 0.0))
+    assert (got[-1].on, got[-1].time_s, got[-1].freq_hz) == (False, t, 0.0)
+    assert s.vibration_edges(1) == got and len(got) == 4, "one edge per change, no gating edges"
+    # 3.3 Hz at 50 % duty is a square wave: driven in the first half of each 303 ms period
+    s.inject(1, T.param_write(toc, "vibro.freq", 3.3))
+    m, t0 = s.firmware(1).motor, s.now()
+    assert m.level(t0 + 0.01) and not m.level(t0 + 0.2) and m.level(t0 + 1 / 3.3 + 0.01)
+    s.inject(1, T.param_write(toc, "vibro.duty", 20))
+    assert not m.level(t0 + 0.1) and m.level(t0 + 0.05) and len(s.vibration_edges(1)) == 5
+
+
+def test_vibro_owns_the_motor_and_the_sound_task_shows_again_after():
+    s = new(firmware="dandelion")
+    toc = s.param_toc
+    s.inject(1, T.param_write(toc, "sound.freq", 100))
+    s.inject(1, T.param_write(toc, "sound.effect", 12))
+    s.step(0.02)
+    assert [(e.on, round(e.freq_hz), e.source) for e in s.vibration_edges(1)] == [(True, 100, "sound")]
+    s.inject(1, T.param_write(toc, "vibro.freq", 8.0))
+    s.inject(1, T.param_write(toc, "sound.effect", 0))      # the sound task stops; vibro still drives
+    s.step(0.02)
+    assert s.truth().vibration_hz[0] == pytest.approx(8.0)
+    s.inject(1, T.param_write(toc, "vibro.freq", 0.0))
+    s.step(0.02)
+    assert [(e.on, round(e.freq_hz), e.source) for e in s.vibration_edges(1)] == \
+        [(True, 100, "sound"), (True, 8, "vibro"), (False, 0, "sound")]
+
+
+def test_vibro_bad_values_are_clamped_or_refused_with_a_warning(caplog):
+    s = new(firmware="dandelion")
+    toc = s.param_toc
+    i = toc.index["vibro.freq"]
+
+    def write(name, v):
+        caplog.clear()
+        return s.inject(1, T.param_write(toc, name, v))
+
+    def pushed(replies, name):
+        """The value the firmware pushed back on 2:3 [01, id, value], or None."""
+        j = toc.index[name]
+        for r in replies:
+            if r[0] == P.packet(2, 3, b"")[0] and r[1] == 1 and struct.unpack_from("<H", r, 2)[0] == j:
+                return struct.unpack_from(toc.fmt(j), r, 4)[0]
+        return None
+    write("vibro.freq", 8.0)
+    for bad in (float("nan"), float("inf"), -3.0):
+        replies = write("vibro.freq", bad)
+        assert s.param(1, "vibro.freq") == 8.0 and pushed(replies, "vibro.freq") == 8.0, bad
+        assert "cf1" in caplog.text and "vibro.freq" in caplog.text and "refused" in caplog.text, caplog.text
+        assert repr(bad) in caplog.text
+    for v, want in ((0.1, 0.5), (1000.0, 500.0)):
+        replies = write("vibro.freq", v)
+        assert s.param(1, "vibro.freq") == want and pushed(replies, "vibro.freq") == want
+        assert s.vibration_edges(1)[-1].freq_hz == want
+        assert "cf1" in caplog.text and "vibro.freq" in caplog.text and "clamped" in caplog.text
+    replies = write("vibro.duty", 0)
+    assert s.param(1, "vibro.duty") == 1 and pushed(replies, "vibro.duty") == 1 and "vibro.duty" in caplog.text
+    assert i == toc.index["vibro.freq"]
+    # the stock firmware has no vibro group: a write by a stale id is answered ENOENT and changes nothing
+    st = new(firmware="stock")
+    (r,) = st.inject(1, P.packet(2, 2, struct.pack("<Hf", len(st.param_toc), 8.0)))
+    assert r[3] == P.ENOENT and not st.vibration_edges(1)

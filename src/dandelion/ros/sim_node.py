@@ -19,6 +19,8 @@ Params (private):
   ~mocap_noise_m     std of the position noise added to the published poses (default 0.001)
   ~frame_id          default "world"
   ~physics_hz        default 500;  ~seed  default 0
+  ~firmware          stock (default: Bitcraze's buzzer deck, sound.* on its 10 ms tick) | dandelion (the paper's
+                     modified firmware: vibro.freq / vibro.duty applied at once); launch/sim.launch passes dandelion
 """
 import math
 import queue
@@ -76,7 +78,8 @@ class SimNode:
         self.server = SimServer(ids=ids, base_port=base_port, ports=ports,
                                 host=rospy.get_param("~host", "127.0.0.1"), initial_positions=pos,
                                 physics_hz=float(rospy.get_param("~physics_hz", 500.0)),
-                                seed=int(rospy.get_param("~seed", 0)))
+                                seed=int(rospy.get_param("~seed", 0)),
+                                firmware=str(rospy.get_param("~firmware", "stock")))
         self.rate_hz = float(rospy.get_param("~mocap_rate_hz", 100.0))
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
             raise ValueError(f"~mocap_rate_hz must be in (0, 1000], got {self.rate_hz}")
@@ -93,7 +96,7 @@ class SimNode:
         self._stop = threading.Event()
         self.server.start()
         for nm, uri in zip(names, self.server.uris):
-            rospy.loginfo(f"sim_crazyflies: {nm} at {uri}")
+            rospy.loginfo(f"sim_crazyflies: {nm} at {uri} ({self.server.firmware_kind} firmware)")
         # Where the drones listen (with ~base_port 0 the ports are picked free): ~uris, ~names.
         # ~uris last: readers (tests, the crazyflie node's ~uris_from) take it as "the sim is up"
         rospy.set_param("~names", list(names))

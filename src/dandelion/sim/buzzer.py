@@ -9,6 +9,13 @@ off, with a warning once).
 
 Edges: every change of (on, rendered frequency) is recorded with the monotonic time at which the sim
 rendered it. Time is injected (``update(now)``).
+
+The *dandelion* firmware (the paper's modification, specs/haptics.md "The actuator") adds a param group
+``vibro``: ``vibro.freq`` (float32 Hz, 0 = off, VIBRO_MIN_HZ..VIBRO_MAX_HZ) and ``vibro.duty`` (uint8 %,
+1..100). Their param callbacks (PARAM_ADD_WITH_CALLBACK) program the deck's PWM timer directly, so a write
+shows on the motor at once, when the write is handled: no 10 ms sound tick (``VibroDrive``). While
+``vibro.freq`` > 0 it owns the motor pin; the stock sound task's output shows again once it is 0
+(``MotorOutput`` combines the two).
 """
 from dataclasses import dataclass
 import logging
@@ -20,6 +27,12 @@ EFFECT_TONE = 12
 N_EFFECTS = 14
 SOUND_TICK_S = 0.010
 MIN_FREQ_HZ = PIEZO_BASE_HZ / 0xFFFF
+# The dandelion firmware's vibro.freq range (Hz): 0.5 Hz is a 1 s on / 1 s off beat, the slowest a finger
+# still reads as vibration rather than taps; 500 Hz is above what an ERM follows (its spin-up takes ms).
+VIBRO_MIN_HZ = 0.5
+VIBRO_MAX_HZ = 500.0
+VIBRO_DUTY_DEFAULT = 50
+FIRMWARES = ("stock", "dandelion")
 
 log = logging.getLogger(__name__)
 
@@ -40,13 +53,16 @@ class VibrationEdge:
     """One on/off (or frequency) change of a drone's vibromotor.
 
     time_s: monotonic time (s) the sim rendered it; freq_hz: rendered square-wave frequency while on
-    (0 when off); requested_hz: the ``sound.freq`` param behind it."""
+    (0 when off); requested_hz: the param behind it (``sound.freq``, or ``vibro.freq`` when source is
+    "vibro"); effect: ``sound.effect`` (-1 for vibro edges); duty: fraction of a period the motor is driven."""
     drone: str
     time_s: float
     on: bool
     freq_hz: float
-    requested_hz: int
+    requested_hz: float
     effect: int
+    source: str = "sound"
+    duty: float = 0.5
 
 
 class BuzzerDeck:
@@ -129,3 +145,58 @@ class BuzzerDeck:
             return False
         phase = ((t - self.since_s) * self.freq_hz) % 1.0
         return phase < 0.5
+
+
+class VibroDrive:
+    """The dandelion firmware's ``vibro.freq`` / ``vibro.duty`` callbacks: applied when the write is
+    handled. ``set_freq``/``set_duty`` return (applied value, problem or None): NaN, infinite and negative
+    frequencies are refused (the value stays), others are clamped into range; the caller warns."""
+
+    def __init__(self):
+        self.freq_hz = 0.0
+        self.duty_pct = VIBRO_DUTY_DEFAULT
+
+    def set_freq(self, value):
+        v = float(value)
+        if not math.isfinite(v) or v < 0:
+            return self.freq_hz, f"refused (not a frequency >= 0); keeping {self.freq_hz:g} Hz"
+        if v == 0:
+            self.freq_hz = 0.0
+            return 0.0, None
+        c = min(max(v, VIBRO_MIN_HZ), VIBRO_MAX_HZ)
+        self.freq_hz = c
+        if c != v:
+            return c, f"outside {VIBRO_MIN_HZ:g}..{VIBRO_MAX_HZ:g} Hz: clamped to {c:g} Hz"
+        return c, None
+
+    def set_duty(self, value):
+        v = int(value)
+        c = min(max(v, 1), 100)
+        self.duty_pct = c
+        return c, (None if c == v else f"outside 1..100 %: clamped to {c} %")
+
+
+class MotorOutput:
+    """What the vibromotor pin does: the vibro drive while vibro.freq > 0, else the sound task's output.
+    ``show`` returns an edge when (on, frequency) changes, else None."""
+
+    def __init__(self, drone: str):
+        self.drone = drone
+        self.on = False
+        self.freq_hz = 0.0
+        self.duty = 0.5
+        self.since_s = None
+
+    def show(self, t, on, freq_hz, duty, requested, effect, source):
+        freq_hz = freq_hz if on else 0.0
+        self.duty = duty
+        if on == self.on and freq_hz == self.freq_hz:
+            return None
+        self.on, self.freq_hz, self.since_s = on, freq_hz, t
+        return VibrationEdge(self.drone, t, on, freq_hz, requested, effect, source, duty)
+
+    def level(self, t: float) -> bool:
+        """Instantaneous square-wave output at time t (True = motor driven)."""
+        if not self.on or self.since_s is None or self.freq_hz <= 0:
+            return False
+        return ((t - self.since_s) * self.freq_hz) % 1.0 < self.duty

@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 
+from .buzzer import FIRMWARES
 from .server import DEFAULT_BASE_PORT, SimServer
 
 
@@ -41,6 +42,9 @@ def main(argv=None) -> int:
     ap.add_argument("--positions", default=None, help="initial positions 'x,y,z;x,y,z;...' in m")
     ap.add_argument("--physics-hz", type=float, default=500.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--firmware", choices=FIRMWARES, default="stock",
+                    help="stock: Bitcraze's buzzer deck (sound.*, 10 ms tick); dandelion: the modified firmware's "
+                         "vibro.freq/vibro.duty, applied at once (docs/sim.md)")
     ap.add_argument("--status-period", type=float, default=5.0, help="seconds between status lines (0: none)")
     ap.add_argument("--log-level", default="WARNING")
     a = ap.parse_args(argv)
@@ -52,7 +56,7 @@ def main(argv=None) -> int:
         n = len(ids) if ids else a.count
         pos = parse_positions(a.positions, n) if a.positions else None
         srv = SimServer(count, ids=ids, base_port=a.base_port, host=a.host, initial_positions=pos,
-                        physics_hz=a.physics_hz, seed=a.seed)
+                        physics_hz=a.physics_hz, seed=a.seed, firmware=a.firmware)
         srv.start()
     except (ValueError, OSError) as exc:
         print(f"sim: {exc}", file=sys.stderr)

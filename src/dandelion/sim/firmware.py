@@ -14,7 +14,8 @@ Rules kept from crazyflie-firmware (spec crtp.md):
 - notify-setpoint-stop sets the last setpoint's age to 2 s − remain, as the firmware does.
 - High-level commander: takeoff, land, go_to, stop (planner.py); when a land ends the motors stop.
 - Supervisor: bitfield, arm/disarm, crash recovery, emergency stop (and its 1 s watchdog).
-- Buzzer deck params drive the vibromotor model (buzzer.py).
+- Buzzer deck params drive the vibromotor model (buzzer.py). Firmware "dandelion" (the paper's modified
+  firmware) adds the vibro.freq / vibro.duty params, applied when the write is handled (buzzer.py).
 - Battery: drains, sags under load; pm.state 0 battery, 1 charging, 2 charged, 3 low power, 4 shutdown.
 Units: m, m/s, m/s², degrees where the CRTP field is in degrees (position setpoint yaw), rad for the
 high-level commander's yaw; time in s (monotonic).
@@ -27,7 +28,7 @@ import struct
 import numpy as np
 
 from . import protocol as P
-from .buzzer import BuzzerDeck, N_EFFECTS
+from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
 from .planner import Goal, Planner, PlannerState
 
 log = logging.getLogger(__name__)
@@ -106,11 +107,26 @@ PARAM_ENTRIES = [
 ]
 
 
-def build_tocs(extra_log=(), extra_params=()):
+# The dandelion firmware's vibromotor params (PARAM_ADD_WITH_CALLBACK: applied at once, buzzer.py).
+VIBRO_PARAM_ENTRIES = [
+    (_e("vibro", "freq", P.P_FLOAT), 0.0),
+    (_e("vibro", "duty", P.P_UINT8), VIBRO_DUTY_DEFAULT),
+]
+
+
+def check_firmware(firmware: str) -> str:
+    if firmware not in FIRMWARES:
+        raise ValueError(f"firmware must be one of {', '.join(FIRMWARES)}, got {firmware!r}")
+    return firmware
+
+
+def build_tocs(extra_log=(), extra_params=(), firmware: str = "stock"):
     """The log TOC and param TOC (and param defaults) every simulated drone carries.
-    ``extra_*`` add entries (a changed TOC gets a new CRC)."""
+    ``extra_*`` add entries (a changed TOC gets a new CRC); firmware "dandelion" adds the vibro group
+    (so its param TOC, and CRC, differ from the stock one)."""
     log_toc = P.Toc("log", list(LOG_ENTRIES) + list(extra_log))
-    pe = list(PARAM_ENTRIES) + list(extra_params)
+    pe = list(PARAM_ENTRIES) + (VIBRO_PARAM_ENTRIES if check_firmware(firmware) == "dandelion" else []) \
+        + list(extra_params)
     param_toc = P.Toc("param", [e for e, _ in pe])
     P.distinct_crcs(log_toc, param_toc)
     return log_toc, param_toc, [d for _, d in pe]
@@ -298,13 +314,17 @@ class DroneFirmware:
     ``Sensors`` snapshot of the body for log values and the HL commander's start point."""
 
     def __init__(self, name: str, boot_time_s: float, log_toc: P.Toc, param_toc: P.Toc, param_defaults,
-                 auto_arm: bool = True, sound_tick_s: float = 0.010):
+                 auto_arm: bool = True, sound_tick_s: float = 0.010, firmware: str = "stock"):
         self.name = name
+        self.firmware = check_firmware(firmware)
         self.boot_time_s = float(boot_time_s)
         self.log_toc, self.param_toc = log_toc, param_toc
         self.params = list(param_defaults)
         self.sensors = None
         self.buzzer = BuzzerDeck(name, tick_s=sound_tick_s, boot_time_s=boot_time_s)
+        self.vibro = VibroDrive() if firmware == "dandelion" else None
+        self.motor = MotorOutput(name)
+        self.edges_out = []         # motor edges not yet collected by the server (take_edges)
         self.battery = Battery()
         self.planner = Planner()
         self.log_blocks = {}
@@ -362,6 +382,8 @@ class DroneFirmware:
             self.buzzer.set_params(effect=value, now=now)
         elif name == "sound.freq":
             self.buzzer.set_params(freq=value, now=now)
+        elif name in ("vibro.freq", "vibro.duty") and self.vibro is not None:
+            self._vibro_param(i, name, value, now)
         elif name == "kalman.resetEstimation" and value:
             self.reset_estimation_requested = True
             self.params[i] = 0        # the estimator clears the flag once it has reset
@@ -371,6 +393,40 @@ class DroneFirmware:
         elif name == "stabilizer.estimator" and value not in (0, 1, 2, 3, 4, 5):
             log.warning("%s: stabilizer.estimator=%d is not an estimator; keeping the complementary one",
                         self.name, value)
+
+    # ---- the vibromotor pin
+    def _vibro_param(self, i, name, value, now):
+        """The dandelion firmware's vibro.* callback: drive the PWM now. A refused or clamped value is
+        written back and pushed (2:3), so cflib's cached value is the one in force."""
+        applied, problem = (self.vibro.set_freq if name == "vibro.freq" else self.vibro.set_duty)(value)
+        if problem:
+            log.warning("%s: %s=%r %s", self.name, name, value, problem)
+        if applied != value or problem:
+            self.params[i] = applied
+            self.pending_param_pushes.append(i)
+        t = now if now is not None else (self._last_control_t if self._last_control_t is not None
+                                         else self.boot_time_s)
+        self._show_motor(t)
+
+    def _show_motor(self, t):
+        """The pin: the vibro drive while vibro.freq > 0, else the sound task's output."""
+        v, b = self.vibro, self.buzzer
+        if v is not None and v.freq_hz > 0:
+            e = self.motor.show(t, True, v.freq_hz, v.duty_pct / 100.0, v.freq_hz, -1, "vibro")
+        else:
+            e = self.motor.show(t, b.on, b.freq_hz, 0.5, b.freq, b.effect, "sound")
+        if e is not None:
+            self.edges_out.append(e)
+
+    def sound_tick(self, now: float):
+        """The sound task's 10 ms timer (buzzer.py); its output reaches the motor unless vibro owns it."""
+        for e in self.buzzer.update(now):
+            self._show_motor(e.time_s)
+
+    def take_edges(self):
+        """The motor edges made since the last call (VibrationEdge, in time order)."""
+        out, self.edges_out = self.edges_out, []
+        return out
 
     @property
     def kalman_active(self) -> bool:
@@ -473,7 +529,7 @@ class DroneFirmware:
                            e.full_name, len(p) - 2, struct.calcsize(fmt))
                 return []
             (v,) = struct.unpack_from(fmt, p, 2)
-            if isinstance(v, float) and not math.isfinite(v):
+            if isinstance(v, float) and not math.isfinite(v) and not (e.group == "vibro" and self.vibro):
                 self._warn(("nan", i), "non-finite value written to %s; ignored", e.full_name)
                 return [P.packet(P.PORT_PARAM, 2, p)]
             self._apply_param(i, v, now)

@@ -28,7 +28,7 @@ import numpy as np
 
 from dandelion.core.dynamics import DroneDynamics, DroneModelParams, G
 from . import protocol as P
-from .firmware import DroneFirmware, MODE_ACC, MODE_VEL, PM_SHUTDOWN, build_tocs
+from .firmware import DroneFirmware, MODE_ACC, MODE_VEL, PM_SHUTDOWN, build_tocs, check_firmware
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,7 @@ class Truth:
     quaternion: np.ndarray      # (N, 4) x, y, z, w (yaw plus the tilt that makes the acceleration)
     estimate: np.ndarray        # (N, 3) the drone's own position estimate (what it logs)
     motors_on: np.ndarray       # (N,) bool
-    vibrating: np.ndarray       # (N,) bool: buzzer deck driving the motor
+    vibrating: np.ndarray       # (N,) bool: the vibromotor is driven (buzzer deck sound task or vibro.*)
     vibration_hz: np.ndarray    # (N,) rendered square-wave frequency (0 when off)
     locked: np.ndarray          # (N,) bool
     crashed: np.ndarray         # (N,) bool
@@ -111,6 +111,10 @@ class SimServer:
     count / ids: the drones (default ids 1..count, names cf<id>). base_port: first UDP port (0 = any free
     ports); ports: one port per drone instead (e.g. from the URIs in crazyflies.yaml). initial_positions: (N, 3) m, default a line along x spaced 0.5 m. physics_hz: model rate.
     drift_m_per_sqrt_s: random walk of the position estimate when extpos is not fused. seed: randomness.
+    firmware: "stock" (Bitcraze's: the vibromotor on the buzzer deck's sound.* params, 10 ms sound tick) or
+    "dandelion" (the paper's modified firmware: also vibro.freq / vibro.duty, applied when the write is
+    handled; buzzer.py). The class defaults to stock, as a Crazyflie out of the box; sim.launch picks
+    dandelion, what the paper flew.
     """
 
     def __init__(self, count: int = None, *, ids=None, base_port: int = DEFAULT_BASE_PORT, ports=None,
@@ -119,7 +123,7 @@ class SimServer:
                  drift_m_per_sqrt_s: float = 0.005, estimate_noise_m: float = 0.001,
                  collision_distance_m: float = COLLISION_DISTANCE_M, crash_on_collision: bool = True,
                  auto_arm: bool = True, sound_tick_s: float = 0.010, extra_log=(), extra_params=(),
-                 clock=time.monotonic):
+                 firmware: str = "stock", clock=time.monotonic):
         if ids is None:
             if count is None:
                 raise ValueError("SimServer: give count or ids")
@@ -151,7 +155,8 @@ class SimServer:
         self.est_noise = float(estimate_noise_m)
         self.collision_distance_m = float(collision_distance_m)
         self.crash_on_collision = crash_on_collision
-        self.log_toc, self.param_toc, self._param_defaults = build_tocs(extra_log, extra_params)
+        self.firmware_kind = check_firmware(firmware)
+        self.log_toc, self.param_toc, self._param_defaults = build_tocs(extra_log, extra_params, firmware)
         self._auto_arm, self._sound_tick = auto_arm, sound_tick_s
         self._lock = threading.RLock()
         self._io_lock = threading.Lock()
@@ -192,7 +197,7 @@ class SimServer:
     # ------------------------------------------------------------------ setup
     def _new_firmware(self, k, now):
         fw = DroneFirmware(self.names[k], now, self.log_toc, self.param_toc, self._param_defaults,
-                           auto_arm=self._auto_arm, sound_tick_s=self._sound_tick)
+                           auto_arm=self._auto_arm, sound_tick_s=self._sound_tick, firmware=self.firmware_kind)
         fw.sensors = lambda k=k: self._sensors(k)
         fw.yaw_deg = 0.0
         return fw
@@ -384,7 +389,8 @@ class SimServer:
                             pc[k, i] = out.pos[i] - self.est_off[k, i]
                             vc[k, i] = out.vel[i] if out.vel is not None else 0.0
             # Sound is rendered against the real clock when running (the physics grid may lag it).
-            edges.extend(fw.buzzer.update(self.clock() if self._running else now))
+            fw.sound_tick(self.clock() if self._running else now)
+            edges.extend(fw.take_edges())
         self._t_control = now
         return edges
 
@@ -501,12 +507,7 @@ class SimServer:
             st.ticks += 1
             for k, pk in out:
                 self._send(k, pk, None)
-            for e in edges:
-                for cb in list(self._edge_listeners):
-                    try:
-                        cb(e)
-                    except Exception:  # noqa: BLE001 - a listener's bug must not stop the physics
-                        log.exception("vibration edge listener failed")
+            self._notify(edges)
             next_t += period
             if now - next_t > 0.25:
                 # Far behind (machine suspended, debugger): resynchronise instead of fast-forwarding.
@@ -572,8 +573,25 @@ class SimServer:
             if data != P.SCAN_PROBE:
                 lk.client = addr
             replies = self.fw[k].handle(data, self.now())
+            edges = self._collect_edges(k)
         for r in replies:
             self._send(k, r, addr, after_latency=False)
+        self._notify(edges)
+
+    def _collect_edges(self, k):
+        """Motor edges a param write made at once (the dandelion firmware's vibro.*). Caller holds the lock."""
+        edges = self.fw[k].take_edges()
+        if edges:
+            self._edges.extend(edges)
+        return edges
+
+    def _notify(self, edges):
+        for e in edges:
+            for cb in list(self._edge_listeners):
+                try:
+                    cb(e)
+                except Exception:  # noqa: BLE001 - a listener's bug must not stop the sim
+                    log.exception("vibration edge listener failed")
 
     def _delay(self, due, kind, k, data, addr):
         with self._io_lock:
@@ -641,9 +659,7 @@ class SimServer:
                     if not self.links[k].dead:
                         self._outbox[k].extend(fw.due_log_packets(self._t))
                         self._outbox[k].extend(fw.pushes())
-        for e in edges:
-            for cb in list(self._edge_listeners):
-                cb(e)
+        self._notify(edges)
 
     def inject(self, drone, datagram: bytes):
         """Hand one datagram to a drone as if it came over UDP; returns its replies (not started only)."""
@@ -651,7 +667,10 @@ class SimServer:
         if self._running:
             raise RuntimeError("inject() is for a server that is not started; send over UDP instead")
         with self._lock:
-            return self.fw[k].handle(bytes(datagram), self._t)
+            replies = self.fw[k].handle(bytes(datagram), self._t)
+            edges = self._collect_edges(k)
+        self._notify(edges)
+        return replies
 
     def outbox(self, drone, clear=True):
         """Datagrams a not-started drone would have sent unprompted (log data, param pushes)."""
@@ -675,8 +694,8 @@ class SimServer:
                 time_s=self.now(), names=list(self.names), position=d.position.copy(),
                 velocity=d.velocity.copy(), acceleration=d.acceleration.copy(), yaw_deg=yaw, quaternion=quat,
                 estimate=d.position + self.est_off, motors_on=d.motors_on.copy(),
-                vibrating=np.array([fw.buzzer.on for fw in self.fw]),
-                vibration_hz=np.array([fw.buzzer.freq_hz for fw in self.fw]),
+                vibrating=np.array([fw.motor.on for fw in self.fw]),
+                vibration_hz=np.array([fw.motor.freq_hz for fw in self.fw]),
                 locked=np.array([fw.locked for fw in self.fw]), crashed=np.array([fw.crashed for fw in self.fw]),
                 alive=np.array([not lk.dead for lk in self.links]),
                 vbat=np.array([fw.battery.vbat for fw in self.fw]))
@@ -693,7 +712,8 @@ class SimServer:
         return edges
 
     def add_edge_listener(self, cb):
-        """cb(VibrationEdge) is called from the physics thread on every motor edge; keep it quick."""
+        """cb(VibrationEdge) is called on every motor edge, from the physics thread (sound-tick edges) or
+        the I/O thread (vibro.* writes, applied when handled); keep it quick."""
         self._edge_listeners.append(cb)
 
     def firmware(self, drone) -> DroneFirmware:
@@ -711,8 +731,10 @@ class SimServer:
                 raise KeyError(f"unknown param {name!r}")
             self.fw[k].set_param(name, value, push=True, now=self.now())
             pushes = self.fw[k].pushes()
+            edges = self._collect_edges(k)
         for pk in pushes:
             self._send(k, pk, None)
+        self._notify(edges)
 
     def link_stats(self, drone) -> dict:
         lk = self.links[self.index(drone)]
