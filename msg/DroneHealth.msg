@@ -18,7 +18,8 @@ bool flying
 string flight_mode           # idle takeoff hover streaming hold landing stopped
 float32 setpoint_age_s       # since the last streamed setpoint was received
 float32 extpos_age_s         # since the last mocap pose was received
-string vibration_mode        # firmware | gated | off | unavailable
+string vibration_mode        # modified (vibro.freq of the modified firmware) | firmware (stock tone) | gated (stock, host gating) | off | unavailable
 float32 vibration_freq_hz
+string vibration_actuator    # found at connect: modified (dandelion firmware, vibro.freq) | stock (buzzer deck sound.*) | none | "" (not connected yet)
 string health                # one word: ok | link_dead | link_lost | link_failed | stopped | battery_low | ...
 string last_event            # the latest health event, "<kind>: <message>"

@@ -6,7 +6,7 @@ string surface
 string texture                        # soft | elastic | rigid | ...
 string direction                      # forward backward right left none
 float32 freq_hz
-string actuator_mode                  # firmware | gated
+string actuator_mode                  # modified | firmware | gated (several, comma-separated, if the drones differ)
 string[] fingers
 string[] drones
 float64[] planned_onset_s

@@ -13,7 +13,7 @@ import rostest
 from geometry_msgs.msg import TransformStamped
 from rosgraph_msgs.msg import Log
 
-from dandelion.msg import Contact, HapticsPlayed, VibrationCommand
+from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationCommand
 from dandelion.ros import contract
 from dandelion.ros.waits import Inbox, wait_for_connections
 
@@ -131,6 +131,26 @@ class HapticsNodeTest(unittest.TestCase):
         finally:
             state["stop"] = True
             th.join(2.0)
+
+    def test_6_actuator_mode_follows_what_each_crazyflie_node_drone_reports(self):
+        """The test plays the crazyflie node's part: /cf<i>/health with the interface found at connect."""
+        pubs = {d: rospy.Publisher(f"/{d}/health", DroneHealth, queue_size=1, latch=True) for d in DRONES}
+        wait_for_connections(list(pubs.values()), 30)
+
+        def report(**actuators):
+            for d, a in actuators.items():
+                m = DroneHealth()
+                m.header.stamp, m.name, m.vibration_actuator = rospy.Time.now(), d, a
+                pubs[d].publish(m)
+            rospy.sleep(0.5)
+        report(cf1="modified", cf2="modified", cf3="stock")
+        played, _ = self.play(surface="soft", direction="right")
+        self.assertEqual(played.actuator_mode, "gated,modified")       # cf3 (ring) is gated at 3.3 Hz
+        report(cf3="modified")
+        for surface in ("soft", "rigid"):
+            played, cmds = self.play(surface=surface, direction="right")
+            self.assertEqual(played.actuator_mode, "modified", surface)
+            self.assertTrue(cmds, "commands still go out")
 
     def test_4_bad_surface_and_direction_vibrate_nothing_and_warn(self):
         for kw, word in (({"surface": "lava", "direction": "left"}, "lava"),

@@ -83,6 +83,12 @@ def test_driver_settings_validation():
         DriverSettings.from_dict("params", {"link_timout_s": 1})
     with pytest.raises(ConfigError, match=r"driver.land_on_battery_critical: must be true or false"):
         DriverSettings.from_dict("params", {"land_on_battery_critical": 1})
+    assert DriverSettings.from_dict("params", {"vibration_actuator": "stock"}).vibration_actuator == "stock"
+    assert DriverSettings().vibration_actuator == "auto"
+    with pytest.raises(ConfigError, match=r"driver.vibration_actuator: must be one of auto, stock, modified"):
+        DriverSettings.from_dict("params", {"vibration_actuator": "dandelion"})
+    with pytest.raises(ConfigError, match=r"driver.vibration_modified_min_hz: must be below"):
+        DriverSettings.from_dict("params", {"vibration_modified_min_hz": 600.0})
 
 
 def test_with_uris_replaces_by_name_and_validates():

@@ -45,8 +45,8 @@ def wait_until(pred, timeout_s, step_s=0.02):
 class Flight:
     """A sim plus a connected driver, torn down in every case."""
 
-    def __init__(self, n, **settings):
-        self.sim = SimServer(n, base_port=0, initial_positions=spread(n))
+    def __init__(self, n, firmware="stock", **settings):
+        self.sim = SimServer(n, base_port=0, initial_positions=spread(n), firmware=firmware)
         self.sim.start()
         self.swarm = None
         try:
@@ -231,6 +231,7 @@ def test_vibration_firmware_tone_100hz_and_8hz(flight3):
     f = flight3
     d = f.swarm.drones["cf2"]
     t0 = time.monotonic()
+    assert d.health().vibration_actuator == "stock"
     assert d.set_vibration(True, 100.0, 0.3) == "firmware"
     assert wait_until(lambda: len(edges_after(f.sim, "cf2", t0)) >= 2, 2.0)
     assert f.sim.param("cf2", "sound.freq") == 100
@@ -275,3 +276,76 @@ def test_vibration_gated_3_3hz_edges_match_commanded_times(flight3):
     assert d.set_vibration(False) == "off"
     time.sleep(0.6)
     assert [on for _, on, _ in edges_after(f.sim, "cf3", t1)][-1] is False and not f.sim.truth().vibrating[2]
+
+
+# ------------------------------------------------------------------ the modified (dandelion) firmware
+@pytest.fixture
+def flight_modified():
+    f = Flight(2, firmware="dandelion")
+    yield f
+    f.close()
+
+
+def test_modified_firmware_is_detected_and_renders_every_frequency_directly(flight_modified):
+    f = flight_modified
+    d = f.swarm.drones["cf1"]
+    assert all(f.connected.values())
+    assert d.health().vibration_actuator == "modified"
+    assert "modified firmware" in f.first("cf1", EventKind.CONNECTED).message
+    for freq in (3.3, 8.0, 100.0):
+        t0 = time.monotonic()
+        assert d.set_vibration(True, freq, 0.4) == "modified" and d.health().vibration_mode == "modified"
+        assert wait_until(lambda: len(edges_after(f.sim, "cf1", t0)) >= 2, 2.0)
+        time.sleep(0.1)      # a gate would have made more edges by now (3.3 Hz: one every 152 ms)
+        got = [(t, on, fr) for t, on, fr in edges_after(f.sim, "cf1", t0) if t >= t0]
+        sent = [(t, on) for t, on, _ in d.vibration_sent if t >= t0]
+        # One on edge at the commanded frequency (float32-exact), one off edge: no host gating.
+        assert [on for _, on, _ in got] == [True, False] and [on for _, on in sent] == [True, False], got
+        assert got[0][2] == pytest.approx(freq, rel=1e-6)
+        for (t_sim, _, _), (t_sent, _) in zip(got, sent):
+            # The modified firmware applies a write when it arrives: never before it was sent. The bound is
+            # EDGE_TOL_S (one UDP round trip plus scheduling on a loaded 2-core machine).
+            assert t_sent <= t_sim < t_sent + EDGE_TOL_S, (t_sim - t_sent)
+        assert abs(sent[1][0] - (t0 + 0.4)) < EDGE_TOL_S
+        assert f.sim.param("cf1", "vibro.freq") == 0.0 and f.sim.param("cf1", "sound.effect") == 0
+    assert d.set_vibration(True, 8.0) == "modified"
+    assert wait_until(lambda: f.sim.truth().vibrating[0], 2.0)
+    assert d.set_vibration(False) == "off" and d.health().vibration_mode == "off"
+    assert wait_until(lambda: not f.sim.truth().vibrating[0], 2.0)
+
+
+def test_modified_firmware_refuses_frequencies_outside_its_range(flight_modified):
+    f = flight_modified
+    d = f.swarm.drones["cf2"]
+    t0 = time.monotonic()
+    for bad in (0.2, 600.0, float("nan"), -1.0):
+        assert d.set_vibration(True, bad, 0.2) == "refused", bad
+    failed = [e.message for e in f.events if e.drone == "cf2" and e.kind is EventKind.COMMAND_FAILED]
+    assert any("0.2 Hz outside" in m and "0.5..500" in m for m in failed), failed
+    time.sleep(0.2)
+    assert edges_after(f.sim, "cf2", t0 + 0.02) == [] and f.sim.param("cf2", "vibro.freq") == 0.0
+
+
+def test_vibration_actuator_setting_forces_stock_or_requires_modified():
+    f = Flight(1, firmware="dandelion", vibration_actuator="stock")
+    try:
+        d = f.swarm.drones["cf1"]
+        assert d.health().vibration_actuator == "stock"
+        assert "forced by vibration_actuator=stock" in f.first("cf1", EventKind.CONNECTED).message
+        t0 = time.monotonic()
+        assert d.set_vibration(True, 3.3, 0.5) == "gated"
+        assert wait_until(lambda: len(edges_after(f.sim, "cf1", t0)) >= 4, 3.0)
+        got = f.sim.vibration_edges("cf1", since_s=t0 - 0.02)
+        assert [e.on for e in got[:4]] == [True, False, True, False] and {e.source for e in got} == {"sound"}
+        assert f.sim.param("cf1", "vibro.freq") == 0.0
+    finally:
+        f.close()
+    f = Flight(1, firmware="stock", vibration_actuator="modified")
+    try:
+        d = f.swarm.drones["cf1"]
+        assert f.connected["cf1"] and d.health().vibration_actuator == "none"
+        assert any("vibro.freq is not in the param TOC" in e.message for e in f.events
+                   if e.kind is EventKind.COMMAND_FAILED)
+        assert d.set_vibration(True, 8.0) == "unavailable" and not f.sim.vibration_edges("cf1")
+    finally:
+        f.close()

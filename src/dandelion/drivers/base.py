@@ -96,9 +96,12 @@ class DroneHealth:
     flight_mode: FlightMode
     setpoint_age_s: Optional[float]
     extpos_age_s: Optional[float]
-    vibration_mode: str           # firmware | gated | off | unavailable
+    vibration_mode: str           # modified | firmware | gated | off | unavailable
     vibration_freq_hz: float
     last_event: str
+    # The interface found at connect: modified (the dandelion firmware's vibro.freq renders every frequency)
+    # | stock (buzzer deck sound.*: firmware tone >= 5 Hz, host gating below) | none | "" (not connected yet)
+    vibration_actuator: str = ""
 
     @property
     def link_up(self) -> bool:
@@ -160,7 +163,8 @@ class DroneLink(abc.ABC):
 
     @abc.abstractmethod
     def set_vibration(self, on: bool, freq_hz: float = 0.0, duration_s: float = 0.0) -> str:
-        """Switch the vibromotor; returns the mode used: firmware | gated | off | unavailable | refused."""
+        """Switch the vibromotor; returns the mode used: modified (the modified firmware's vibro.freq) |
+        firmware (stock sound.* tone) | gated (stock, host-side gating) | off | unavailable | refused."""
 
     @abc.abstractmethod
     def emergency_stop(self) -> None:

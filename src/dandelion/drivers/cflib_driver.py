@@ -5,7 +5,9 @@ Built on cflib 0.1.34's own classes: Crazyflie (with its TocCache), Swarm (paral
 stop), Extpos (mocap poses), Param, Log/LogConfig and Supervisor (emergency stop). Written by hand only what
 cflib lacks: timeouts on every wait (SyncCrazyflie.open_link and Param waits have none or 60 s), a link
 watchdog (cflib never notices a hung UDP peer, specs/crtp.md "Link loss"), the setpoint keep-alive and
-timeout, and host-side gating of the vibromotor below the firmware's lowest tone (specs/haptics.md).
+timeout, and the vibromotor (specs/haptics.md "The actuator"): on the modified (dandelion) firmware, found
+at connect by its vibro.freq param, every frequency is one param write; on stock firmware the buzzer
+deck's tone (sound.effect 12 + sound.freq) from 5 Hz, host-side gating below.
 
 Threads: cflib's receive thread runs the log/param/link callbacks; they only record data and emit events
 (Param.set_value is never called from them, crtp.md). One scheduler thread (monotonic clock) serves every
@@ -44,6 +46,7 @@ def init_cflib():
 
 
 POSE_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z")
+VIBRO_FREQ_PARAM = "vibro.freq"     # the dandelion firmware's vibromotor frequency (float32 Hz, 0 = off)
 QUAT_VARS = ("stateEstimate.qx", "stateEstimate.qy", "stateEstimate.qz", "stateEstimate.qw")
 STATUS_VARS = ("pm.vbat", "pm.state", "supervisor.info")
 HL_HOLD_GOTO_S = 1.0        # go_to duration used to hold at the last setpoint (HOLD)
@@ -114,6 +117,7 @@ class CflibDrone(DroneLink):
         # Vibration: mode, frequency, the gate's generation (a new command cancels the old gate's jobs).
         self.vibration_mode = "off"
         self.vibration_freq_hz = 0.0
+        self.vibration_actuator = ""      # modified | stock | none, decided at connect (_pick_actuator)
         self._vib_gen = 0
         self._vib_jobs = []
         self.vibration_sent = deque(maxlen=10000)   # (t_s, on, freq_hz) of every edge sent, for tests/bench
@@ -235,8 +239,29 @@ class CflibDrone(DroneLink):
             self.set_param_confirmed(name, value, s.param_set_timeout_s)
         self._start_logs()
         self.connect_time_s = self.clock() - t0
-        self._emit(EventKind.CONNECTED, f"{self.uri} in {self.connect_time_s * 1e3:.0f} ms")
+        why = self._pick_actuator()
+        self._emit(EventKind.CONNECTED, f"{self.uri} in {self.connect_time_s * 1e3:.0f} ms; vibromotor: {why}")
         return True
+
+    def _pick_actuator(self) -> str:
+        """modified | stock | none from the param TOC and settings.vibration_actuator; returns the reason."""
+        want = self.settings.vibration_actuator
+        has_vibro = self.has_param(VIBRO_FREQ_PARAM)
+        has_sound = self.has_param("sound.effect") and self.has_param("sound.freq")
+        if has_vibro and want in ("auto", "modified"):
+            self.vibration_actuator = "modified"
+            return f"modified firmware ({VIBRO_FREQ_PARAM} in the param TOC): every frequency set directly"
+        if want == "modified":
+            self.vibration_actuator = "none"
+            self._emit(EventKind.COMMAND_FAILED, f"vibration_actuator=modified but {VIBRO_FREQ_PARAM} is not in "
+                                                 f"the param TOC (stock firmware?): no vibration")
+            return "none (modified firmware required, not found)"
+        self.vibration_actuator = "stock" if has_sound else "none"
+        if not has_sound:
+            return "none (neither vibro.freq nor sound.effect/sound.freq in the param TOC)"
+        forced = " (forced by vibration_actuator=stock)" if has_vibro else ""
+        return (f"stock buzzer deck{forced}: sound.effect {self.settings.vibration_effect} from "
+                f"{self.settings.vibration_min_firmware_hz:g} Hz, host gating below")
 
     def _safe_close_link(self):
         try:
@@ -323,8 +348,7 @@ class CflibDrone(DroneLink):
             if self._mode_job:
                 self._mode_job.cancel()
         if self.monitor.link_state in (LinkState.UP, LinkState.DEAD) and self.cf.link is not None:
-            if self.vibration_mode not in ("off", "unavailable") and self.has_param("sound.effect"):
-                self._set_param_async("sound.effect", 0)
+            if self.vibration_mode not in ("off", "unavailable") and self._motor_write(False):
                 time.sleep(0.05)  # let cflib's param thread send it before the socket closes
             for lc in self._log_configs:  # the drone would keep streaming them to whoever connects next
                 try:
@@ -497,7 +521,7 @@ class CflibDrone(DroneLink):
                     log.warning("%s: emergency stop send failed: %s", self.name, exc)
         self._emit(EventKind.EMERGENCY_STOP, "motors stopped on request")
         if self.vibration_mode not in ("off", "unavailable") and self.usable:
-            self.sched.call_later(0.0, self._set_param_async, "sound.effect", 0)
+            self.sched.call_later(0.0, self._motor_write, False)
             self.vibration_mode = "off"
 
     # ---- the scheduler tick (100 Hz, scheduler thread) ------------------------------------------------
@@ -541,14 +565,18 @@ class CflibDrone(DroneLink):
         self._vib_jobs = []
 
     def set_vibration(self, on: bool, freq_hz: float = 0.0, duration_s: float = 0.0) -> str:
-        """Firmware tone (sound.effect=12, sound.freq) at freq_hz >= vibration_min_firmware_hz; below that a
-        host-side gate switches the effect on and off at freq_hz, 50 % duty (specs/haptics.md "The actuator")."""
+        """Switch the vibromotor (specs/haptics.md "The actuator"), by the interface found at connect:
+        modified firmware: vibro.freq = freq_hz (vibration_modified_min_hz..max_hz), one write, returns
+        "modified"; stock: firmware tone (sound.effect=12, sound.freq) at freq_hz >=
+        vibration_min_firmware_hz ("firmware"), below that a host-side gate switches the effect on and off
+        at freq_hz, 50 % duty ("gated"). duration_s > 0: switched off after it (0: until the next command)."""
         s = self.settings
         if not self.usable:
             return "unavailable"
-        if not (self.has_param("sound.effect") and self.has_param("sound.freq")):
+        if self.vibration_actuator not in ("modified", "stock"):
             self.vibration_mode = "unavailable"
-            self._emit(EventKind.COMMAND_FAILED, "vibration: sound.effect/sound.freq not in the param TOC")
+            self._emit(EventKind.COMMAND_FAILED, "vibration: no vibromotor interface (vibro.freq or "
+                                                 "sound.effect/sound.freq) in the param TOC")
             return "unavailable"
         try:
             freq_hz, duration_s = float(freq_hz), float(duration_s)
@@ -565,6 +593,17 @@ class CflibDrone(DroneLink):
                 self._edge(gen, False, 0.0)
                 self.vibration_mode = "off"
                 return "off"
+            if self.vibration_actuator == "modified":
+                lo, hi = s.vibration_modified_min_hz, s.vibration_modified_max_hz
+                if not lo <= freq_hz <= hi:
+                    self._emit(EventKind.COMMAND_FAILED, f"vibration refused: {freq_hz:g} Hz outside the modified "
+                                                         f"firmware's {lo:g}..{hi:g} Hz")
+                    return "refused"
+                self.vibration_mode = "modified"
+                self._edge(gen, True, freq_hz)
+                if duration_s > 0:
+                    self._vib_jobs.append(self.sched.call_at(now + duration_s, self._edge, gen, False, 0.0))
+                return "modified"
             if freq_hz >= s.vibration_min_firmware_hz:
                 if freq_hz > 65535:
                     return "refused"
@@ -599,14 +638,23 @@ class CflibDrone(DroneLink):
         self._vib_jobs = [j for j in self._vib_jobs if not j.cancelled][-4:]
         self._vib_jobs.append(self.sched.call_at(t, fire))
 
+    def _motor_write(self, on: bool, freq_hz: float = 0.0) -> bool:
+        """One fire-and-forget param write that switches the motor: vibro.freq (modified firmware, 0 = off)
+        or sound.effect (stock; the frequency is sound.freq, written before)."""
+        if self.vibration_actuator == "modified":
+            return self._set_param_async(VIBRO_FREQ_PARAM, float(freq_hz) if on else 0.0)
+        if self.vibration_actuator == "stock":
+            return self._set_param_async("sound.effect", self.settings.vibration_effect if on else 0)
+        return False
+
     def _edge(self, gen, on: bool, freq_hz: float):
         if gen != self._vib_gen:
             return
         t = self.clock()  # before the write: cflib's param thread may send it before this thread resumes
-        if self._set_param_async("sound.effect", self.settings.vibration_effect if on else 0):
+        if self._motor_write(on, freq_hz):
             self.vibration_sent.append((t, on, freq_hz))
         self.vibration_freq_hz = freq_hz if on else 0.0
-        if not on and self.vibration_mode == "firmware":
+        if not on and self.vibration_mode in ("firmware", "modified"):
             self.vibration_mode = "off"
 
     # ---- state ---------------------------------------------------------------------------------------
@@ -623,7 +671,7 @@ class CflibDrone(DroneLink):
             setpoint_age_s=None if self._setpoint_rx_s is None else now - self._setpoint_rx_s,
             extpos_age_s=None if self._extpos_rx_s is None else now - self._extpos_rx_s,
             vibration_mode=self.vibration_mode, vibration_freq_hz=self.vibration_freq_hz,
-            last_event=self._last_event)
+            last_event=self._last_event, vibration_actuator=self.vibration_actuator)
 
 
 class _Factory:

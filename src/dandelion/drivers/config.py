@@ -19,6 +19,7 @@ URI_SCHEMES = ("radio", "udp", "usb", "serial", "tcp")
 TEMPLATE_FIELDS = {"id", "channel", "index", "port"}
 DRONE_KEYS = ("id", "channel", "initialPosition", "type", "finger", "uri")
 TOP_KEYS = ("crazyflies", "uri_template", "base_port", "crazyflieTypes")
+VIBRATION_ACTUATORS = ("auto", "stock", "modified")
 
 
 @dataclass(frozen=True)
@@ -192,6 +193,12 @@ class DriverSettings:
     vibration_min_firmware_hz: float = 5.0  # lowest frequency the buzzer deck renders itself (crtp.md)
     vibration_gate_carrier_hz: int = 4000   # sound.freq while a gated pulse is on (firmware default)
     vibration_effect: int = 12              # sound.effect of the constant tone (crtp.md: 12, not 11)
+    # Which vibromotor interface to use (specs/crtp.md: "support both and say which it uses"): auto = the
+    # modified firmware's vibro.freq when the drone's param TOC has it, else the stock buzzer deck; stock =
+    # always sound.* (+ host gating); modified = vibro.freq or no vibration (an event says why).
+    vibration_actuator: str = "auto"
+    vibration_modified_min_hz: float = 0.5  # vibro.freq range of the dandelion firmware (docs/sim.md)
+    vibration_modified_max_hz: float = 500.0
     toc_cache_dir: str = ""                 # empty: no TOC cache
     estimator: int = 2                      # stabilizer.estimator: 2 = Kalman, needed for extpos
     watchdog_period_s: float = 0.05
@@ -222,6 +229,13 @@ class DriverSettings:
         if s.battery_critical_v >= s.battery_low_v:
             raise ConfigError(source, f"{section}.battery_critical_v",
                               f"must be below battery_low_v ({s.battery_low_v}), got {s.battery_critical_v}")
+        if s.vibration_actuator not in VIBRATION_ACTUATORS:
+            raise ConfigError(source, f"{section}.vibration_actuator",
+                              f"must be one of {', '.join(VIBRATION_ACTUATORS)}, got {s.vibration_actuator!r}")
+        if s.vibration_modified_min_hz >= s.vibration_modified_max_hz:
+            raise ConfigError(source, f"{section}.vibration_modified_min_hz",
+                              f"must be below vibration_modified_max_hz ({s.vibration_modified_max_hz}), "
+                              f"got {s.vibration_modified_min_hz}")
         for name in ("pose_log_period_s", "status_log_period_s"):
             v = getattr(s, name)
             if not 0.01 <= v <= 2.54:  # crtp.md "Log blocks": periods 10 ms .. 2.54 s

@@ -46,8 +46,10 @@ class Actuator(ABC):
     def stop(self, drone: str) -> None:
         """Switch the drone's motor off now."""
 
-    def mode(self, freq_hz: float) -> str:
-        """'firmware' (the deck renders freq_hz itself) or 'gated' (host switches it on and off)."""
+    def mode(self, freq_hz: float, drones: Sequence[str] = ()) -> str:
+        """How the drones render freq_hz: 'modified' (the modified firmware's vibro.freq), 'firmware' (the
+        stock deck's tone) or 'gated' (stock, the host switches it on and off); several modes, when the
+        drones differ, comma-separated in sorted order."""
         return "firmware"
 
 
@@ -75,7 +77,7 @@ class RecordingActuator(Actuator):
     def stop(self, drone):
         self.commands.append(ActuatorCommand(self.clock(), drone, False, 0.0, 0.0))
 
-    def mode(self, freq_hz):
+    def mode(self, freq_hz, drones=()):
         return "gated" if freq_hz < self.firmware_min_freq_hz else "firmware"
 
     def on_commands(self, drone: Optional[str] = None) -> List[ActuatorCommand]:
@@ -352,7 +354,7 @@ class Player:
             cid, plan, pend.start_s, [o.finger for o in plan.onsets], [o.drone for o in plan.onsets],
             [o.onset_s for o in plan.onsets],
             [math.nan if s is None else s - pend.start_s for s in sent],
-            self._actuator.mode(plan.freq_hz), pend.tag))
+            self._actuator.mode(plan.freq_hz, [o.drone for o in plan.onsets]), pend.tag))
 
     def _dispatch(self, reports):
         if self._on_played is None:

@@ -48,6 +48,7 @@ def health_msg(h, uri, stamp) -> DroneHealth:
     m.setpoint_age_s = -1.0 if h.setpoint_age_s is None else h.setpoint_age_s
     m.extpos_age_s = -1.0 if h.extpos_age_s is None else h.extpos_age_s
     m.vibration_mode, m.vibration_freq_hz = h.vibration_mode, h.vibration_freq_hz
+    m.vibration_actuator = h.vibration_actuator
     m.health, m.last_event = h.summary, h.last_event
     return m
 

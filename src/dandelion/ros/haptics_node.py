@@ -3,8 +3,11 @@
 In:  /dandelion/contact (dandelion/Contact); /vicon/<hand>/<hand> (TransformStamped, optional: the hand
      orientation defines the hand frame, identity without it; its finite-difference velocity is used
      when a contact has no direction and a zero hand_velocity).
+     /cf<i>/health (dandelion/DroneHealth, from the crazyflie node): its vibration_actuator says whether
+     the drone runs the modified firmware, so HapticsPlayed.actuator_mode is what the driver really does.
 Out: /cf<i>/vibration (dandelion/VibrationCommand) per drone, to the crazyflie node, which owns the
-     cflib links and renders the frequency (firmware effect 12, or host gating below ~5 Hz);
+     cflib links and renders the frequency (modified firmware: vibro.freq; stock: effect 12, or host
+     gating below ~5 Hz);
      /dandelion/haptics/played (dandelion/HapticsPlayed): one message per contact, published once the
      first sweep's onsets have all been sent (or cancelled: NaN), so planned and sent are both filled.
      header.stamp is the ROS time the contact was received; onsets are seconds after it. A refused
@@ -12,7 +15,8 @@ Out: /cf<i>/vibration (dandelion/VibrationCommand) per drone, to the crazyflie n
 
 Params: ~config (haptics.yaml path; default the package's config/haptics.yaml), ~finger_drones (dict
 finger -> cf<id>), ~crazyflies_yaml (path; drones with a `finger` key serve that finger), ~hand_subject,
-~firmware_min_freq_hz (overrides the config's actuator.firmware_min_freq_hz), ~mocap_timeout_s,
+~firmware_min_freq_hz (overrides the config's actuator.firmware_min_freq_hz), ~vibration_actuator (auto:
+from /cf<i>/health, the stock rule until a drone reported; stock | modified: assume it), ~mocap_timeout_s,
 ~realtime (default true: the player's scheduler thread asks for SCHED_FIFO, else nice -10).
 """
 import math
@@ -27,7 +31,7 @@ from dandelion.config import ConfigError, load_yaml
 from dandelion.haptics import (Actuator, HapticRenderer, Player, PlayedReport, drones_from_crazyflies,
                                load_config)
 from dandelion.haptics.direction import IDENTITY, quaternion_is_valid, velocity_from_poses
-from dandelion.msg import Contact, HapticsPlayed, VibrationCommand
+from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationCommand
 from dandelion.ros import contract
 
 DEFAULT_CONFIG = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
@@ -52,14 +56,30 @@ def vibration_topic(drone: str) -> str:
     return contract.drone_vibration_topic(int(drone[2:]))
 
 
-class RosVibrationActuator(Actuator):
-    """The actuator as seen from the haptics node: VibrationCommand on /cf<i>/vibration. Whether the
-    frequency is rendered by the firmware or gated by the host is the crazyflie node's business; `mode`
-    reports which one it will be, from the same threshold."""
+ACTUATOR_CHOICES = ("auto", "stock", "modified")
 
-    def __init__(self, drones, firmware_min_freq_hz: float):
+
+class RosVibrationActuator(Actuator):
+    """The actuator as seen from the haptics node: VibrationCommand on /cf<i>/vibration. How the frequency
+    is rendered is the crazyflie node's business; `mode` reports what it does, per drone: the interface
+    the driver found at connect (DroneHealth.vibration_actuator on /cf<i>/health: modified | stock | none)
+    and, for stock, the driver's threshold (gated below firmware_min_freq_hz). Before a drone reported
+    (or without a crazyflie node) the stock rule is assumed, unless `actuator` forces stock/modified."""
+
+    def __init__(self, drones, firmware_min_freq_hz: float, actuator: str = "auto"):
+        if actuator not in ACTUATOR_CHOICES:
+            raise ValueError(f"~vibration_actuator must be one of {', '.join(ACTUATOR_CHOICES)}, got {actuator!r}")
         self.firmware_min_freq_hz = firmware_min_freq_hz
+        self.forced = "" if actuator == "auto" else actuator
+        self.actuators = {}          # drone -> the driver's vibration_actuator, from /cf<i>/health
         self.pubs = {d: rospy.Publisher(vibration_topic(d), VibrationCommand, queue_size=20) for d in drones}
+        self.subs = [rospy.Subscriber(f"/{d}/health", DroneHealth, self._on_health, queue_size=5)
+                     for d in drones] if not self.forced else []
+
+    def _on_health(self, msg: DroneHealth):
+        if msg.vibration_actuator and self.actuators.get(msg.name) != msg.vibration_actuator:
+            rospy.loginfo(f"haptics: {msg.name} vibromotor interface: {msg.vibration_actuator}")
+            self.actuators[msg.name] = msg.vibration_actuator
 
     def _publish(self, drone, on, freq_hz, duration_s):
         msg = VibrationCommand()
@@ -74,8 +94,16 @@ class RosVibrationActuator(Actuator):
     def stop(self, drone):
         self._publish(drone, False, 0.0, 0.0)
 
-    def mode(self, freq_hz):
+    def drone_mode(self, drone, freq_hz) -> str:
+        a = self.forced or self.actuators.get(drone, "stock")
+        if a == "modified":
+            return "modified"
+        if a == "none":
+            return "unavailable"
         return "gated" if freq_hz < self.firmware_min_freq_hz else "firmware"
+
+    def mode(self, freq_hz, drones=()):
+        return ",".join(sorted({self.drone_mode(d, freq_hz) for d in (drones or self.pubs)}))
 
 
 class HandTracker:
@@ -133,7 +161,8 @@ class HapticsNode:
         fw_min = float(rospy.get_param("~firmware_min_freq_hz", cfg.firmware_min_freq_hz))
         self.hand = HandTracker(float(rospy.get_param("~mocap_timeout_s", 0.5)))
         self.played_pub = rospy.Publisher(contract.HAPTICS_PLAYED, HapticsPlayed, queue_size=50)
-        self.actuator = RosVibrationActuator([f.drone for f in cfg.fingers], fw_min)
+        self.actuator = RosVibrationActuator([f.drone for f in cfg.fingers], fw_min,
+                                             str(rospy.get_param("~vibration_actuator", "auto")))
         self.player = Player(self.actuator, time.monotonic, on_played=self.on_played,
                              max_contact_s=cfg.max_contact_s,
                              elevate=bool(rospy.get_param("~realtime", True))).start()
