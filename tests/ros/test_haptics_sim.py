@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
-"""rostest (tests/ros/haptics_sim.test): the motor edges the software Crazyflies render match the plan.
+"""rostest (tests/ros/haptics_sim*.test): the motor edges the software Crazyflies render match the plan.
 
-For each of the 12 patterns (shipped config/haptics.yaml), the first switch-on edge of every drone on
+Private params: ~firmware, what the sim runs (haptics_sim.test: dandelion, the modified firmware, as
+sim.launch; haptics_sim_stock.test: stock); ~patterns, which patterns to play (default all 12; the stock
+variant plays one per texture: the gate and both firmware tones).
+For each pattern (shipped config/haptics.yaml), the first switch-on edge of every drone on
 /sim/vibration is compared with the plan the haptics node reports (HapticsPlayed: contact stamp +
 planned onset):
   - onset order per direction: fingers of a later rank switch on later; equal ranks together;
@@ -9,7 +12,9 @@ planned onset):
     applies params on its 10 ms sound tick, cflib's param write and two ROS hops add a few ms, and this
     2-core machine, shared with other test runs, stalls processes for tens of ms (bench: max 67 ms at
     load 9); 70 ms is still under half the shortest delay step (150 ms), so a wrong rank always fails;
-  - frequency: 100 Hz and 8 Hz rendered by the firmware (edge freq within 1 %); 3.3 Hz gated by the
+  - frequency, modified firmware: every texture rendered by vibro.freq, one on edge at the pattern's
+    frequency (float32-exact, 0.1 %) and the next edge is the pulse's end (no gating), mode "modified";
+    stock: 100 Hz and 8 Hz rendered by the firmware (edge freq within 1 %); 3.3 Hz gated by the
     host: the motor's on-edges repeat every 1/3.3 s and each lasts half of that (within TOL_S; gating
     at 8 Hz would give 62 ms halves, continuous drive no off edge), i.e. two on-pulses in the 0.6 s pulse;
   - END: every motor ends off.
@@ -41,10 +46,16 @@ class HapticsSimTest(unittest.TestCase):
     def setUpClass(cls):
         cls.inbox = Inbox()
         cls.cv = cls.inbox.cv
-        cls.edges, cls.played, cls.health = [], [], {}
+        cls.firmware = rospy.get_param("~firmware", "dandelion")
+        cls.patterns = rospy.get_param("~patterns", " ".join(PATTERN_NAMES)).split()
+        cls.edges, cls.played, cls.health, cls.actuator = [], [], {}, {}
         on_edge = cls.inbox.callback(lambda msg: cls.edges.append((msg.header.stamp.to_sec(), msg.drone, msg.on,
                                                                     msg.freq_hz)))
-        on_health = cls.inbox.callback(lambda msg: cls.health.__setitem__(msg.name, msg.link_up))
+
+        def health(msg):
+            cls.health[msg.name] = msg.link_up
+            cls.actuator[msg.name] = msg.vibration_actuator
+        on_health = cls.inbox.callback(health)
         cls.subs = [rospy.Subscriber(contract.SIM_VIBRATION, VibrationEdge, on_edge, queue_size=1000),
                     rospy.Subscriber(contract.HAPTICS_PLAYED, HapticsPlayed, cls.inbox.callback(cls.played.append),
                                      queue_size=50)]
@@ -95,9 +106,11 @@ class HapticsSimTest(unittest.TestCase):
         with self.cv:
             return played, self.edges[n_edges:]
 
-    def test_all_twelve_patterns_rendered_as_planned(self):
+    def test_patterns_rendered_as_planned(self):
+        want_actuator = "modified" if self.firmware == "dandelion" else "stock"
+        self.assertEqual(self.actuator, {d: want_actuator for d in DRONES})
         errors = []
-        for name in PATTERN_NAMES:
+        for name in self.patterns:
             played, edges = self.play(name)
             self.assertEqual(played.pattern, name)
             t0 = played.header.stamp.to_sec()
@@ -115,7 +128,17 @@ class HapticsSimTest(unittest.TestCase):
             by_time = sorted(DRONES, key=lambda d: first_on[d][0])
             by_plan = sorted(DRONES, key=lambda d: (planned[d], by_time.index(d)))
             self.assertEqual(by_time, by_plan, f"{name}: rendered order {by_time}, planned {by_plan}")
-            if name[0] == "S":
+            if self.firmware == "dandelion":
+                want = {"S": 3.3, "E": 8.0, "R": 100.0}[name[0]]
+                pulse_s = {"S": 0.6, "E": 0.4, "R": 0.3}[name[0]]        # config/haptics.yaml
+                for d in DRONES:
+                    ds = [(t, on, f) for t, dd, on, f in edges if dd == d]
+                    i0 = next(i for i, (_, on, _) in enumerate(ds) if on)
+                    self.assertAlmostEqual(ds[i0][2], want, delta=1e-3 * want)
+                    self.assertFalse(ds[i0 + 1][1], f"{name} {d}: gating edges with the modified firmware: {ds}")
+                    self.assertAlmostEqual(ds[i0 + 1][0] - ds[i0][0], pulse_s, delta=TOL_S)
+                self.assertEqual(played.actuator_mode, "modified")
+            elif name[0] == "S":
                 half = 0.5 / 3.3
                 for d in DRONES:
                     ds = [(t, on) for t, dd, on, _ in edges if dd == d]
