@@ -13,6 +13,9 @@ Runs:
           published from here. Sent = HapticsPlayed's sent - planned; rendered = the first switch-on
           edge of each drone on /sim/vibration - (contact stamp + planned onset). Delays and pulses
           scaled 5x down (rendering needs pulses longer than the deck's 10 ms tick), one sweep each;
+          run once per firmware of the software Crazyflies (--firmware): dandelion (the modified
+          firmware, vibro.freq applied when the write arrives: what sim.launch runs) and stock (the
+          buzzer deck's sound.* params, applied on its 10 ms sound tick, gating below 5 Hz);
 For memory and ros the patterns are the 12 of config/haptics.yaml with delays and pulses scaled down
 20x, one sweep each (the error of a deadline does not depend on how far ahead it was planned; 1,000
 full-length patterns would take 20 minutes). Onsets at rank 0 are due at begin() (sent inside it, or
@@ -20,7 +23,7 @@ at once by the elevated scheduler thread) and are reported apart from the later 
 Run under `source .ws/devel/setup.bash`.
 Never fails on time: prints figures and ratios against the targets.
 
-Usage: python bench/bench_haptics.py [--patterns N] [--only memory|ros|sim]
+Usage: python bench/bench_haptics.py [--patterns N] [--only memory|ros|sim] [--firmware both|dandelion|stock]
 """
 import argparse
 import contextlib
@@ -157,8 +160,8 @@ def scaled_config(path, scale):
         yaml.safe_dump(data, f)
 
 
-def run_sim(n, scale=0.2):
-    """The whole chain with the software Crazyflies; prints sent and rendered figures."""
+def run_sim(n, firmware, scale=0.2):
+    """The whole chain with the software Crazyflies on `firmware`; prints sent and rendered figures."""
     import tempfile
     import yaml
     tmp = tempfile.mkdtemp(prefix="bench-haptics-")
@@ -178,7 +181,7 @@ def run_sim(n, scale=0.2):
         from dandelion.ros.haptics_node import contact_message
         rospy.init_node("bench_haptics_sim", disable_signals=True)
         node("sim_crazyflies", "__name:=sim_crazyflies", "_base_port:=0", "_ids:=[1, 2, 3]",
-             "_mocap_rate_hz:=100")
+             "_mocap_rate_hz:=100", f"_firmware:={firmware}")
         deadline = time.monotonic() + 60
         while not rospy.has_param("/sim_crazyflies/uris"):
             if time.monotonic() > deadline:
@@ -191,10 +194,13 @@ def run_sim(n, scale=0.2):
             yaml.safe_dump({"crazyflies": [{"id": i + 1, "channel": 80, "initialPosition": [0.3 * i, 0.0, 0.0],
                                             "type": "default", "finger": fingers[i], "uri": uris[i]}
                                            for i in range(3)]}, f)
-        health, edges, played = {}, [], []
+        health, actuator, edges, played = {}, {}, [], []
         lock = threading.Lock()
-        subs = [rospy.Subscriber(f"/cf{i}/health", DroneHealth, lambda m: health.__setitem__(m.name, m.link_up))
-                for i in (1, 2, 3)]
+
+        def on_health(m):
+            health[m.name] = m.link_up
+            actuator[m.name] = m.vibration_actuator
+        subs = [rospy.Subscriber(f"/cf{i}/health", DroneHealth, on_health) for i in (1, 2, 3)]
         subs.append(rospy.Subscriber(contract.SIM_VIBRATION, VibrationEdge, lambda m: edges.append(
             (m.header.stamp.to_sec(), m.drone, m.on)), queue_size=10000))
         got = threading.Semaphore(0)
@@ -215,6 +221,7 @@ def run_sim(n, scale=0.2):
                 raise RuntimeError(f"crazyflie/haptics nodes not ready: {health} (log {logs.name})")
             time.sleep(0.1)
         time.sleep(1.0)
+        load0 = load_line()
         t_cpu = cpu_times()
         for k in range(n):
             pub.publish(contact_message(Contact.BEGIN, Pattern.from_name(PATTERN_NAMES[k % 12])))
@@ -226,6 +233,7 @@ def run_sim(n, scale=0.2):
             time.sleep(max(last.planned_onset_s) + 0.6 * scale + 0.03)
         time.sleep(0.5)
         cpu = cpu_line(t_cpu, cpu_times())
+        load1 = load_line()
         for s_ in subs:
             s_.unregister()
         rospy.signal_shutdown("bench done")
@@ -248,7 +256,10 @@ def run_sim(n, scale=0.2):
             if d in first:
                 rendered.append(first[d] - (starts[k] + pl))
                 downstream.append(first[d] - (starts[k] + se))
-    print(f"  sim: {len(played)} patterns played, {len(edges)} motor edges; {cpu}")
+    modes = sorted({m.actuator_mode for m in played})
+    print(f"  sim, {firmware} firmware (driver: {', '.join(f'{k} {v}' for k, v in sorted(actuator.items()))}; "
+          f"HapticsPlayed.actuator_mode {', '.join(modes)}): {len(played)} patterns played, {len(edges)} motor "
+          f"edges; {cpu}; {load0} before, {load1} after")
     for label, errs, target in (("sent", sent, TARGET_SENT_P99_MS), ("rendered", rendered, TARGET_RENDERED_P99_MS),
                                 ("rendered - sent", downstream, None)):
         if not errs:
@@ -257,8 +268,8 @@ def run_sim(n, scale=0.2):
         errs.sort()
         q = lambda f: errs[min(len(errs) - 1, int(round(f * (len(errs) - 1))))]  # noqa: E731
         ratio = f"  p99/target {q(0.99) * 1e3 / target:5.2f}" if target else ""
-        print(f"  sim     {label:34s} n={len(errs):5d}  median {q(0.5) * 1e3:7.3f} ms  p99 {q(0.99) * 1e3:7.3f} ms"
-              f"  max {errs[-1] * 1e3:7.3f} ms  min {errs[0] * 1e3:7.3f} ms{ratio}")
+        print(f"  sim {firmware[:5]:5s} {label:28s} n={len(errs):5d}  median {q(0.5) * 1e3:7.3f} ms  "
+              f"p99 {q(0.99) * 1e3:7.3f} ms  max {errs[-1] * 1e3:7.3f} ms  min {errs[0] * 1e3:7.3f} ms{ratio}")
     missing = sum(len(m.drones) for m in played) - len(rendered)
     if missing:
         print(f"  sim: {missing} planned onsets without a rendered edge")
@@ -269,6 +280,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--patterns", type=int, default=1000)
     ap.add_argument("--only", choices=["memory", "ros", "sim"], default=None)
+    ap.add_argument("--firmware", choices=["both", "dandelion", "stock"], default="both",
+                    help="the software Crazyflies' firmware for the sim run (both: one run each)")
     args = ap.parse_args(argv)
     plans_by_name = {p.name: p for p in bench_plans()}
     print(f"haptics player onset error (sent - planned), {args.patterns} patterns each; {load_line()}")
@@ -288,13 +301,14 @@ def main(argv=None):
             report("ros", recs, plans_by_name, TARGET_SENT_P99_MS)
         except Exception as exc:      # no ROS here: say so, the memory figures stand
             print(f"  ros: skipped ({exc})")
-    if args.only == "sim":
-        run_sim(args.patterns)
-    elif args.only is None:
-        # rospy allows one node per process: the sim run gets its own
+    if args.only == "sim" and args.firmware != "both":
+        run_sim(args.patterns, args.firmware)
+    elif args.only in ("sim", None):
+        # rospy allows one node per process: each sim run gets its own
         if os.path.exists(os.path.join(ROOT, "nodes", "sim_crazyflies")):
-            subprocess.call([sys.executable, os.path.abspath(__file__), "--only", "sim",
-                             "--patterns", str(args.patterns)])
+            for fw in ("dandelion", "stock"):
+                subprocess.call([sys.executable, os.path.abspath(__file__), "--only", "sim",
+                                 "--patterns", str(args.patterns), "--firmware", fw])
         else:
             print("  sim: skipped (no software Crazyflies in this tree)")
     print(f"  finished; {load_line()}")
