@@ -192,6 +192,10 @@ class MotorOutput:
         self.duty = duty
         if on == self.on and freq_hz == self.freq_hz:
             return None
+        if self.since_s is not None and t < self.since_s:
+            # A sound tick rendered late by the physics thread after a vibro write the I/O thread already
+            # showed: the pin changes now, not in the past (edges stay in time order).
+            t = self.since_s
         self.on, self.freq_hz, self.since_s = on, freq_hz, t
         return VibrationEdge(self.drone, t, on, freq_hz, requested, effect, source, duty)
 
