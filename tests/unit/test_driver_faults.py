@@ -198,3 +198,35 @@ def test_setpoints_stop_hold_then_land_and_emergency_stop():
         assert EventKind.EMERGENCY_STOP in f.kinds("cf2")
     finally:
         f.close()
+
+
+def test_a_send_error_inside_cflib_send_lock_does_not_deadlock():
+    """cflib reports a failed send from inside Crazyflie.send_packet, with its _send_lock held, and its
+    handler joins cflib's latency-ping thread, which waits for that lock: a deadlock that froze our
+    streaming thread when a drone died mid-stream (and so every other drone's setpoints). Reproduced
+    deterministically: hold the lock as a failing sender does until the ping thread is blocked on it, then
+    report the error from that thread as UdpDriver.send_packet does. The driver hands link errors to a
+    thread of their own, so the report returns, and the loss is still reported once the lock is free."""
+    f = Flight(1)
+    try:
+        drone = f.swarm.drones["cf1"]
+        cf = drone.cf
+        assert cf.link_statistics.latency._ping_thread_instance.is_alive()  # cflib pings every 0.1 s
+        returned = threading.Event()
+
+        def failing_sender():
+            with cf._send_lock:
+                time.sleep(0.3)  # the ping thread's next ping() now waits for this lock
+                cf._link_error_cb("UdpDriver: Could not send packet to Crazyflie\nException: simulated")
+                returned.set()
+        t_err = time.monotonic()
+        th = threading.Thread(target=failing_sender, daemon=True)
+        th.start()
+        # Generous bounds: without the hand-off this never returns (the test would hang without them).
+        assert returned.wait(10.0), "the link-error report deadlocked inside cflib's send lock"
+        th.join(5.0)
+        d = event_delay(f, "cf1", (EventKind.LINK_LOST,), t_err, 10.0)
+        assert d is not None, f.events
+        assert drone.monitor.link_state is LinkState.LOST
+    finally:
+        f.close()

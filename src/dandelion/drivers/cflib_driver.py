@@ -86,14 +86,13 @@ class CflibDrone(DroneLink):
 
     def __init__(self, cfg: CrazyflieConfig, settings: DriverSettings, scheduler: SchedulerThread,
                  emit: Callable[[HealthEvent], None], clock: Callable[[], float] = time.monotonic):
-        from cflib.crazyflie import Crazyflie
         init_cflib()
         self.cfg, self.settings, self.sched, self._emit_cb, self.clock = cfg, settings, scheduler, emit, clock
         self.name, self.uri = cfg.name, cfg.uri
         cache = os.path.expanduser(settings.toc_cache_dir) if settings.toc_cache_dir else None
         if cache:
             os.makedirs(cache, exist_ok=True)
-        self.cf = Crazyflie(ro_cache=None, rw_cache=cache)
+        self.cf = _crazyflie_class()(ro_cache=None, rw_cache=cache)
         self.monitor = HealthMonitor(settings.link_timeout_s, settings.battery_low_v, settings.battery_critical_v)
         self._lock = threading.RLock()
         self._connected_ev = threading.Event()
@@ -672,6 +671,57 @@ class CflibDrone(DroneLink):
             extpos_age_s=None if self._extpos_rx_s is None else now - self._extpos_rx_s,
             vibration_mode=self.vibration_mode, vibration_freq_hz=self.vibration_freq_hz,
             last_event=self._last_event, vibration_actuator=self.vibration_actuator)
+
+
+_CF_CLASS = None
+
+
+def _crazyflie_class():
+    """cflib's Crazyflie with link errors handled off the thread that reports them (built once, lazily: cflib
+    is imported only when a drone is made).
+
+    cflib calls the link-error callback from wherever the error shows: its receive thread, or the thread
+    whose ``send_packet`` failed, which still holds the Crazyflie's ``_send_lock`` (UdpDriver.send_packet on
+    a closed socket). The callback then runs the ``disconnected`` callbacks, and ``link_statistics.stop``
+    joins cflib's latency thread, which may be waiting for that very lock: the sender deadlocks, and with
+    it whatever it held (our streaming thread, so every other drone's setpoints stopped and their
+    supervisors locked: seen in tests/unit/test_driver_faults.py when a drone died mid-stream). Here every
+    link error is queued to one worker thread per Crazyflie that runs cflib's handler after the reporting
+    thread has let go; the errors are handled one after the other (the first one in CONNECTED state is the
+    connection_lost, later ones find the link already down), and the worker ends when the queue is idle."""
+    global _CF_CLASS
+    if _CF_CLASS is None:
+        from cflib.crazyflie import Crazyflie
+
+        class DeferredLinkErrorCrazyflie(Crazyflie):
+            def _link_error_cb(self, errmsg):
+                with _LINK_ERR_LOCK:
+                    q = self.__dict__.setdefault("_dandelion_link_errors", [])
+                    q.append(errmsg)
+                    if len(q) > 1:
+                        return  # the worker is running and will take it
+                threading.Thread(target=self._drain_link_errors, name="cf-link-error", daemon=True).start()
+
+            def _drain_link_errors(self):
+                while True:
+                    with _LINK_ERR_LOCK:
+                        q = self._dandelion_link_errors
+                        if not q:
+                            return
+                        errmsg = q[0]
+                    try:
+                        Crazyflie._link_error_cb(self, errmsg)
+                    except Exception:
+                        log.exception("cflib's link-error handler failed")
+                    finally:
+                        with _LINK_ERR_LOCK:
+                            q.pop(0)
+
+        _CF_CLASS = DeferredLinkErrorCrazyflie
+    return _CF_CLASS
+
+
+_LINK_ERR_LOCK = threading.Lock()
 
 
 class _Factory:
