@@ -52,3 +52,9 @@ SIM_VIBRATION = "/sim/vibration"          # dandelion/VibrationEdge
 # Haptics node -> crazyflie node, per drone (dandelion/VibrationCommand).
 def drone_vibration_topic(drone_id: int) -> str:
     return f"/{drone_name(drone_id)}/vibration"
+
+
+# Crazyflie node -> everyone, per drone (dandelion/DroneHealth, latched): link, battery, vibromotor interface.
+def drone_health_topic(name: str) -> str:
+    """/<name>/health for a Crazyswarm drone name (cf<id>)."""
+    return f"/{name}/health"

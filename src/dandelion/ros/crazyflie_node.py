@@ -76,7 +76,7 @@ class CrazyflieNode:
         for c in self.config.crazyflies:
             n = c.name
             self._pose_pubs[n] = rospy.Publisher(f"/{n}/pose", PoseStamped, queue_size=10)
-            self._health_pubs[n] = rospy.Publisher(f"/{n}/health", DroneHealth, queue_size=10, latch=True)
+            self._health_pubs[n] = rospy.Publisher(contract.drone_health_topic(n), DroneHealth, queue_size=10, latch=True)
         self._last_kind = {}
         self.swarm.add_listener(self.on_event)
         rospy.loginfo("crazyflie: connecting %d drones: %s", len(self.config.crazyflies),

@@ -73,7 +73,7 @@ class RosVibrationActuator(Actuator):
         self.forced = "" if actuator == "auto" else actuator
         self.actuators = {}          # drone -> the driver's vibration_actuator, from /cf<i>/health
         self.pubs = {d: rospy.Publisher(vibration_topic(d), VibrationCommand, queue_size=20) for d in drones}
-        self.subs = [rospy.Subscriber(f"/{d}/health", DroneHealth, self._on_health, queue_size=5)
+        self.subs = [rospy.Subscriber(contract.drone_health_topic(d), DroneHealth, self._on_health, queue_size=5)
                      for d in drones] if not self.forced else []
 
     def _on_health(self, msg: DroneHealth):
