@@ -694,34 +694,33 @@ def _crazyflie_class():
         from cflib.crazyflie import Crazyflie
 
         class DeferredLinkErrorCrazyflie(Crazyflie):
+            def __init__(self, *args, **kwargs):
+                self._link_errors = []          # reported, not yet handled; [0] is being handled
+                self._link_errors_lock = threading.Lock()
+                super().__init__(*args, **kwargs)
+
             def _link_error_cb(self, errmsg):
-                with _LINK_ERR_LOCK:
-                    q = self.__dict__.setdefault("_dandelion_link_errors", [])
-                    q.append(errmsg)
-                    if len(q) > 1:
+                with self._link_errors_lock:
+                    self._link_errors.append(errmsg)
+                    if len(self._link_errors) > 1:
                         return  # the worker is running and will take it
                 threading.Thread(target=self._drain_link_errors, name="cf-link-error", daemon=True).start()
 
             def _drain_link_errors(self):
                 while True:
-                    with _LINK_ERR_LOCK:
-                        q = self._dandelion_link_errors
-                        if not q:
+                    with self._link_errors_lock:
+                        if not self._link_errors:
                             return
-                        errmsg = q[0]
+                        errmsg = self._link_errors[0]
                     try:
                         Crazyflie._link_error_cb(self, errmsg)
                     except Exception:
                         log.exception("cflib's link-error handler failed")
-                    finally:
-                        with _LINK_ERR_LOCK:
-                            q.pop(0)
+                    with self._link_errors_lock:
+                        self._link_errors.pop(0)
 
         _CF_CLASS = DeferredLinkErrorCrazyflie
     return _CF_CLASS
-
-
-_LINK_ERR_LOCK = threading.Lock()
 
 
 class _Factory:
