@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import contextlib
+import shlex
 import statistics
 import subprocess
 import sys
@@ -235,7 +236,6 @@ class Bench:
         self.start([sys.executable, os.path.abspath(__file__), "--echo-node"], "echo ready", env)
         import tempfile
         bridge_log = self.stack.enter_context(tempfile.TemporaryFile("w+"))
-        import shlex
         bridge, line = self.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--log-level", "info",
                                    *shlex.split(self.args.bridge_args)],
                                   "listening on ws://", env, stderr=bridge_log)

@@ -14,6 +14,7 @@ from .config import BridgeConfig, parse_globs
 
 log = logging.getLogger("unity_bridge")
 
+
 def flag(text):
     """A boolean option: true/false, yes/no, on/off, 1/0 (argparse's type=bool takes "false" as True)."""
     if isinstance(text, bool):
@@ -41,7 +42,7 @@ OPTIONS = [  # (name, type, help)
     ("client_count_topic", str, "std_msgs/Int32 topic with the number of clients ('' = off)"),
     ("ping_interval_s", float, "websocket keep-alive ping period (0 = off)"),
     ("tcp_quickack", flag, "acknowledge every TCP read at once (for clients that leave Nagle on; "
-                             "true/false)"),
+                           "true/false)"),
 ]
 
 

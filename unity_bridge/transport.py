@@ -29,9 +29,10 @@ class PromptAckConnection(ServerConnection):
 
     Clients that leave Nagle's algorithm on hold back each small frame until the previous one is
     acknowledged: roslibpy 2.1 does (its twisted socket has TCP_NODELAY off: read back with getsockopt), and
-    .NET's Socket/TcpClient, under ROS#'s websocket clients, default to NoDelay=false. The kernel delays ACKs of a socket it thinks is interactive by up to 40 ms,
-    unless data flows back to piggyback them; so a client that streams a 90 Hz hand pose and then sends a
-    ping or a contact event waited up to 40 ms (measured: p99 45.7 ms, 8.5 ms with 100 Hz streams back).
+    .NET's Socket/TcpClient, under ROS#'s websocket clients, default to NoDelay=false. The kernel delays
+    the ACKs of a socket it thinks is interactive by up to 40 ms, unless data flows back to piggyback them;
+    so a client that streams a 90 Hz hand pose and then sends a ping or a contact event waited up to 40 ms
+    (measured: p99 45.7 ms, 8.5 ms with 100 Hz streams back).
     TCP_QUICKACK is not sticky on Linux (the kernel may return to delayed ACKs), so it is set again after
     every read; setting it also sends an ACK that is already pending."""
 
