@@ -3,7 +3,10 @@ on this machine with rosbridge_suite + roslibpy). Prints measured figures and ra
 
   1. ping-pong round trip roslibpy -> bridge -> rospy echo node -> bridge -> roslibpy, p50/p99, idle, with
      only a 90 Hz PoseStamped stream from the client, and with four 100 Hz PoseStamped streams from ROS
-     (subscribed by the client) plus that 90 Hz stream (all on the pinging client's one connection)
+     (subscribed by the client) plus that 90 Hz stream (all on the pinging client's one connection). The
+     idle pings alternate in batches with two baselines (bridge_baselines.py): roslibpy against a server that
+     only echoes, and the least a rospy bridge can do on this path; with the host's steal time, they tell
+     what the bridge adds from what the machine gives at that moment
   2. end-to-end messages per second, roslibpy publisher -> bridge -> ROS -> bridge -> roslibpy subscriber: a
      ladder of paced rates and an unpaced flood, each step counted where the publisher's reactor writes the
      frames, at the ROS echo node and at the subscriber; the figure is the highest lossless end-to-end rate
@@ -198,7 +201,49 @@ async def raw_client_figures(ws_port, pings, n_flood):
     return statistics.median(rtts), rtts[int(0.99 * (len(rtts) - 1))], rate, got, n_flood
 
 
+def _cpu_jiffies():
+    """The machine's CPU time counters (/proc/stat "cpu": user nice system idle iowait irq softirq steal)."""
+    with open("/proc/stat") as f:
+        return [int(x) for x in f.readline().split()[1:9]]
+
+
 # ---------------------------------------------------------------------------- the client side
+class Pinger:
+    """Ping-pong over one roslibpy connection: publish a token on /bench/ping, wait for it on /bench/pong."""
+
+    def __init__(self, ros):
+        import roslibpy
+        self._roslibpy = roslibpy
+        self.pong = threading.Event()
+        self.last = None
+        roslibpy.Topic(ros, "/bench/pong", "std_msgs/String", queue_length=0).subscribe(self._on_pong)
+        self.ping = roslibpy.Topic(ros, "/bench/ping", "std_msgs/String")
+        self.ping.advertise()
+        self.k = 0
+
+    def _on_pong(self, m):
+        self.last = m["data"]
+        self.pong.set()
+
+    def ping_pong(self, n):
+        """n round trips; returns their times in ms (sorted), leaving out any that was lost (2 s)."""
+        rtts = []
+        for _ in range(n):
+            self.k += 1
+            token = f"p{self.k}"
+            self.pong.clear()
+            t0 = time.perf_counter()
+            self.ping.publish(self._roslibpy.Message({"data": token}))
+            deadline = t0 + 2.0
+            while self.last != token and time.perf_counter() < deadline:
+                self.pong.wait(0.5)
+                self.pong.clear()
+            if self.last == token:
+                rtts.append((time.perf_counter() - t0) * 1e3)
+        rtts.sort()
+        return rtts
+
+
 class Bench:
     def __init__(self, args):
         self.args = args
@@ -231,6 +276,7 @@ class Bench:
         import roslibpy
         from dandelion.testing.roscore import private_roscore
         self.stack.enter_context(private_roscore())
+        cpu_start = _cpu_jiffies()
         env = dict(os.environ)
         env.pop("ROS_HOSTNAME", None)
         self.start([sys.executable, os.path.abspath(__file__), "--echo-node"], "echo ready", env)
@@ -244,37 +290,46 @@ class Bench:
         ros = roslibpy.Ros("127.0.0.1", ws_port)
         ros.run(timeout=10)
         res = {}
-        pong = threading.Event()
-        last = [None]
+        bridge_pinger = Pinger(ros)
+        ping_pong = bridge_pinger.ping_pong
+        ping_pong(70)  # connections up
 
-        def on_pong(m):
-            last[0] = m["data"]
-            pong.set()
-        roslibpy.Topic(ros, "/bench/pong", "std_msgs/String", queue_length=0).subscribe(on_pong)
-        ping = roslibpy.Topic(ros, "/bench/ping", "std_msgs/String")
-        ping.advertise()
-
-        def ping_pong(n):
-            rtts = []
-            for i in range(n + 50):
-                token = f"p{i}"
-                pong.clear()
-                t0 = time.perf_counter()
-                ping.publish(roslibpy.Message({"data": token}))
-                deadline = t0 + 2.0
-                while last[0] != token and time.perf_counter() < deadline:
-                    pong.wait(0.5)
-                    pong.clear()
-                if last[0] == token and i >= 50:  # the first 50 warm connections up
-                    rtts.append((time.perf_counter() - t0) * 1e3)
+        # Idle, interleaved in batches with the two baselines (bridge_baselines.py) so that all three see the
+        # same moment of this shared machine: roslibpy against a server that only echoes (the client's floor)
+        # and the least a rospy bridge can do on this path.
+        # The least bridge gets an echo node of its own on other topics (ROS remappings), so that neither it
+        # nor the bridge receives, converts and forwards the other's pongs.
+        baselines = {}
+        remap = ["/bench/ping:=/bench/least/ping", "/bench/pong:=/bench/least/pong"]
+        least_echo, _ = self.start([sys.executable, os.path.abspath(__file__), "--echo-node",
+                                    "__name:=bench_bridge_echo_least", *remap], "echo ready", env)
+        for mode in ("floor", "least"):
+            p, line = self.start([sys.executable, os.path.join(HERE, "bridge_baselines.py"), mode, *remap],
+                                 "listening on ws://", env)
+            c = roslibpy.Ros("127.0.0.1", int(line.strip().rsplit(":", 1)[1]))
+            c.run(timeout=10)
+            baselines[mode] = (p, c, Pinger(c))
+            baselines[mode][2].ping_pong(70)
+        idle = {name: [] for name in ("bridge", *baselines)}
+        cpu0 = _cpu_jiffies()
+        rounds = 10
+        for _ in range(rounds):
+            idle["bridge"] += ping_pong(max(1, self.args.pings // rounds))
+            for mode, (_, _, pinger) in baselines.items():
+                idle[mode] += pinger.ping_pong(max(1, self.args.pings // rounds))
+        for name, rtts in idle.items():
             rtts.sort()
-            return rtts
-
-        ping_pong(20)  # connections up
-        rtts = ping_pong(self.args.pings)
-        res["p50_idle_ms"] = statistics.median(rtts)
-        res["p99_idle_ms"] = rtts[int(0.99 * (len(rtts) - 1))]
-        res["pings_idle"] = len(rtts)
+            res[f"{name}_idle"] = (statistics.median(rtts), rtts[int(0.99 * (len(rtts) - 1))])
+        res["p50_idle_ms"], res["p99_idle_ms"] = res["bridge_idle"]
+        res["pings_idle"] = len(idle["bridge"])
+        res["loadavg_idle"] = os.getloadavg()[0]
+        cpu1 = _cpu_jiffies()
+        res["steal_idle_pct"] = 100.0 * (cpu1[7] - cpu0[7]) / max(1, sum(cpu1) - sum(cpu0))
+        from dandelion.testing.processes import stop_process_group
+        for p, c, _ in baselines.values():
+            c.close()
+            stop_process_group(p, timeout_s=10)
+        stop_process_group(least_echo, timeout_s=10)
 
         # Under load: 4 x 100 Hz poses from ROS to this client, 90 Hz poses from this client to ROS.
         got = [0]
@@ -301,6 +356,7 @@ class Bench:
         time.sleep(1.0)
         # The client's 90 Hz stream alone (as Unity streams the hand while the bridge sends little back): a
         # client that leaves Nagle on (roslibpy does) holds each frame until the previous one is ACKed.
+        ping_pong(50)  # warm-up, as every phase
         rtts = ping_pong(self.args.pings)
         res["p50_stream_ms"] = statistics.median(rtts)
         res["p99_stream_ms"] = rtts[int(0.99 * (len(rtts) - 1))]
@@ -308,6 +364,7 @@ class Bench:
             load.publish(roslibpy.Message({"data": True}))
             time.sleep(0.1)
         time.sleep(1.0)
+        ping_pong(50)
         g0, t0 = got[0], time.monotonic()
         rtts = ping_pong(self.args.pings)
         res["load_rate_hz"] = (got[0] - g0) / (time.monotonic() - t0)
@@ -410,13 +467,16 @@ class Bench:
         res["threads_after"] = proc.num_threads()
         res["soak_cycles"] = cycles
         res["loadavg"] = os.getloadavg()
+        cpu_end = _cpu_jiffies()
+        res["steal_pct"] = 100.0 * (cpu_end[7] - cpu_start[7]) / max(1, sum(cpu_end) - sum(cpu_start))
         return res
 
 
 def report(res, args):
     print(f"unity_bridge benchmark (roslibpy client, rospy echo node; soak {args.soak_s:g} s; "
           f"{'bridge options ' + args.bridge_args + '; ' if args.bridge_args else ''}"
-          f"load average during the run {res['loadavg'][0]:.1f} on {os.cpu_count()} cores)")
+          f"load average during the run {res['loadavg'][0]:.1f} on {os.cpu_count()} cores, CPU time stolen by the "
+          f"host {res['steal_pct']:.1f} %)")
     rows = [
         ("ping-pong p50 idle", res["p50_idle_ms"], "ms", REFERENCE["p50_idle_ms"], True),
         ("ping-pong p99 idle", res["p99_idle_ms"], "ms", REFERENCE["p99_idle_ms"], True),
@@ -435,6 +495,15 @@ def report(res, args):
         better = ref / v if lower_better else v / ref
         print(f"  {name:30s} {v:10.2f} {unit:6s} reference {ref:g} {unit}: {better:.2f}x "
               f"{'better' if better >= 1 else 'WORSE'}")
+    (b50, b99), (f50, f99), (l50, l99) = res["bridge_idle"], res["floor_idle"], res["least_idle"]
+    print(f"  idle baselines, interleaved with the bridge's pings (bench/bridge_baselines.py; load {res['loadavg_idle']:.1f}, "
+          f"CPU time stolen by the host {res['steal_idle_pct']:.1f} %):")
+    print(f"    roslibpy against a server that only echoes (no ROS): p50 {f50:.2f} ms, p99 {f99:.2f} ms")
+    print(f"    the least rospy bridge (no protocol, no hand-off):   p50 {l50:.2f} ms, p99 {l99:.2f} ms")
+    print(f"    unity_bridge over the least bridge: p50 {b50 - l50:+.2f} ms, p99 {b99 - l99:+.2f} ms")
+    print(f"    the reference (rosbridge_suite, another day) is p50 {REFERENCE['p50_idle_ms']:g} / p99 "
+          f"{REFERENCE['p99_idle_ms']:g} ms; today the least bridge itself is {l50 / REFERENCE['p50_idle_ms']:.2f}x / "
+          f"{l99 / REFERENCE['p99_idle_ms']:.2f}x of it, unity_bridge {b50 / l50:.2f}x / {b99 / l99:.2f}x of the least bridge")
     print(f"  throughput target 2x reference = {TARGET['throughput_msg_s']:g} msg/s: "
           f"{res['throughput_msg_s'] / TARGET['throughput_msg_s']:.2f} of target (highest lossless end-to-end "
           f"rate of the ladder, offered {res['throughput_offered']:g} msg/s)")
@@ -466,7 +535,7 @@ def main():
     p.add_argument("--bridge-args", default="", help="extra options for the bridge, e.g. \"--tcp-quickack false\"")
     p.add_argument("--echo-node", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--publisher", nargs=3, help=argparse.SUPPRESS)
-    args = p.parse_args()
+    args = p.parse_args([a for a in sys.argv[1:] if ":=" not in a])  # ROS remappings are rospy's
     if args.publisher:
         publisher(int(args.publisher[0]), float(args.publisher[1]), [float(r) for r in args.publisher[2].split(",")])
         return 0
