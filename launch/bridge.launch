@@ -14,6 +14,7 @@
   <arg name="service_call_timeout_s" default="10.0"/>
   <arg name="client_count_topic" default="/client_count"/>
   <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
+  <arg name="direct_write" default="true"/>       <!-- an idle client's frame goes out from rospy's thread -->
   <arg name="node_name" default="unity_bridge"/>
   <!-- impl: unity_bridge (this package) or rosbridge (rosbridge_suite's rosbridge_websocket + rosapi, where a
        lab has it installed; it gets address, port and the allow-lists; the other options are ours only). -->
@@ -36,6 +37,7 @@
     <param name="service_call_timeout_s" value="$(arg service_call_timeout_s)"/>
     <param name="client_count_topic" value="$(arg client_count_topic)" type="str"/>
     <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
+    <param name="direct_write" value="$(arg direct_write)"/>
   </node>
 
   <include if="$(eval impl == 'rosbridge')" file="$(find rosbridge_server)/launch/rosbridge_websocket.launch">

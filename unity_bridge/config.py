@@ -23,6 +23,7 @@ class BridgeConfig:
     client_count_topic: str = "/client_count"  # std_msgs/Int32, latched, as rosbridge; "" = off
     ping_interval_s: float = 20.0     # websocket keep-alive; 0 = off
     tcp_quickack: bool = True         # ACK every read at once (clients with Nagle on, transport.py)
+    direct_write: bool = True         # an idle client's frame is written by the thread that made it
 
     def validate(self, source="unity_bridge"):
         """Raises ValueError naming the option (and ``source``, e.g. the node name) for a bad value."""
@@ -54,8 +55,9 @@ class BridgeConfig:
             if not all(isinstance(p, str) for p in v):
                 bad(key, f"must be a list of glob strings, got {v!r}")
             setattr(self, key, tuple(v))
-        if not isinstance(self.tcp_quickack, bool):
-            bad("tcp_quickack", f"must be true or false, got {self.tcp_quickack!r}")
+        for key in ("tcp_quickack", "direct_write"):
+            if not isinstance(getattr(self, key), bool):
+                bad(key, f"must be true or false, got {getattr(self, key)!r}")
         if not isinstance(self.token, str):
             bad("token", "must be a string")
         return self

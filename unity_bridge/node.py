@@ -43,6 +43,8 @@ OPTIONS = [  # (name, type, help)
     ("ping_interval_s", float, "websocket keep-alive ping period (0 = off)"),
     ("tcp_quickack", flag, "acknowledge every TCP read at once (for clients that leave Nagle on; "
                            "true/false)"),
+    ("direct_write", flag, "write a frame for an idle client from the thread that made it, not via the "
+                           "event loop (lower latency; true/false)"),
 ]
 
 

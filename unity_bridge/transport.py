@@ -1,13 +1,15 @@
 """The websocket transport: a ``websockets`` asyncio server feeding the protocol core.
 
 Per client: one reader (frames -> Session.receive, with read backpressure when the client's serial
-backlog is full) and one writer draining the client's Outbox. A slow client only ever blocks its own
-writer (its Outbox drops oldest and counts), never the ROS callbacks or the other clients.
+backlog is full) and one writer draining the client's Outbox; a frame for a client with nothing queued
+goes out at once from the thread that made it (BridgeConnection.try_send_now). A slow client only ever
+blocks its own writer (its Outbox drops oldest and counts), never the ROS callbacks or the other clients.
 websockets reassembles continuation frames (ROS# sends 1024-byte ones) and enforces ``max_size``.
 """
 import asyncio
 import http
 import logging
+import os
 import socket
 import threading
 import time
@@ -15,6 +17,8 @@ import urllib.parse
 
 from websockets.asyncio.server import ServerConnection, serve
 from websockets.exceptions import ConnectionClosed
+from websockets.frames import Frame, Opcode
+from websockets.protocol import State
 
 from .protocol.outbox import Outbox
 
@@ -24,26 +28,54 @@ log = logging.getLogger("unity_bridge")
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 
 
-class PromptAckConnection(ServerConnection):
-    """A ServerConnection that acknowledges every TCP segment it reads at once (Linux TCP_QUICKACK).
+class BridgeConnection(ServerConnection):
+    """A websockets ServerConnection with two latency measures, each switched by the class attributes
+    ``quickack`` and ``direct_write`` (WebsocketServer makes a subclass from the config).
 
-    Clients that leave Nagle's algorithm on hold back each small frame until the previous one is
-    acknowledged: roslibpy 2.1 does (its twisted socket has TCP_NODELAY off: read back with getsockopt), and
-    .NET's Socket/TcpClient, under ROS#'s websocket clients, default to NoDelay=false. The kernel delays
-    the ACKs of a socket it thinks is interactive by up to 40 ms, unless data flows back to piggyback them;
-    so a client that streams a 90 Hz hand pose and then sends a ping or a contact event waited up to 40 ms
-    (measured: p99 45.7 ms, 8.5 ms with 100 Hz streams back).
-    TCP_QUICKACK is not sticky on Linux (the kernel may return to delayed ACKs), so it is set again after
-    every read; setting it also sends an ACK that is already pending."""
+    Prompt ACKs (``tcp_quickack``): clients that leave Nagle's algorithm on hold back each small frame until
+    the previous one is acknowledged: roslibpy 2.1 does (its twisted socket has TCP_NODELAY off: read back
+    with getsockopt), and .NET's Socket/TcpClient, under ROS#'s websocket clients, default to NoDelay=false.
+    The kernel delays the ACKs of a socket it thinks is interactive by up to 40 ms, unless data flows back to
+    piggyback them; so a client that streams a 90 Hz hand pose and then sends a ping or a contact event
+    waited up to 40 ms (measured: p99 45.7 ms, 8.5 ms with 100 Hz streams back). TCP_QUICKACK is not sticky
+    on Linux (the kernel may return to delayed ACKs), so it is set again after every read; setting it also
+    sends an ACK that is already pending.
 
+    Direct writes (``direct_write``): a frame produced while nothing is queued for this client (the common
+    case: a ROS message arriving on rospy's receive thread for an idle client) is written to the socket by
+    the producing thread itself, instead of waking the event loop and the client's writer task to do it
+    (measured: that hand-off was 0.07 ms of the idle round trip at the median). It is safe because
+    - every write websockets makes goes through ``send_data``, which here holds the same lock;
+    - a frame is written directly only while the transport's buffer is empty (nothing of an earlier frame is
+      still waiting in asyncio) and the connection is open; otherwise the caller queues it as before;
+    - the frame is sent with one non-blocking send on a duplicate of the socket's descriptor, which is
+      closed under the lock in ``connection_lost`` (before asyncio closes its own), so a descriptor number
+      reused by another connection is never written to. If the kernel takes only part of the frame (a slow
+      client), the rest goes to the transport ahead of anything else, and later frames queue behind it;
+    - the bridge never sends a websocket message in fragments (protocol-level fragments are whole
+      messages), so a direct frame cannot land inside one."""
+
+    quickack = True
+    direct_write = True
     _ack_sock = None
+    _direct_sock = None
+    _rest = b""
 
     def connection_made(self, transport):
         super().connection_made(transport)
+        self._wlock = threading.Lock()
         sock = transport.get_extra_info("socket")
-        if _QUICKACK is not None and sock is not None and sock.family in (socket.AF_INET, socket.AF_INET6):
+        if sock is None or sock.family not in (socket.AF_INET, socket.AF_INET6):
+            return
+        if self.quickack and _QUICKACK is not None:
             self._ack_sock = sock
             self._quickack()
+        if self.direct_write:
+            try:
+                self._direct_sock = socket.socket(fileno=os.dup(sock.fileno()))
+                self._direct_sock.setblocking(False)
+            except OSError:
+                self._direct_sock = None
 
     def data_received(self, data):
         super().data_received(data)
@@ -55,6 +87,50 @@ class PromptAckConnection(ServerConnection):
             self._ack_sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
         except OSError:
             self._ack_sock = None  # closed, or not TCP after all: nothing to acknowledge
+
+    # ------------------------------------------------------------ direct writes
+    def send_data(self):
+        with self._wlock:
+            self._write_rest()
+            super().send_data()
+
+    def _write_rest(self):  # the lock is held; on the event loop
+        if self._rest:
+            rest, self._rest = self._rest, b""
+            self.transport.write(rest)
+
+    def _flush_rest(self):
+        with self._wlock:
+            if not self.transport.is_closing():
+                self._write_rest()
+
+    def try_send_now(self, text):
+        """Write one text frame now, from any thread. True when it is written (or, for its tail, handed to
+        the transport in order); False when the caller must queue it (see the class docstring)."""
+        with self._wlock:
+            sock = self._direct_sock
+            if (sock is None or self._rest or self.protocol.state is not State.OPEN
+                    or self.transport.is_closing() or self.transport.get_write_buffer_size()):
+                return False
+            data = Frame(Opcode.TEXT, text.encode()).serialize(mask=False)
+            try:
+                n = sock.send(data)
+            except (BlockingIOError, InterruptedError):
+                return False
+            except OSError:
+                return False  # the connection is failing: the event loop will see it and close
+            if n < len(data):
+                self._rest = data[n:]
+                self.loop.call_soon_threadsafe(self._flush_rest)
+            return True
+
+    def connection_lost(self, exc):
+        with self._wlock:
+            if self._direct_sock is not None:
+                self._direct_sock.close()
+                self._direct_sock = None
+            self._rest = b""
+        super().connection_lost(exc)
 
 
 class WebsocketServer:
@@ -73,7 +149,8 @@ class WebsocketServer:
             ping_interval=cfg.ping_interval_s or None, ping_timeout=cfg.ping_interval_s or None,
             process_request=self._process_request,
             close_timeout=2.0,  # bounded shutdown even when a client never answers the close
-            create_connection=PromptAckConnection if cfg.tcp_quickack else None,
+            create_connection=type("BridgeConnection", (BridgeConnection,),
+                                   {"quickack": cfg.tcp_quickack, "direct_write": cfg.direct_write}),
         )
         sock = next(iter(self.server.sockets))
         self.port = sock.getsockname()[1]
@@ -99,7 +176,8 @@ class WebsocketServer:
 
         cfg = self.config
         outbox = Outbox(time.monotonic, wake, control_limit=cfg.control_queue_length,
-                        default_queue_length=cfg.default_queue_length)
+                        default_queue_length=cfg.default_queue_length,
+                        send_now=ws.try_send_now if cfg.direct_write else None)
         query = urllib.parse.parse_qs(urllib.parse.urlsplit(ws.request.path).query)
         token = query.get("token", [None])[0]
         peer = "%s:%s" % tuple(ws.remote_address[:2]) if ws.remote_address else "?"

@@ -1,7 +1,9 @@
-"""The websocket transport's prompt ACKs and the bridge's options (no ROS needed)."""
+"""The websocket transport's prompt ACKs and direct writes, and the bridge's options (no ROS needed)."""
 import asyncio
 import json
 import socket
+import threading
+import time
 
 import pytest
 from websockets.asyncio.client import connect
@@ -9,7 +11,8 @@ from websockets.asyncio.server import serve
 
 from unity_bridge.config import BridgeConfig
 from unity_bridge.node import build_config, flag, parse_args
-from unity_bridge.transport import PromptAckConnection
+from unity_bridge.protocol.outbox import Outbox
+from unity_bridge.transport import BridgeConnection
 
 
 async def _quickack_after_each_read(create_connection, n=20):
@@ -35,30 +38,191 @@ def test_every_read_is_acknowledged_at_once():
     # with Nagle on then holds its next small frame until that ACK (up to 40 ms). With it, the socket is out
     # of pingpong mode after every read the server makes.
     plain = asyncio.run(_quickack_after_each_read(None))
-    prompt = asyncio.run(_quickack_after_each_read(PromptAckConnection))
+    prompt = asyncio.run(_quickack_after_each_read(BridgeConnection))
     assert prompt == [1] * len(prompt)
     assert 0 in plain, "this kernel never delays ACKs here: the contrast the option exists for is gone"
 
 
-def test_tcp_quickack_option_from_cli_params_and_validation():
-    assert build_config(parse_args([]), lambda name, d: d).tcp_quickack is True
-    assert build_config(parse_args(["--tcp-quickack", "false"]), lambda name, d: d).tcp_quickack is False
-    params = {"~tcp_quickack": "off"}
-    assert build_config(parse_args([]), lambda name, d: params.get(name, d)).tcp_quickack is False
-    params = {"~tcp_quickack": False}
-    assert build_config(parse_args([]), lambda name, d: params.get(name, d)).tcp_quickack is False
+@pytest.mark.parametrize("key", ["tcp_quickack", "direct_write"])
+def test_boolean_options_from_cli_params_and_validation(key):
+    opt = "--" + key.replace("_", "-")
+    assert getattr(build_config(parse_args([]), lambda name, d: d), key) is True
+    assert getattr(build_config(parse_args([opt, "false"]), lambda name, d: d), key) is False
+    params = {"~" + key: "off"}
+    assert getattr(build_config(parse_args([]), lambda name, d: params.get(name, d)), key) is False
+    params = {"~" + key: False}
+    assert getattr(build_config(parse_args([]), lambda name, d: params.get(name, d)), key) is False
     for text, want in (("yes", True), ("1", True), ("No", False), ("0", False)):
         assert flag(text) is want
     with pytest.raises(SystemExit):
-        parse_args(["--tcp-quickack", "maybe"])
-    params = {"~tcp_quickack": "maybe"}
-    with pytest.raises(ValueError, match="tcp_quickack.*'maybe'"):
+        parse_args([opt, "maybe"])
+    params = {"~" + key: "maybe"}
+    with pytest.raises(ValueError, match=f"{key}.*'maybe'"):
         build_config(parse_args([]), lambda name, d: params.get(name, d)).validate("unity_bridge")
+
+
+# ---------------------------------------------------------------------------- direct writes: the outbox side
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def _outbox(accept=True):
+    sent, wakes = [], []
+
+    def send_now(text):
+        if accept:
+            sent.append(text)
+        return accept
+    clock = Clock()
+    ob = Outbox(clock, lambda: wakes.append(1), send_now=send_now)
+    return ob, sent, wakes, clock
+
+
+def _drain(ob):
+    out = []
+    while True:
+        frames, _ = ob.pop()
+        if not frames:
+            return out
+        out += frames
+
+
+def test_an_idle_outbox_offers_the_frame_to_the_fast_path_first():
+    ob, sent, wakes, _ = _outbox()
+    ob.configure_lane("a", 10, 0.0)
+    assert ob.push("a", "m1") is True
+    ob.push_control("status1")
+    assert sent == ["m1", "status1"] and wakes == [] and _drain(ob) == []
+    assert ob.sent == 2
+
+
+def test_frames_queue_behind_what_is_queued_and_keep_their_order():
+    ob, sent, wakes, _ = _outbox()
+    ob.configure_lane("a", 10, 0.0)
+    ob.push("a", ["frag1", "frag2"])   # fragment lists always queue
+    ob.push("a", "m2")                 # not idle any more: queued behind the fragments
+    ob.push_control("status")
+    assert sent == [] and wakes == [1]
+    assert _drain(ob) == ["status", "frag1", "frag2", "m2"]
+    ob.push("a", "m3")                 # idle again (the writer found nothing): fast path
+    assert sent == ["m3"]
+
+
+def test_a_refused_fast_path_queues_and_wakes_the_writer():
+    ob, sent, wakes, _ = _outbox(accept=False)
+    ob.configure_lane("a", 10, 0.0)
+    ob.push("a", "m1")
+    assert wakes == [1] and _drain(ob) == ["m1"] and ob.sent == 1
+
+
+def test_the_fast_path_respects_throttle_rate_and_close():
+    ob, sent, wakes, clock = _outbox()
+    ob.configure_lane("t", 1, 0.5)    # throttle_rate 500 ms, queue_length 1
+    ob.push("t", "m1")                # due: goes out at once
+    clock.t += 0.1
+    ob.push("t", "m2")                # 0.1 s later: held back by the throttle, queued
+    ob.push("t", "m3")                # newest wins
+    assert sent == ["m1"] and ob.dropped == 1
+    assert ob.pop() == ([], pytest.approx(0.4))
+    clock.t += 0.4
+    assert _drain(ob) == ["m3"]
+    ob.close(1000, "bye")
+    ob.push_control("late status")    # a close is pending: the writer sends it in order, then closes
+    assert sent == ["m1"] and _drain(ob) == ["late status"]
+
+
+# ---------------------------------------------------------------------------- direct writes: real sockets
+async def _direct_write_server(handler_extra, client_rcvbuf=None, frames=None):
+    """A server on BridgeConnection whose handler hands its connection to ``handler_extra`` (run in a
+    thread, as rospy's would); the client reads ``frames`` messages and returns them."""
+    done = asyncio.Event()
+
+    async def handler(ws):
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(None, handler_extra, ws, loop)
+        await done.wait()
+    async with serve(handler, "127.0.0.1", 0, create_connection=BridgeConnection, compression=None,
+                     max_size=None) as srv:
+        port = next(iter(srv.sockets)).getsockname()[1]
+        sock = None
+        if client_rcvbuf:
+            sock = socket.socket()
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, client_rcvbuf)
+            sock.connect(("127.0.0.1", port))
+        async with connect(f"ws://127.0.0.1:{port}", sock=sock, max_size=None, compression=None) as c:
+            if client_rcvbuf:
+                await asyncio.sleep(0.5)  # let the server fill the small buffer before reading
+            got = [await asyncio.wait_for(c.recv(), 20) for _ in range(frames)]
+            done.set()
+            return got
+
+
+def test_direct_writes_from_another_thread_interleave_whole_frames_with_the_loops():
+    # rospy's thread writes frames directly while the event loop sends its own (status frames, pings):
+    # every frame arrives whole, and each producer's frames in order.
+    n = 300
+
+    def producer(ws, loop):
+        ok = 0
+
+        def loop_side(i):
+            asyncio.ensure_future(ws.send(json.dumps({"from": "loop", "i": i})))
+        for i in range(n):
+            ok += ws.try_send_now(json.dumps({"from": "thread", "i": i, "pad": "x" * (i % 50)}))
+            loop.call_soon_threadsafe(loop_side, i)
+        assert ok == n  # an idle local socket takes every frame at once
+    got = [json.loads(f) for f in asyncio.run(_direct_write_server(producer, frames=2 * n))]
+    for who in ("thread", "loop"):
+        assert [m["i"] for m in got if m["from"] == who] == list(range(n))
+
+
+def test_a_partial_direct_write_finishes_in_order_before_anything_else():
+    # A client with a small receive buffer: the first 2 MB frame fits the socket only in part; the rest goes
+    # to the transport, and the next frame must queue (False) rather than jump in between.
+    big = "A" * 2_000_000
+    results = []
+
+    def producer(ws, loop):
+        ws.transport.get_extra_info("socket").setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+        results.append(ws.try_send_now(json.dumps({"i": 0, "data": big})))
+        results.append(ws.try_send_now(json.dumps({"i": 1})))
+        asyncio.run_coroutine_threadsafe(ws.send(json.dumps({"i": 2})), loop).result(20)
+    got = [json.loads(f) for f in asyncio.run(_direct_write_server(producer, client_rcvbuf=4096, frames=2))]
+    assert results == [True, False]
+    assert [m["i"] for m in got] == [0, 2] and got[0]["data"] == big
+
+
+def test_no_direct_write_once_the_connection_is_closed():
+    held = {}
+
+    async def main():
+        async def handler(ws):
+            held["ws"] = ws
+            await ws.wait_closed()
+        async with serve(handler, "127.0.0.1", 0, create_connection=BridgeConnection) as srv:
+            port = next(iter(srv.sockets)).getsockname()[1]
+            async with connect(f"ws://127.0.0.1:{port}") as c:
+                await c.send("hello")
+                while "ws" not in held:
+                    await asyncio.sleep(0.01)
+            for _ in range(200):
+                if held["ws"]._direct_sock is None:
+                    break
+                await asyncio.sleep(0.01)
+    asyncio.run(main())
+    ws = held["ws"]
+    assert ws._direct_sock is None  # closed under the lock in connection_lost, before asyncio's own
+    assert ws.try_send_now("too late") is False
 
 
 @pytest.mark.parametrize("key,value", [
     ("address", "not-an-ip"), ("port", 70000), ("max_clients", 0), ("max_frame_bytes", -1),
-    ("client_service_timeout_s", 0), ("ping_interval_s", -1), ("tcp_quickack", "yes"), ("token", 5),
+    ("client_service_timeout_s", 0), ("ping_interval_s", -1), ("tcp_quickack", "yes"), ("direct_write", 1),
+    ("token", 5),
     ("topics_glob", [1, 2]),
 ])
 def test_bad_options_are_named(key, value):

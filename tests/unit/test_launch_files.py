@@ -56,7 +56,8 @@ def test_bridge_impl_choice():
     import rospkg
     cfg = load("sim.launch")
     assert "unity_bridge" in names(cfg)
-    assert {x.key: x.value for x in cfg.params.values()}["/unity_bridge/tcp_quickack"] is True
+    params = {x.key: x.value for x in cfg.params.values()}
+    assert params["/unity_bridge/tcp_quickack"] is True and params["/unity_bridge/direct_write"] is True
     assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
     with pytest.raises(Exception, match="impl_must_be_unity_bridge_or_rosbridge"):
         load("bridge.launch", impl="rosbridge_suite")

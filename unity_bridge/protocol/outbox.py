@@ -26,11 +26,17 @@ class Lane:
 
 class Outbox:
     """Thread-safe. ``clock()`` -> seconds (monotonic); ``wake()`` is called (from any thread) when the
-    outbox goes from idle to having something to send, so the transport can resume its writer."""
+    outbox goes from idle to having something to send, so the transport can resume its writer.
 
-    def __init__(self, clock, wake=lambda: None, control_limit=1000, default_queue_length=100):
+    ``send_now(text) -> bool``, when given, is the transport's fast path: a frame pushed while the outbox is
+    idle (nothing queued, the writer waiting) and not held back by its lane's throttle is offered to it
+    first, under the outbox's lock (so frames keep their order); it returns False when the frame must be
+    queued after all (e.g. the socket's buffer is not empty). Fragment lists always queue."""
+
+    def __init__(self, clock, wake=lambda: None, control_limit=1000, default_queue_length=100, send_now=None):
         self._clock = clock
         self._wake = wake
+        self._send_now = send_now
         self.default_queue_length = default_queue_length
         self._control = collections.deque()
         self._control_limit = control_limit
@@ -49,6 +55,8 @@ class Outbox:
     def push_control(self, frame):
         with self._lock:
             if self.closed:
+                return
+            if self._idle and self.close_code is None and self._offer(frame):
                 return
             if len(self._control) >= self._control_limit:
                 self._control.popleft()
@@ -82,6 +90,12 @@ class Outbox:
             lane = self._lanes.get(key)
             if lane is None or self.closed:
                 return False
+            if self._idle and self.close_code is None and not lane.scheduled:
+                now = self._clock()
+                if (lane.throttle_s <= 0 or now >= lane.next_due_s) and self._offer(frame):
+                    if lane.throttle_s > 0:
+                        lane.next_due_s = now + lane.throttle_s
+                    return True
             if len(lane.items) == lane.items.maxlen:
                 self.dropped += 1
             lane.items.append(frame)
@@ -101,6 +115,12 @@ class Outbox:
             if self.close_code is None:
                 self.close_code = (code, reason)
             self._kick()
+
+    def _offer(self, frame):  # the lock is held
+        if self._send_now is None or not isinstance(frame, str) or not self._send_now(frame):
+            return False
+        self.sent += 1
+        return True
 
     def _kick(self):
         if self._idle:
