@@ -15,6 +15,7 @@
   <arg name="client_count_topic" default="/client_count"/>
   <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
   <arg name="direct_write" default="true"/>       <!-- an idle client's frame goes out from rospy's thread -->
+  <arg name="direct_read" default="true"/>        <!-- a client's message is handled as it is read -->
   <arg name="node_name" default="unity_bridge"/>
   <!-- impl: unity_bridge (this package) or rosbridge (rosbridge_suite's rosbridge_websocket + rosapi, where a
        lab has it installed; it gets address, port and the allow-lists; the other options are ours only). -->
@@ -38,6 +39,7 @@
     <param name="client_count_topic" value="$(arg client_count_topic)" type="str"/>
     <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
     <param name="direct_write" value="$(arg direct_write)"/>
+    <param name="direct_read" value="$(arg direct_read)"/>
   </node>
 
   <include if="$(eval impl == 'rosbridge')" file="$(find rosbridge_server)/launch/rosbridge_websocket.launch">

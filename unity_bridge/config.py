@@ -24,6 +24,7 @@ class BridgeConfig:
     ping_interval_s: float = 20.0     # websocket keep-alive; 0 = off
     tcp_quickack: bool = True         # ACK every read at once (clients with Nagle on, transport.py)
     direct_write: bool = True         # an idle client's frame is written by the thread that made it
+    direct_read: bool = True          # a client's message is handled as it is read, not via a task
 
     def validate(self, source="unity_bridge"):
         """Raises ValueError naming the option (and ``source``, e.g. the node name) for a bad value."""
@@ -55,7 +56,7 @@ class BridgeConfig:
             if not all(isinstance(p, str) for p in v):
                 bad(key, f"must be a list of glob strings, got {v!r}")
             setattr(self, key, tuple(v))
-        for key in ("tcp_quickack", "direct_write"):
+        for key in ("tcp_quickack", "direct_write", "direct_read"):
             if not isinstance(getattr(self, key), bool):
                 bad(key, f"must be true or false, got {getattr(self, key)!r}")
         if not isinstance(self.token, str):

@@ -45,6 +45,8 @@ OPTIONS = [  # (name, type, help)
                            "true/false)"),
     ("direct_write", flag, "write a frame for an idle client from the thread that made it, not via the "
                            "event loop (lower latency; true/false)"),
+    ("direct_read", flag, "handle a client's message as it is read, without waking a task for it "
+                          "(lower latency; true/false)"),
 ]
 
 

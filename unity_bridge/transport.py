@@ -26,6 +26,7 @@ log = logging.getLogger("unity_bridge")
 
 
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
+_DIRECT_BURST = 16  # messages taken directly per read; then the handler's turn (fairness, as its sleep(0))
 
 
 class BridgeConnection(ServerConnection):
@@ -57,9 +58,14 @@ class BridgeConnection(ServerConnection):
 
     quickack = True
     direct_write = True
+    direct_read = True
     _ack_sock = None
     _direct_sock = None
     _rest = b""
+    _reader = None       # (take(message), ready() -> bool) from the handler: direct reads on
+    _queued = 0          # messages handed to websockets' assembler that the handler has not taken yet
+    _fragmented = False  # a message in continuation frames is arriving: all of it goes to the assembler
+    _burst = 0           # messages taken directly in this read
 
     def connection_made(self, transport):
         super().connection_made(transport)
@@ -78,9 +84,45 @@ class BridgeConnection(ServerConnection):
                 self._direct_sock = None
 
     def data_received(self, data):
+        self._burst = 0
         super().data_received(data)
         if self._ack_sock is not None:
             self._quickack()
+
+    # ------------------------------------------------------------ direct reads
+    def read_directly(self, take, ready):
+        """From now on, a complete message that arrives while nothing is waiting in websockets' assembler
+        goes straight to ``take(message)`` from ``data_received`` (on the event loop), instead of waking the
+        handler task to fetch it; ``ready()`` False (backpressure, closing) sends it the slow way."""
+        if self.direct_read:
+            self._reader = (take, ready)
+
+    def taken(self):
+        """The handler got one message from the assembler (``async for message in ws``)."""
+        self._queued -= 1
+
+    def process_event(self, event):
+        if not isinstance(event, Frame) or event.opcode not in (Opcode.TEXT, Opcode.BINARY, Opcode.CONT):
+            return super().process_event(event)  # the handshake request, pings, pongs, close
+        if (self._reader is not None and event.fin and event.opcode is not Opcode.CONT
+                and not self._fragmented and self._queued == 0 and self._burst < _DIRECT_BURST):
+            take, ready = self._reader
+            if ready():
+                try:
+                    message = event.data.decode() if event.opcode is Opcode.TEXT else bytes(event.data)
+                except UnicodeDecodeError:
+                    pass  # websockets' assembler closes with 1007, as without direct reads
+                else:
+                    self._burst += 1
+                    take(message)
+                    return
+        if event.opcode is not Opcode.CONT:
+            self._fragmented = not event.fin
+        elif event.fin:
+            self._fragmented = False
+        if event.fin:
+            self._queued += 1
+        super().process_event(event)
 
     def _quickack(self):
         try:
@@ -150,7 +192,8 @@ class WebsocketServer:
             process_request=self._process_request,
             close_timeout=2.0,  # bounded shutdown even when a client never answers the close
             create_connection=type("BridgeConnection", (BridgeConnection,),
-                                   {"quickack": cfg.tcp_quickack, "direct_write": cfg.direct_write}),
+                                   {"quickack": cfg.tcp_quickack, "direct_write": cfg.direct_write,
+                                    "direct_read": cfg.direct_read}),
         )
         sock = next(iter(self.server.sockets))
         self.port = sock.getsockname()[1]
@@ -183,9 +226,12 @@ class WebsocketServer:
         peer = "%s:%s" % tuple(ws.remote_address[:2]) if ws.remote_address else "?"
         session = self.bridge.open_session(outbox, peer, token)
         writer = asyncio.create_task(self._writer(ws, outbox, event))
+        ws.read_directly(session.receive, lambda: (outbox.close_code is None and not session.closed and
+                                                   session.backlog() <= cfg.max_inbound_backlog))
         try:
             n = 0
             async for message in ws:
+                ws.taken()
                 session.receive(message)
                 if outbox.close_code is not None:
                     break

@@ -43,7 +43,7 @@ def test_every_read_is_acknowledged_at_once():
     assert 0 in plain, "this kernel never delays ACKs here: the contrast the option exists for is gone"
 
 
-@pytest.mark.parametrize("key", ["tcp_quickack", "direct_write"])
+@pytest.mark.parametrize("key", ["tcp_quickack", "direct_write", "direct_read"])
 def test_boolean_options_from_cli_params_and_validation(key):
     opt = "--" + key.replace("_", "-")
     assert getattr(build_config(parse_args([]), lambda name, d: d), key) is True
@@ -221,10 +221,102 @@ def test_no_direct_write_once_the_connection_is_closed():
 
 @pytest.mark.parametrize("key,value", [
     ("address", "not-an-ip"), ("port", 70000), ("max_clients", 0), ("max_frame_bytes", -1),
-    ("client_service_timeout_s", 0), ("ping_interval_s", -1), ("tcp_quickack", "yes"), ("direct_write", 1),
+    ("client_service_timeout_s", 0), ("ping_interval_s", -1), ("tcp_quickack", "yes"), ("direct_write", 1), ("direct_read", "on"),
     ("token", 5),
     ("topics_glob", [1, 2]),
 ])
 def test_bad_options_are_named(key, value):
     with pytest.raises(ValueError, match=f"/bridge_under_test: {key}:"):
         BridgeConfig(**{key: value}).validate("/bridge_under_test")
+
+
+# ---------------------------------------------------------------------------- direct reads
+def _raw_client_burst(port, frames_after_handshake):
+    """A sans-I/O websockets client over a plain socket: the handshake, then all frames in one sendall (so
+    the server reads many messages at once); returns after the server closed."""
+    from websockets.client import ClientProtocol
+    from websockets.uri import parse_uri
+    proto = ClientProtocol(parse_uri(f"ws://127.0.0.1:{port}/"))
+    sock = socket.create_connection(("127.0.0.1", port))
+    sock.settimeout(10)
+    proto.send_request(proto.connect())
+    sock.sendall(b"".join(proto.data_to_send()))
+    while proto.handshake_exc is None and not proto.events_received() and proto.state.name == "CONNECTING":
+        proto.receive_data(sock.recv(65536))
+    assert proto.state.name == "OPEN"
+    for kind, data, fin in frames_after_handshake:
+        {"text": proto.send_text, "binary": proto.send_binary, "cont": proto.send_continuation}[kind](
+            data.encode(), fin=fin)
+    sock.sendall(b"".join(proto.data_to_send()))
+    return sock
+
+
+def test_direct_reads_keep_the_order_with_fragments_bursts_and_backpressure():
+    # One TCP write with 20 whole messages, one message in 3 continuation frames, and 5 more: the server
+    # takes up to 16 at once from data_received, the rest (and the fragmented one) through websockets'
+    # assembler and the handler task, and never lets a later message overtake an earlier one.
+    whole = [("text", f"m{i}", True) for i in range(20)]
+    frag = [("text", "f-a", False), ("cont", "f-b", False), ("cont", "f-c", True)]
+    tail = [("text", f"t{i}", True) for i in range(5)]
+    expected = [f"m{i}" for i in range(20)] + ["f-af-bf-c"] + [f"t{i}" for i in range(5)]
+    for ready_after in (None, 5):  # always ready; or backpressure after 5 messages
+        got = []
+        takes = [0]
+
+        def ready():
+            takes[0] += 1
+            return ready_after is None or takes[0] <= ready_after
+
+        async def main():
+            done = asyncio.Event()
+
+            def take(m):
+                got.append(("direct", m))
+                if len(got) >= len(expected):
+                    done.set()
+
+            async def handler(ws):
+                ws.read_directly(take, ready)
+                async for m in ws:
+                    ws.taken()
+                    got.append(("task", m))
+                    if len(got) >= len(expected):
+                        done.set()
+            async with serve(handler, "127.0.0.1", 0, create_connection=BridgeConnection) as srv:
+                port = next(iter(srv.sockets)).getsockname()[1]
+                sock = await asyncio.get_running_loop().run_in_executor(
+                    None, _raw_client_burst, port, whole + frag + tail)
+                await asyncio.wait_for(done.wait(), 10)
+                sock.close()
+        asyncio.run(main())
+        assert [m for _, m in got] == expected
+        paths = [p for p, _ in got]
+        assert paths.index("task") <= 16  # one read: at most 16 taken directly, then the handler's turn
+        assert paths[20] == "task"  # the fragmented message goes through the assembler
+        assert "direct" in paths and "task" in paths
+        if ready_after is not None:
+            assert paths.count("direct") <= 5
+
+
+def test_direct_reads_off_every_message_goes_through_the_task():
+    conn = type("NoDirect", (BridgeConnection,), {"direct_read": False})
+    got = []
+
+    async def main():
+        done = asyncio.Event()
+
+        async def handler(ws):
+            ws.read_directly(lambda m: got.append(("direct", m)), lambda: True)
+            async for m in ws:
+                ws.taken()
+                got.append(("task", m))
+                if len(got) == 10:
+                    done.set()
+        async with serve(handler, "127.0.0.1", 0, create_connection=conn) as srv:
+            port = next(iter(srv.sockets)).getsockname()[1]
+            async with connect(f"ws://127.0.0.1:{port}") as c:
+                for i in range(10):
+                    await c.send(f"x{i}")
+                await asyncio.wait_for(done.wait(), 10)
+    asyncio.run(main())
+    assert got == [("task", f"x{i}") for i in range(10)]

@@ -57,7 +57,8 @@ def test_bridge_impl_choice():
     cfg = load("sim.launch")
     assert "unity_bridge" in names(cfg)
     params = {x.key: x.value for x in cfg.params.values()}
-    assert params["/unity_bridge/tcp_quickack"] is True and params["/unity_bridge/direct_write"] is True
+    for opt in ("tcp_quickack", "direct_write", "direct_read"):
+        assert params[f"/unity_bridge/{opt}"] is True, opt
     assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
     with pytest.raises(Exception, match="impl_must_be_unity_bridge_or_rosbridge"):
         load("bridge.launch", impl="rosbridge_suite")
