@@ -443,6 +443,7 @@ class Bench:
         # Soak: clients come and go.
         res["rss_before_mb"] = proc.memory_info().rss / 2 ** 20
         res["threads_before"] = proc.num_threads()
+        res["fds_before"] = proc.num_fds()
         t_end = time.monotonic() + self.args.soak_s
         cycles, peak = 0, res["rss_before_mb"]
         while time.monotonic() < t_end:
@@ -465,6 +466,7 @@ class Bench:
         res["rss_after_mb"] = proc.memory_info().rss / 2 ** 20
         res["rss_peak_mb"] = max(peak, res["rss_after_mb"])
         res["threads_after"] = proc.num_threads()
+        res["fds_after"] = proc.num_fds()
         res["soak_cycles"] = cycles
         res["loadavg"] = os.getloadavg()
         cpu_end = _cpu_jiffies()
@@ -522,7 +524,8 @@ def report(res, args):
           f"{res['pings_idle']} pings per phase")
     print(f"  memory: {res['rss_before_mb']:.1f} -> {res['rss_after_mb']:.1f} MB "
           f"(peak {res['rss_peak_mb']:.1f}, growth {res['rss_after_mb'] - res['rss_before_mb']:+.1f} MB) over "
-          f"{res['soak_cycles']} client connect/leave cycles; threads {res['threads_before']} -> {res['threads_after']}")
+          f"{res['soak_cycles']} client connect/leave cycles; threads {res['threads_before']} -> {res['threads_after']}, "
+          f"open files {res['fds_before']} -> {res['fds_after']}")
 
 
 def main():
