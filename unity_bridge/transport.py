@@ -30,8 +30,8 @@ _DIRECT_BURST = 16  # messages taken directly per read; then the handler's turn 
 
 
 class BridgeConnection(ServerConnection):
-    """A websockets ServerConnection with two latency measures, each switched by the class attributes
-    ``quickack`` and ``direct_write`` (WebsocketServer makes a subclass from the config).
+    """A websockets ServerConnection with three latency measures, each switched by a class attribute
+    (``quickack``, ``direct_write``, ``direct_read``; WebsocketServer makes a subclass from the config).
 
     Prompt ACKs (``tcp_quickack``): clients that leave Nagle's algorithm on hold back each small frame until
     the previous one is acknowledged: roslibpy 2.1 does (its twisted socket has TCP_NODELAY off: read back
@@ -54,7 +54,9 @@ class BridgeConnection(ServerConnection):
       reused by another connection is never written to. If the kernel takes only part of the frame (a slow
       client), the rest goes to the transport ahead of anything else, and later frames queue behind it;
     - the bridge never sends a websocket message in fragments (protocol-level fragments are whole
-      messages), so a direct frame cannot land inside one."""
+      messages), so a direct frame cannot land inside one.
+
+    Direct reads (``direct_read``): see ``read_directly`` and ``process_event``."""
 
     quickack = True
     direct_write = True
@@ -157,10 +159,8 @@ class BridgeConnection(ServerConnection):
             data = Frame(Opcode.TEXT, text.encode()).serialize(mask=False)
             try:
                 n = sock.send(data)
-            except (BlockingIOError, InterruptedError):
+            except OSError:  # full (BlockingIOError), or failing: the event loop sees it and closes
                 return False
-            except OSError:
-                return False  # the connection is failing: the event loop will see it and close
             if n < len(data):
                 self._rest = data[n:]
                 self.loop.call_soon_threadsafe(self._flush_rest)

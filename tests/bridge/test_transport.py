@@ -2,8 +2,6 @@
 import asyncio
 import json
 import socket
-import threading
-import time
 
 import pytest
 from websockets.asyncio.client import connect
