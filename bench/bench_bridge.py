@@ -27,6 +27,8 @@ import sys
 import threading
 import time
 
+import rosgraph
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 REFERENCE = {"p50_idle_ms": 0.5, "p99_idle_ms": 0.7, "p99_load_ms": 3.7, "throughput_msg_s": 3000.0, "rss_mb": 90.0}
@@ -198,13 +200,23 @@ async def raw_client_figures(ws_port, pings, n_flood):
     await ws.close()
     await sub.close()
     rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else 0.0
-    return statistics.median(rtts), rtts[int(0.99 * (len(rtts) - 1))], rate, got, n_flood
+    return (*_p50_p99(rtts), rate, got, n_flood)
 
 
 def _cpu_jiffies():
     """The machine's CPU time counters (/proc/stat "cpu": user nice system idle iowait irq softirq steal)."""
     with open("/proc/stat") as f:
         return [int(x) for x in f.readline().split()[1:9]]
+
+
+def _steal_pct(before, after):
+    """Percent of the CPU time between two _cpu_jiffies() that the host took (steal)."""
+    return 100.0 * (after[7] - before[7]) / max(1, sum(after) - sum(before))
+
+
+def _p50_p99(rtts):
+    """(median, 99th percentile) of sorted round-trip times."""
+    return statistics.median(rtts), rtts[int(0.99 * (len(rtts) - 1))]
 
 
 # ---------------------------------------------------------------------------- the client side
@@ -319,12 +331,11 @@ class Bench:
                 idle[mode] += pinger.ping_pong(max(1, self.args.pings // rounds))
         for name, rtts in idle.items():
             rtts.sort()
-            res[f"{name}_idle"] = (statistics.median(rtts), rtts[int(0.99 * (len(rtts) - 1))])
+            res[f"{name}_idle"] = _p50_p99(rtts)
         res["p50_idle_ms"], res["p99_idle_ms"] = res["bridge_idle"]
         res["pings_idle"] = len(idle["bridge"])
         res["loadavg_idle"] = os.getloadavg()[0]
-        cpu1 = _cpu_jiffies()
-        res["steal_idle_pct"] = 100.0 * (cpu1[7] - cpu0[7]) / max(1, sum(cpu1) - sum(cpu0))
+        res["steal_idle_pct"] = _steal_pct(cpu0, _cpu_jiffies())
         from dandelion.testing.processes import stop_process_group
         for p, c, _ in baselines.values():
             c.close()
@@ -358,8 +369,7 @@ class Bench:
         # client that leaves Nagle on (roslibpy does) holds each frame until the previous one is ACKed.
         ping_pong(50)  # warm-up, as every phase
         rtts = ping_pong(self.args.pings)
-        res["p50_stream_ms"] = statistics.median(rtts)
-        res["p99_stream_ms"] = rtts[int(0.99 * (len(rtts) - 1))]
+        res["p50_stream_ms"], res["p99_stream_ms"] = _p50_p99(rtts)
         for _ in range(5):
             load.publish(roslibpy.Message({"data": True}))
             time.sleep(0.1)
@@ -372,8 +382,7 @@ class Bench:
         th.join()
         for _ in range(3):
             load.publish(roslibpy.Message({"data": False}))
-        res["p50_load_ms"] = statistics.median(rtts)
-        res["p99_load_ms"] = rtts[int(0.99 * (len(rtts) - 1))]
+        res["p50_load_ms"], res["p99_load_ms"] = _p50_p99(rtts)
         time.sleep(0.5)
 
         # Throughput: a ladder of paced rates, then an unpaced flood (specs/rosbridge.md: 2x rosbridge's
@@ -469,8 +478,7 @@ class Bench:
         res["fds_after"] = proc.num_fds()
         res["soak_cycles"] = cycles
         res["loadavg"] = os.getloadavg()
-        cpu_end = _cpu_jiffies()
-        res["steal_pct"] = 100.0 * (cpu_end[7] - cpu_start[7]) / max(1, sum(cpu_end) - sum(cpu_start))
+        res["steal_pct"] = _steal_pct(cpu_start, _cpu_jiffies())
         return res
 
 
@@ -538,7 +546,7 @@ def main():
     p.add_argument("--bridge-args", default="", help="extra options for the bridge, e.g. \"--tcp-quickack false\"")
     p.add_argument("--echo-node", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--publisher", nargs=3, help=argparse.SUPPRESS)
-    args = p.parse_args([a for a in sys.argv[1:] if ":=" not in a])  # ROS remappings are rospy's
+    args = p.parse_args(rosgraph.myargv(sys.argv)[1:])  # ROS remappings (name:=value) are rospy's
     if args.publisher:
         publisher(int(args.publisher[0]), float(args.publisher[1]), [float(r) for r in args.publisher[2].split(",")])
         return 0

@@ -121,7 +121,8 @@ def least():
 
 if __name__ == "__main__":
     modes = {"floor": floor, "least": least}
-    args = [a for a in sys.argv[1:] if ":=" not in a]  # ROS remappings (e.g. /bench/ping:=/x) go to rospy
+    import rosgraph
+    args = rosgraph.myargv(sys.argv)[1:]  # ROS remappings (e.g. /bench/ping:=/x) go to rospy
     if len(args) != 1 or args[0] not in modes:
         sys.exit(f"usage: {sys.argv[0]} floor|least [ROS remappings]")
     modes[args[0]]()
