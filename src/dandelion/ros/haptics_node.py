@@ -28,6 +28,7 @@ import rospy
 from geometry_msgs.msg import TransformStamped
 
 from dandelion.config import ConfigError, load_yaml
+from dandelion.drivers.config import VIBRATION_ACTUATORS
 from dandelion.haptics import (Actuator, HapticRenderer, Player, PlayedReport, drones_from_crazyflies,
                                load_config)
 from dandelion.haptics.direction import IDENTITY, quaternion_is_valid, velocity_from_poses
@@ -56,9 +57,6 @@ def vibration_topic(drone: str) -> str:
     return contract.drone_vibration_topic(int(drone[2:]))
 
 
-ACTUATOR_CHOICES = ("auto", "stock", "modified")
-
-
 class RosVibrationActuator(Actuator):
     """The actuator as seen from the haptics node: VibrationCommand on /cf<i>/vibration. How the frequency
     is rendered is the crazyflie node's business; `mode` reports what it does, per drone: the interface
@@ -67,8 +65,9 @@ class RosVibrationActuator(Actuator):
     (or without a crazyflie node) the stock rule is assumed, unless `actuator` forces stock/modified."""
 
     def __init__(self, drones, firmware_min_freq_hz: float, actuator: str = "auto"):
-        if actuator not in ACTUATOR_CHOICES:
-            raise ValueError(f"~vibration_actuator must be one of {', '.join(ACTUATOR_CHOICES)}, got {actuator!r}")
+        if actuator not in VIBRATION_ACTUATORS:
+            raise ValueError(f"~vibration_actuator must be one of {', '.join(VIBRATION_ACTUATORS)}, "
+                             f"got {actuator!r}")
         self.firmware_min_freq_hz = firmware_min_freq_hz
         self.forced = "" if actuator == "auto" else actuator
         self.actuators = {}          # drone -> the driver's vibration_actuator, from /cf<i>/health
