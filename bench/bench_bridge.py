@@ -312,12 +312,21 @@ class Bench:
         # The least bridge gets an echo node of its own on other topics (ROS remappings), so that neither it
         # nor the bridge receives, converts and forwards the other's pongs.
         baselines = {}
-        remap = ["/bench/ping:=/bench/least/ping", "/bench/pong:=/bench/least/pong"]
-        least_echo, _ = self.start([sys.executable, os.path.abspath(__file__), "--echo-node",
-                                    "__name:=bench_bridge_echo_least", *remap], "echo ready", env)
-        for mode in ("floor", "least"):
-            p, line = self.start([sys.executable, os.path.join(HERE, "bridge_baselines.py"), mode, *remap],
-                                 "listening on ws://", env)
+        # The bridge pins itself (cpu_affinity, default auto: one CPU); a third baseline is the least bridge
+        # pinned the same way, so that what pinning gives any rospy bridge is told apart from the rest.
+        bridge_cpus = os.sched_getaffinity(bridge.pid)
+        res["bridge_cpus"] = ",".join(str(c) for c in sorted(bridge_cpus))
+        modes = [("floor", []), ("least", [])]
+        if bridge_cpus != os.sched_getaffinity(0):
+            modes.append(("least_pinned", ["--cpus", res["bridge_cpus"]]))
+        echoes = []  # stopped after the idle phase: every echo node streams poses under load
+        for mode, extra in modes:
+            remap = [f"/bench/ping:=/bench/{mode}/ping", f"/bench/pong:=/bench/{mode}/pong"]
+            if mode != "floor":  # an echo node of its own
+                echoes.append(self.start([sys.executable, os.path.abspath(__file__), "--echo-node",
+                                          f"__name:=bench_bridge_echo_{mode}", *remap], "echo ready", env)[0])
+            p, line = self.start([sys.executable, os.path.join(HERE, "bridge_baselines.py"),
+                                  mode.split("_")[0], *extra, *remap], "listening on ws://", env)
             c = roslibpy.Ros("127.0.0.1", int(line.strip().rsplit(":", 1)[1]))
             c.run(timeout=10)
             baselines[mode] = (p, c, Pinger(c))
@@ -340,7 +349,8 @@ class Bench:
         for p, c, _ in baselines.values():
             c.close()
             stop_process_group(p, timeout_s=10)
-        stop_process_group(least_echo, timeout_s=10)
+        for p in echoes:
+            stop_process_group(p, timeout_s=10)
 
         # Under load: 4 x 100 Hz poses from ROS to this client, 90 Hz poses from this client to ROS.
         got = [0]
@@ -507,9 +517,14 @@ def report(res, args):
               f"{'better' if better >= 1 else 'WORSE'}")
     (b50, b99), (f50, f99), (l50, l99) = res["bridge_idle"], res["floor_idle"], res["least_idle"]
     print(f"  idle baselines, interleaved with the bridge's pings (bench/bridge_baselines.py; load {res['loadavg_idle']:.1f}, "
-          f"CPU time stolen by the host {res['steal_idle_pct']:.1f} %):")
+          f"CPU time stolen by the host {res['steal_idle_pct']:.1f} %; unity_bridge runs on CPU {res['bridge_cpus']} "
+          f"of {os.cpu_count()}):")
     print(f"    roslibpy against a server that only echoes (no ROS): p50 {f50:.2f} ms, p99 {f99:.2f} ms")
     print(f"    the least rospy bridge (no protocol, no hand-off):   p50 {l50:.2f} ms, p99 {l99:.2f} ms")
+    if "least_pinned_idle" in res:
+        p50, p99 = res["least_pinned_idle"]
+        print(f"    the same, pinned to CPU {res['bridge_cpus']} like unity_bridge: p50 {p50:.2f} ms, p99 {p99:.2f} ms")
+        print(f"    unity_bridge over the pinned least bridge: p50 {b50 - p50:+.2f} ms, p99 {b99 - p99:+.2f} ms")
     print(f"    unity_bridge over the least bridge: p50 {b50 - l50:+.2f} ms, p99 {b99 - l99:+.2f} ms")
     print(f"    the reference (rosbridge_suite, another day) is p50 {REFERENCE['p50_idle_ms']:g} / p99 "
           f"{REFERENCE['p99_idle_ms']:g} ms; today the least bridge itself is {l50 / REFERENCE['p50_idle_ms']:.2f}x / "

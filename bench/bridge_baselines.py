@@ -10,8 +10,9 @@ told apart from what the bridge itself adds.
          included, does at least this work on the same path.
 
 Both ignore every other op (subscribe, advertise, ...): they serve the bench's ping-pong and nothing else.
-Usage: python bench/bridge_baselines.py floor|least [/bench/ping:=... /bench/pong:=...]
-(prints "listening on ws://127.0.0.1:PORT"; the least bridge takes ROS remappings, the floor ignores them)
+Usage: python bench/bridge_baselines.py floor|least [--cpus 1,2] [/bench/ping:=... /bench/pong:=...]
+(prints "listening on ws://127.0.0.1:PORT"; the least bridge takes ROS remappings, the floor ignores them;
+``--cpus`` pins the process to those CPUs, as unity_bridge's ``cpu_affinity`` pins the bridge)
 """
 import asyncio
 import json
@@ -121,8 +122,15 @@ def least():
 
 if __name__ == "__main__":
     modes = {"floor": floor, "least": least}
+    import os
     import rosgraph
     args = rosgraph.myargv(sys.argv)[1:]  # ROS remappings (e.g. /bench/ping:=/x) go to rospy
+    cpus = None
+    if len(args) == 3 and args[1] == "--cpus":  # pinned like the bridge (its cpu_affinity), before any thread
+        cpus = {int(c) for c in args.pop(2).split(",")}
+        args.pop(1)
     if len(args) != 1 or args[0] not in modes:
-        sys.exit(f"usage: {sys.argv[0]} floor|least [ROS remappings]")
+        sys.exit(f"usage: {sys.argv[0]} floor|least [--cpus 1,2] [ROS remappings]")
+    if cpus:
+        os.sched_setaffinity(0, cpus)
     modes[args[0]]()

@@ -16,6 +16,8 @@
   <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
   <arg name="direct_write" default="true"/>       <!-- an idle client's frame goes out from rospy's thread -->
   <arg name="direct_read" default="true"/>        <!-- a client's message is handled as it is read -->
+  <!-- CPUs the bridge runs on: auto = one (the last this machine allows), e.g. "3" or "2,3", off = any -->
+  <arg name="cpu_affinity" default="auto"/>
   <arg name="node_name" default="unity_bridge"/>
   <!-- impl: unity_bridge (this package) or rosbridge (rosbridge_suite's rosbridge_websocket + rosapi, where a
        lab has it installed; it gets address, port and the allow-lists; the other options are ours only). -->
@@ -40,6 +42,7 @@
     <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
     <param name="direct_write" value="$(arg direct_write)"/>
     <param name="direct_read" value="$(arg direct_read)"/>
+    <param name="cpu_affinity" value="$(arg cpu_affinity)" type="str"/>
   </node>
 
   <include if="$(eval impl == 'rosbridge')" file="$(find rosbridge_server)/launch/rosbridge_websocket.launch">

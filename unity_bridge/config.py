@@ -25,6 +25,7 @@ class BridgeConfig:
     tcp_quickack: bool = True         # ACK every read at once (clients with Nagle on, transport.py)
     direct_write: bool = True         # an idle client's frame is written by the thread that made it
     direct_read: bool = True          # a client's message is handled as it is read, not via a task
+    cpu_affinity: str = "auto"        # "auto" = one CPU (the last one allowed), "2" or "2,3" = those, "off" = any
 
     def validate(self, source="unity_bridge"):
         """Raises ValueError naming the option (and ``source``, e.g. the node name) for a bad value."""
@@ -59,6 +60,10 @@ class BridgeConfig:
         for key in ("tcp_quickack", "direct_write", "direct_read"):
             if not isinstance(getattr(self, key), bool):
                 bad(key, f"must be true or false, got {getattr(self, key)!r}")
+        try:
+            cpus_from_text(self.cpu_affinity)
+        except ValueError as e:
+            bad("cpu_affinity", str(e))
         if not isinstance(self.token, str):
             bad("token", "must be a string")
         return self
@@ -71,3 +76,26 @@ def parse_globs(text):
     text = (text or "").strip().strip("[]")
     parts = [p.strip().strip("'\"") for p in text.replace(",", " ").split()]
     return [p for p in parts if p]
+
+
+def cpus_from_text(text):
+    """``cpu_affinity`` -> None (leave the scheduler free: "", "off", "none"), "auto", or a set of CPU ids
+    ("2", "2,3", "0-3"). ValueError naming the problem otherwise."""
+    if not isinstance(text, str):
+        raise ValueError(f"must be 'auto', 'off' or CPU ids like '2' or '2,3', got {text!r}")
+    t = text.strip().lower()
+    if t in ("", "off", "none", "false"):
+        return None
+    if t == "auto":
+        return "auto"
+    cpus = set()
+    for part in t.replace(" ", ",").split(","):
+        if not part:
+            continue
+        lo, dash, hi = part.partition("-")
+        if not lo.isdigit() or (dash and not hi.isdigit()):
+            raise ValueError(f"must be 'auto', 'off' or CPU ids like '2' or '2,3' or '0-3', got {text!r}")
+        cpus.update(range(int(lo), int(hi if dash else lo) + 1))
+    if not cpus:
+        raise ValueError(f"names no CPU: {text!r}")
+    return cpus

@@ -6,11 +6,12 @@ import asyncio
 import concurrent.futures
 import gc
 import logging
+import os
 import signal
 import sys
 import threading
 
-from .config import BridgeConfig, parse_globs
+from .config import BridgeConfig, cpus_from_text, parse_globs
 
 log = logging.getLogger("unity_bridge")
 
@@ -47,6 +48,8 @@ OPTIONS = [  # (name, type, help)
                            "event loop (lower latency; true/false)"),
     ("direct_read", flag, "handle a client's message as it is read, without waking a task for it "
                           "(lower latency; true/false)"),
+    ("cpu_affinity", str, "CPUs the bridge runs on: auto (one: the last allowed), ids like 3 or 2,3, or off "
+                          "(any; the scheduler moves it)"),
 ]
 
 
@@ -85,6 +88,38 @@ def build_config(args, get_param):
     return cfg.validate("unity_bridge")
 
 
+def apply_cpu_affinity(text):
+    """Pin every thread of this process (and so every thread it starts later) to the CPUs ``text`` names
+    (config.cpus_from_text; "auto" = the last CPU this process may use). The event loop and rospy's receive
+    threads hand each message to each other; on one core they find it in a warm cache instead of pulling
+    it across cores (measured: 0.1 ms off the idle round trip, 30 % less CPU; docs/bridge.md "CPU
+    affinity"). Returns what was done, for the log; never raises: a CPU this machine lacks is a warning."""
+    want = cpus_from_text(text)
+    if want is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    allowed = os.sched_getaffinity(0)
+    cpus = {max(allowed)} if want == "auto" else want & allowed
+    if not cpus:
+        log.warning("cpu_affinity %s: none of these CPUs is available here (allowed: %s); not pinned",
+                    text, _cpu_list(allowed))
+        return None
+    if cpus == allowed:
+        return None
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except OSError:
+            pass  # a thread that just ended
+    if want != "auto" and want - allowed:
+        log.warning("cpu_affinity %s: CPUs %s are not available here; using %s", text,
+                    _cpu_list(want - allowed), _cpu_list(cpus))
+    return f"pinned to CPU {_cpu_list(cpus)} of {_cpu_list(allowed)} (cpu_affinity {text}; off = any CPU)"
+
+
+def _cpu_list(cpus):
+    return ",".join(str(c) for c in sorted(cpus))
+
+
 def main(argv=None):
     import rospy  # only the entry point and the adapter touch rospy
 
@@ -114,6 +149,9 @@ def main(argv=None):
         rospy.logfatal(str(e))
         print(str(e), file=sys.stderr)
         return 2
+    pinned = apply_cpu_affinity(cfg.cpu_affinity)
+    if pinned:
+        log.info("%s", pinned)
 
     pool = concurrent.futures.ThreadPoolExecutor(max_workers=32, thread_name_prefix="bridge")
 

@@ -50,7 +50,8 @@ def test_floor_echoes_each_ping_as_a_pong():
 
 def test_least_bridge_goes_through_the_rospy_echo_node(roscore):
     echo = Proc([sys.executable, os.path.join(ROOT, "bench", "bench_bridge.py"), "--echo-node"], "echo", "echo ready")
-    least = Proc([sys.executable, BASELINES, "least"], "least", "listening on ws://")
+    cpu = max(os.sched_getaffinity(0))  # pinned as the bench pins it next to the bridge (--cpus)
+    least = Proc([sys.executable, BASELINES, "least", "--cpus", str(cpu)], "least", "listening on ws://")
     try:
         tokens = [f"t{i}" for i in range(20)]
 
@@ -64,6 +65,8 @@ def test_least_bridge_goes_through_the_rospy_echo_node(roscore):
             raise AssertionError("the least bridge never answered through the echo node")
         run(first_then_rest())
         _check(run(_ping(_url(least), tokens)), tokens)
+        pid = least.proc.pid
+        assert all(os.sched_getaffinity(int(t)) == {cpu} for t in os.listdir(f"/proc/{pid}/task"))
     finally:
         least.stop()
         echo.stop()

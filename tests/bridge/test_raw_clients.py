@@ -341,3 +341,28 @@ def test_a_slow_client_does_not_slow_a_fast_one(bridge):
         for c in (slow, fast, pub):
             await c.ws.close()
     run(main())
+
+
+def _thread_cpus(pid):
+    return {int(tid): os.sched_getaffinity(int(tid)) for tid in os.listdir(f"/proc/{pid}/task")}
+
+
+def test_cpu_affinity(bridge, roscore):
+    # The module's bridge runs with the default (auto): every thread, rospy's and the event loop's, on one
+    # CPU, the last this process may use; with off (or '') the scheduler may move it anywhere; a CPU the machine
+    # lacks is a warning, not a failure.
+    allowed = os.sched_getaffinity(0)
+    want = {max(allowed)}
+    threads = _thread_cpus(bridge.proc.pid)
+    assert len(threads) >= 5, threads  # rospy's xmlrpc, registration, receive threads and the loop
+    assert all(c == want for c in threads.values()), threads
+    if len(allowed) > 1:
+        assert "pinned to CPU %d of" % max(allowed) in bridge.output()
+    for opt, log_text in (("off", None), ("", None), ("9999", "none of these CPUs is available here")):
+        b = start_bridge("--cpu-affinity", opt, "--client-count-topic", "", "--name", "unity_bridge_cpus")
+        try:
+            assert all(c == allowed for c in _thread_cpus(b.proc.pid).values())
+            if log_text:
+                assert log_text in b.output() and "cpu_affinity 9999" in b.output()
+        finally:
+            b.stop()

@@ -7,7 +7,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.asyncio.server import serve
 
-from unity_bridge.config import BridgeConfig
+from unity_bridge.config import BridgeConfig, cpus_from_text
 from unity_bridge.node import build_config, flag, parse_args
 from unity_bridge.protocol.outbox import Outbox
 from unity_bridge.transport import BridgeConnection
@@ -57,6 +57,21 @@ def test_boolean_options_from_cli_params_and_validation(key):
     params = {"~" + key: "maybe"}
     with pytest.raises(ValueError, match=f"{key}.*'maybe'"):
         build_config(parse_args([]), lambda name, d: params.get(name, d)).validate("unity_bridge")
+
+
+def test_cpu_affinity_option():
+    assert build_config(parse_args([]), lambda name, d: d).cpu_affinity == "auto"
+    assert build_config(parse_args(["--cpu-affinity", "3"]), lambda name, d: d).cpu_affinity == "3"
+    params = {"~cpu_affinity": 2}  # a launch file's <param value="2"/> arrives as an int
+    assert build_config(parse_args([]), lambda name, d: params.get(name, d)).cpu_affinity == "2"
+    for text, want in (("auto", "auto"), ("AUTO", "auto"), ("", None), ("off", None), ("none", None),
+                       ("3", {3}), ("2,3", {2, 3}), (" 1, 4 ", {1, 4}), ("0-3", {0, 1, 2, 3}), ("0-1,5", {0, 1, 5})):
+        assert cpus_from_text(text) == want, text
+    for bad in ("x", "3-", "-1", "1.5", ",", 3):
+        with pytest.raises(ValueError):
+            cpus_from_text(bad)
+    with pytest.raises(ValueError, match="cpu_affinity.*'two'"):
+        BridgeConfig(cpu_affinity="two").validate("/bridge_under_test")
 
 
 # ---------------------------------------------------------------------------- direct writes: the outbox side

@@ -59,6 +59,9 @@ def test_bridge_impl_choice():
     params = {x.key: x.value for x in cfg.params.values()}
     for opt in ("tcp_quickack", "direct_write", "direct_read"):
         assert params[f"/unity_bridge/{opt}"] is True, opt
+    assert params["/unity_bridge/cpu_affinity"] == "auto"
+    params = {x.key: x.value for x in load("bridge.launch", cpu_affinity="off").params.values()}
+    assert params["/unity_bridge/cpu_affinity"] == "off"
     assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
     with pytest.raises(Exception, match="impl_must_be_unity_bridge_or_rosbridge"):
         load("bridge.launch", impl="rosbridge_suite")
