@@ -509,11 +509,12 @@ def report(res, args):
         ("resident memory after soak", res["rss_after_mb"], "MB", REFERENCE["rss_mb"], True),
     ]
     for name, v, unit, ref, lower_better in rows:
+        v_text = f"{v:10.3f}" if unit == "ms" else f"{v:10.2f}"  # 0.704 ms is not "0.70 ms, worse"
         if ref is None:
-            print(f"  {name:30s} {v:10.2f} {unit}")
+            print(f"  {name:30s} {v_text} {unit}")
             continue
         better = ref / v if lower_better else v / ref
-        print(f"  {name:30s} {v:10.2f} {unit:6s} reference {ref:g} {unit}: {better:.2f}x "
+        print(f"  {name:30s} {v_text} {unit:6s} reference {ref:g} {unit}: {better:.2f}x "
               f"{'better' if better >= 1 else 'WORSE'}")
     (b50, b99), (f50, f99), (l50, l99) = res["bridge_idle"], res["floor_idle"], res["least_idle"]
     print(f"  idle baselines, interleaved with the bridge's pings (bench/bridge_baselines.py; load {res['loadavg_idle']:.1f}, "
@@ -529,6 +530,9 @@ def report(res, args):
     print(f"    the reference (rosbridge_suite, another day) is p50 {REFERENCE['p50_idle_ms']:g} / p99 "
           f"{REFERENCE['p99_idle_ms']:g} ms; today the least bridge itself is {l50 / REFERENCE['p50_idle_ms']:.2f}x / "
           f"{l99 / REFERENCE['p99_idle_ms']:.2f}x of it, unity_bridge {b50 / l50:.2f}x / {b99 / l99:.2f}x of the least bridge")
+    if res["steal_idle_pct"] > 2.0:
+        print(f"    WARNING: the host took {res['steal_idle_pct']:.1f} % of the CPU time during these pings: the idle "
+              "figures above measure the host, not the bridge (see the floor); run again when it is quiet")
     print(f"  throughput target 2x reference = {TARGET['throughput_msg_s']:g} msg/s: "
           f"{res['throughput_msg_s'] / TARGET['throughput_msg_s']:.2f} of target (highest lossless end-to-end "
           f"rate of the ladder, offered {res['throughput_offered']:g} msg/s)")
@@ -554,7 +558,7 @@ def report(res, args):
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--soak-s", type=float, default=600.0)
-    p.add_argument("--pings", type=int, default=2000)
+    p.add_argument("--pings", type=int, default=10000, help="pings per phase (idle, client stream, load) and per idle baseline")
     p.add_argument("--throughput-s", type=float, default=3.0, help="seconds per throughput step")
     p.add_argument("--rates", default="2000,4000,6000,8000,10000,14000",
                    help="paced publisher rates (msg/s) of the throughput ladder; an unpaced flood follows")
