@@ -15,6 +15,7 @@
   <arg name="bridge_address" default="0.0.0.0" doc="address the bridge listens on (Unity connects to ws://host:bridge_port)"/>
   <arg name="bridge_port" default="9090"/>
   <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
+  <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bag" default="true" doc="record the contract topics with rosbag"/>
   <arg name="bag_dir" default="$(env HOME)/.ros" doc="directory of the bags (must exist)"/>
   <arg name="headless" default="true" doc="false: RViz with config/dandelion.rviz"/>
@@ -48,6 +49,7 @@
     <arg name="impl" value="$(arg bridge_impl)"/>
     <arg name="address" value="$(arg bridge_address)"/>
     <arg name="port" value="$(arg bridge_port)"/>
+    <arg name="cpu_affinity" value="$(arg bridge_cpu_affinity)"/>
   </include>
 
   <node if="$(arg bag)" pkg="rosbag" type="record" name="session_bag" output="log"

@@ -18,6 +18,7 @@
   <arg name="bridge" default="true" doc="run the Unity bridge (rosbridge v2 on ws://:bridge_port)"/>
   <arg name="bridge_port" default="9090" doc="0: any free port (set as /unity_bridge/bound_port)"/>
   <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
+  <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
   <arg name="base_port" default="19850" doc="UDP port of the first software Crazyflie (cflib's scan range)"/>
   <arg name="firmware" default="dandelion"
@@ -67,6 +68,7 @@
     <arg name="impl" value="$(arg bridge_impl)"/>
     <arg name="address" value="$(arg bridge_address)"/>
     <arg name="port" value="$(arg bridge_port)"/>
+    <arg name="cpu_affinity" value="$(arg bridge_cpu_affinity)"/>
   </include>
 
   <node if="$(arg bag)" pkg="rosbag" type="record" name="session_bag" output="log"

@@ -62,6 +62,9 @@ def test_bridge_impl_choice():
     assert params["/unity_bridge/cpu_affinity"] == "auto"
     params = {x.key: x.value for x in load("bridge.launch", cpu_affinity="off").params.values()}
     assert params["/unity_bridge/cpu_affinity"] == "off"
+    for launch in ("sim.launch", "lab.launch"):
+        params = {x.key: x.value for x in load(launch, bridge_cpu_affinity="2").params.values()}
+        assert params["/unity_bridge/cpu_affinity"] == "2", launch
     assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
     with pytest.raises(Exception, match="impl_must_be_unity_bridge_or_rosbridge"):
         load("bridge.launch", impl="rosbridge_suite")
