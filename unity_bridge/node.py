@@ -103,16 +103,20 @@ def apply_cpu_affinity(text):
         log.warning("cpu_affinity %s: none of these CPUs is available here (allowed: %s); not pinned",
                     text, _cpu_list(allowed))
         return None
-    if cpus == allowed:
-        return None
-    for tid in os.listdir("/proc/self/task"):
-        try:
-            os.sched_setaffinity(int(tid), cpus)
-        except OSError:
-            pass  # a thread that just ended
     if want != "auto" and want - allowed:
         log.warning("cpu_affinity %s: CPUs %s are not available here; using %s", text,
                     _cpu_list(want - allowed), _cpu_list(cpus))
+    if cpus == allowed:
+        return None
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]  # every thread rospy has started so far
+    except OSError:
+        tids = [0]  # no /proc: this thread, and the threads it starts from now on
+    for tid in tids:
+        try:
+            os.sched_setaffinity(tid, cpus)
+        except OSError:
+            pass  # a thread that just ended
     return f"pinned to CPU {_cpu_list(cpus)} of {_cpu_list(allowed)} (cpu_affinity {text}; off = any CPU)"
 
 

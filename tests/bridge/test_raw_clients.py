@@ -358,11 +358,14 @@ def test_cpu_affinity(bridge, roscore):
     assert all(c == want for c in threads.values()), threads
     if len(allowed) > 1:
         assert "pinned to CPU %d of" % max(allowed) in bridge.output()
-    for opt, log_text in (("off", None), ("", None), ("9999", "none of these CPUs is available here")):
+    last = max(allowed)
+    for opt, cpus, log_text in (("off", allowed, None), ("", allowed, None),
+                                ("9999", allowed, "cpu_affinity 9999: none of these CPUs is available here"),
+                                (f"{last},9999", want, f"cpu_affinity {last},9999: CPUs 9999 are not available here")):
         b = start_bridge("--cpu-affinity", opt, "--client-count-topic", "", "--name", "unity_bridge_cpus")
         try:
-            assert all(c == allowed for c in _thread_cpus(b.proc.pid).values())
+            assert all(c == cpus for c in _thread_cpus(b.proc.pid).values()), opt
             if log_text:
-                assert log_text in b.output() and "cpu_affinity 9999" in b.output()
+                assert log_text in b.output(), b.output()
         finally:
             b.stop()
