@@ -4,16 +4,17 @@ on this machine with rosbridge_suite + roslibpy). Prints measured figures and ra
   1. ping-pong round trip roslibpy -> bridge -> rospy echo node -> bridge -> roslibpy, p50/p99, idle, with
      only a 90 Hz PoseStamped stream from the client, and with four 100 Hz PoseStamped streams from ROS
      (subscribed by the client) plus that 90 Hz stream (all on the pinging client's one connection). The
-     idle pings alternate in batches with two baselines (bridge_baselines.py): roslibpy against a server that
-     only echoes, and the least a rospy bridge can do on this path; with the host's steal time, they tell
-     what the bridge adds from what the machine gives at that moment
+     idle pings alternate in batches with baselines (bridge_baselines.py): roslibpy against a server that
+     only echoes, the least a rospy bridge can do on this path, and that least bridge pinned to the bridge's
+     CPUs; with the host's steal time, they tell what the bridge adds from what the machine gives at that
+     moment
   2. end-to-end messages per second, roslibpy publisher -> bridge -> ROS -> bridge -> roslibpy subscriber: a
      ladder of paced rates and an unpaced flood, each step counted where the publisher's reactor writes the
      frames, at the ROS echo node and at the subscriber; the figure is the highest lossless end-to-end rate
   3. the bridge's resident memory before and after a soak of roslibpy clients connecting, subscribing,
      publishing, advertising a service and leaving (10 minutes by default)
 
-Usage: python bench/bench_bridge.py [--soak-s 600] [--pings 2000] [--throughput-s 3] [--rates 2000,4000,...]
+Usage: python bench/bench_bridge.py [--soak-s 600] [--pings 10000] [--throughput-s 3] [--rates 2000,4000,...]
 (the script starts its own roscore, echo node and bridge on free ports and stops them afterwards)
 """
 import argparse
@@ -306,38 +307,37 @@ class Bench:
         ping_pong = bridge_pinger.ping_pong
         ping_pong(70)  # connections up
 
-        # Idle, interleaved in batches with the two baselines (bridge_baselines.py) so that all three see the
-        # same moment of this shared machine: roslibpy against a server that only echoes (the client's floor)
-        # and the least a rospy bridge can do on this path.
-        # The least bridge gets an echo node of its own on other topics (ROS remappings), so that neither it
-        # nor the bridge receives, converts and forwards the other's pongs.
+        # Idle, interleaved in batches with the baselines (bridge_baselines.py) so that all see the same moment
+        # of this shared machine: roslibpy against a server that only echoes (the client's floor), the least a
+        # rospy bridge can do on this path, and, when the bridge pins itself (cpu_affinity, default auto), that
+        # least bridge pinned the same way, so that what pinning gives any rospy bridge is told apart from the
+        # rest. Each least bridge gets an echo node of its own on other topics (ROS remappings), so that no
+        # target receives, converts and forwards another's pongs.
         baselines = {}
-        # The bridge pins itself (cpu_affinity, default auto: one CPU); a third baseline is the least bridge
-        # pinned the same way, so that what pinning gives any rospy bridge is told apart from the rest.
         bridge_cpus = os.sched_getaffinity(bridge.pid)
         res["bridge_cpus"] = ",".join(str(c) for c in sorted(bridge_cpus))
-        modes = [("floor", []), ("least", [])]
+        modes = [("floor", "floor", []), ("least", "least", [])]  # (name, bridge_baselines.py mode, options)
         if bridge_cpus != os.sched_getaffinity(0):
-            modes.append(("least_pinned", ["--cpus", res["bridge_cpus"]]))
+            modes.append(("least_pinned", "least", ["--cpus", res["bridge_cpus"]]))
         echoes = []  # stopped after the idle phase: every echo node streams poses under load
-        for mode, extra in modes:
-            remap = [f"/bench/ping:=/bench/{mode}/ping", f"/bench/pong:=/bench/{mode}/pong"]
-            if mode != "floor":  # an echo node of its own
+        for name, mode, extra in modes:
+            remap = [f"/bench/ping:=/bench/{name}/ping", f"/bench/pong:=/bench/{name}/pong"]
+            if mode == "least":
                 echoes.append(self.start([sys.executable, os.path.abspath(__file__), "--echo-node",
-                                          f"__name:=bench_bridge_echo_{mode}", *remap], "echo ready", env)[0])
+                                          f"__name:=bench_bridge_echo_{name}", *remap], "echo ready", env)[0])
             p, line = self.start([sys.executable, os.path.join(HERE, "bridge_baselines.py"),
-                                  mode.split("_")[0], *extra, *remap], "listening on ws://", env)
+                                  mode, *extra, *remap], "listening on ws://", env)
             c = roslibpy.Ros("127.0.0.1", int(line.strip().rsplit(":", 1)[1]))
             c.run(timeout=10)
-            baselines[mode] = (p, c, Pinger(c))
-            baselines[mode][2].ping_pong(70)
+            baselines[name] = (p, c, Pinger(c))
+            baselines[name][2].ping_pong(70)
         idle = {name: [] for name in ("bridge", *baselines)}
         cpu0 = _cpu_jiffies()
         rounds = 10
         for _ in range(rounds):
             idle["bridge"] += ping_pong(max(1, self.args.pings // rounds))
-            for mode, (_, _, pinger) in baselines.items():
-                idle[mode] += pinger.ping_pong(max(1, self.args.pings // rounds))
+            for name, (_, _, pinger) in baselines.items():
+                idle[name] += pinger.ping_pong(max(1, self.args.pings // rounds))
         for name, rtts in idle.items():
             rtts.sort()
             res[f"{name}_idle"] = _p50_p99(rtts)

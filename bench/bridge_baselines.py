@@ -121,16 +121,16 @@ def least():
 
 
 if __name__ == "__main__":
-    modes = {"floor": floor, "least": least}
+    import argparse
     import os
+
     import rosgraph
-    args = rosgraph.myargv(sys.argv)[1:]  # ROS remappings (e.g. /bench/ping:=/x) go to rospy
-    cpus = None
-    if len(args) == 3 and args[1] == "--cpus":  # pinned like the bridge (its cpu_affinity), before any thread
-        cpus = {int(c) for c in args.pop(2).split(",")}
-        args.pop(1)
-    if len(args) != 1 or args[0] not in modes:
-        sys.exit(f"usage: {sys.argv[0]} floor|least [--cpus 1,2] [ROS remappings]")
-    if cpus:
-        os.sched_setaffinity(0, cpus)
-    modes[args[0]]()
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    from unity_bridge.node import apply_cpu_affinity
+    modes = {"floor": floor, "least": least}
+    p = argparse.ArgumentParser(description="an idle baseline for bench_bridge.py")
+    p.add_argument("mode", choices=sorted(modes))
+    p.add_argument("--cpus", default="off", help="pin like the bridge's cpu_affinity (e.g. 1 or 2,3)")
+    args = p.parse_args(rosgraph.myargv(sys.argv)[1:])  # ROS remappings (e.g. /bench/ping:=/x) go to rospy
+    apply_cpu_affinity(args.cpus)  # before any thread starts, the same way the bridge pins itself
+    modes[args.mode]()
