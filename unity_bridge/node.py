@@ -91,9 +91,9 @@ def build_config(args, get_param):
 def apply_cpu_affinity(text):
     """Pin every thread of this process (and so every thread it starts later) to the CPUs ``text`` names
     (config.cpus_from_text; "auto" = the last CPU this process may use). The event loop and rospy's receive
-    threads hand each message to each other; on one core they find it in a warm cache instead of pulling
-    it across cores (measured: 0.1 ms off the idle round trip, 30 % less CPU; docs/bridge.md "CPU
-    affinity"). Returns what was done, for the log; never raises: a CPU this machine lacks is a warning."""
+    threads hand each message to each other; on one core that takes 0.1 ms less at the idle median and 30 %
+    less CPU (measured; most likely a warm cache and no idle core to wake: docs/bridge.md "CPU affinity").
+    Returns what was done, for the log; never raises: a CPU this machine lacks is a warning."""
     want = cpus_from_text(text)
     if want is None or not hasattr(os, "sched_setaffinity"):
         return None

@@ -27,6 +27,7 @@ log = logging.getLogger("unity_bridge")
 
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 _DIRECT_BURST = 16  # messages taken directly per read; then the handler's turn (fairness, as its sleep(0))
+_DATA_OPCODES = frozenset((Opcode.TEXT, Opcode.BINARY, Opcode.CONT))
 
 
 class BridgeConnection(ServerConnection):
@@ -104,7 +105,7 @@ class BridgeConnection(ServerConnection):
         self._queued -= 1
 
     def process_event(self, event):
-        if not isinstance(event, Frame) or event.opcode not in (Opcode.TEXT, Opcode.BINARY, Opcode.CONT):
+        if not isinstance(event, Frame) or event.opcode not in _DATA_OPCODES:
             return super().process_event(event)  # the handshake request, pings, pongs, close
         if (self._reader is not None and event.fin and event.opcode is not Opcode.CONT
                 and not self._fragmented and self._queued == 0 and self._burst < _DIRECT_BURST):
