@@ -52,6 +52,11 @@ class Proc:
         self.log.close()
 
 
+def thread_cpus(pid):
+    """{thread id: the CPUs it may run on} for every thread of process ``pid`` (read back from /proc)."""
+    return {int(tid): os.sched_getaffinity(int(tid)) for tid in os.listdir(f"/proc/{pid}/task")}
+
+
 def start_bridge(*extra):
     p = Proc([sys.executable, "-m", "unity_bridge", "--port", "0", *extra], "unity_bridge", "listening on ws://")
     import re

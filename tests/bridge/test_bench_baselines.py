@@ -1,6 +1,6 @@
-"""bench/bridge_baselines.py: the two idle baselines bench_bridge.py prints next to the bridge's figures
-answer the bench's ping with the pong frame roslibpy waits for (the least bridge through a real rospy echo
-node), and ignore the other ops. If they did not, the bench would compare the bridge with nothing."""
+"""bench/bridge_baselines.py: the idle baselines bench_bridge.py prints next to the bridge's figures (the
+floor, and the least bridge, also pinned with --cpus) answer the bench's ping with the pong frame roslibpy
+waits for (the least bridge through a real rospy echo node), and ignore the other ops. If they did not, the bench would compare the bridge with nothing."""
 import asyncio
 import json
 import os
@@ -8,7 +8,7 @@ import sys
 
 from websockets.asyncio.client import connect
 
-from conftest import ROOT, Proc, run
+from conftest import ROOT, Proc, run, thread_cpus
 
 BASELINES = os.path.join(ROOT, "bench", "bridge_baselines.py")
 
@@ -65,8 +65,7 @@ def test_least_bridge_goes_through_the_rospy_echo_node(roscore):
             raise AssertionError("the least bridge never answered through the echo node")
         run(first_then_rest())
         _check(run(_ping(_url(least), tokens)), tokens)
-        pid = least.proc.pid
-        assert all(os.sched_getaffinity(int(t)) == {cpu} for t in os.listdir(f"/proc/{pid}/task"))
+        assert all(c == {cpu} for c in thread_cpus(least.proc.pid).values())
     finally:
         least.stop()
         echo.stop()

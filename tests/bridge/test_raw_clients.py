@@ -12,7 +12,7 @@ import rosgraph
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
-from conftest import Raw, run, start_bridge
+from conftest import Raw, run, start_bridge, thread_cpus
 
 FIXTURES = os.environ.get("DANDELION_FIXTURES", "/work/shared/fixtures")
 ROWS = [json.loads(line) for line in open(os.path.join(FIXTURES, "client-frames.jsonl"))]
@@ -343,17 +343,13 @@ def test_a_slow_client_does_not_slow_a_fast_one(bridge):
     run(main())
 
 
-def _thread_cpus(pid):
-    return {int(tid): os.sched_getaffinity(int(tid)) for tid in os.listdir(f"/proc/{pid}/task")}
-
-
 def test_cpu_affinity(bridge, roscore):
     # The module's bridge runs with the default (auto): every thread, rospy's and the event loop's, on one
     # CPU, the last this process may use; with off (or '') the scheduler may move it anywhere; a CPU the machine
     # lacks is a warning, not a failure.
     allowed = os.sched_getaffinity(0)
     want = {max(allowed)}
-    threads = _thread_cpus(bridge.proc.pid)
+    threads = thread_cpus(bridge.proc.pid)
     assert len(threads) >= 5, threads  # rospy's xmlrpc, registration, receive threads and the loop
     assert all(c == want for c in threads.values()), threads
     if len(allowed) > 1:
@@ -364,7 +360,7 @@ def test_cpu_affinity(bridge, roscore):
                                 (f"{last},9999", want, f"cpu_affinity {last},9999: CPUs 9999 are not available here")):
         b = start_bridge("--cpu-affinity", opt, "--client-count-topic", "", "--name", "unity_bridge_cpus")
         try:
-            assert all(c == cpus for c in _thread_cpus(b.proc.pid).values()), opt
+            assert all(c == cpus for c in thread_cpus(b.proc.pid).values()), opt
             if log_text:
                 assert log_text in b.output(), b.output()
         finally:

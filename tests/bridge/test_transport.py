@@ -1,4 +1,5 @@
-"""The websocket transport's prompt ACKs and direct writes, and the bridge's options (no ROS needed)."""
+"""The websocket transport's prompt ACKs, direct writes and direct reads, and the bridge's options (no ROS
+needed)."""
 import asyncio
 import json
 import socket
