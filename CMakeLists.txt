@@ -13,7 +13,10 @@ add_service_files(FILES ${_srvs})
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 # Sourcing devel/setup.bash puts the project's venv (.venv, made by `make setup`) first on PATH, so
-# `#!/usr/bin/env python3` nodes run on the interpreter that sees rospy and the pinned PyPI set.
+# `#!/usr/bin/env python3` nodes run on the interpreter that sees rospy and the pinned PyPI set. The venv sits
+# in the package's real directory (the workspace's source space is a farm of links to it).
+get_filename_component(DANDELION_REAL_ROOT "${CMAKE_CURRENT_SOURCE_DIR}/package.xml" REALPATH)
+get_filename_component(DANDELION_REAL_ROOT "${DANDELION_REAL_ROOT}" DIRECTORY)
 catkin_add_env_hooks(50.dandelion_venv SHELLS sh DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}/env-hooks)
 
 catkin_package(CATKIN_DEPENDS message_runtime rospy std_msgs geometry_msgs std_srvs visualization_msgs)

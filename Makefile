@@ -15,7 +15,7 @@ export PATH := $(VENV)/bin:/usr/bin:/bin:/usr/sbin:/sbin:$(PATH)
 ENV := source $(WS)/devel/setup.bash &&
 PYTEST_ARGS ?=
 
-.PHONY: help setup apt venv ws test test-unit demo bench clean
+.PHONY: help setup apt venv ws ws-source test test-unit demo bench clean
 
 help:
 	@sed -n '2,6p' $(ROOT)/Makefile
@@ -28,7 +28,7 @@ apt:
 
 venv: $(VENV)/.installed
 
-$(VENV)/.installed: $(ROOT)/requirements.txt $(ROOT)/constraints.txt
+$(VENV)/.installed: $(ROOT)/requirements.txt $(ROOT)/constraints.txt $(ROOT)/tools/venv/dandelion_venv_first.py
 	@[ -x $(PY) ] || { echo "venv: creating $(VENV) from $(SYSPY) --system-site-packages"; \
 	  $(SYSPY) -m venv --system-site-packages $(VENV); }
 	@echo "venv: installing the pinned PyPI set"
@@ -36,17 +36,22 @@ $(VENV)/.installed: $(ROOT)/requirements.txt $(ROOT)/constraints.txt
 	@if $(PY) -m pip list --local 2>/dev/null | grep -qi '^empy '; then \
 	  echo "venv: empy was pip-installed into the venv; removing it (catkin needs Debian's empy 3)"; \
 	  $(PY) -m pip uninstall -y -q empy; fi
+	@site=$$($(PY) -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])') && \
+	  cp $(ROOT)/tools/venv/dandelion_venv_first.py $$site/ && \
+	  echo "import dandelion_venv_first" > $$site/dandelion_venv_first.pth
 	@touch $@
 
-ws: $(WS)/devel/.built
+# The source space is a link farm of the package (tools/ws-source.sh says why), laid out before catkin runs.
+ws: ws-source $(WS)/devel/.built
+
+ws-source:
+	@bash $(ROOT)/tools/ws-source.sh $(ROOT) $(WS)
 
 # Rebuild only when what catkin generates from changes (messages, services, build files, env hooks);
 # --force-cmake because CMake globs msg/ and srv/ only when it configures, so a new .msg needs it.
 WS_INPUTS := $(ROOT)/package.xml $(ROOT)/CMakeLists.txt $(ROOT)/setup.py \
   $(wildcard $(ROOT)/msg/*.msg $(ROOT)/srv/*.srv $(ROOT)/env-hooks/* $(ROOT)/nodes/* $(ROOT)/tests/ros/*.test)
-$(WS)/devel/.built: $(VENV)/.installed $(WS_INPUTS)
-	@mkdir -p $(WS)/src
-	@[ -L $(WS)/src/dandelion ] || ln -sfn $(ROOT) $(WS)/src/dandelion
+$(WS)/devel/.built: $(VENV)/.installed $(WS_INPUTS) $(ROOT)/tools/ws-source.sh
 	@echo "ws: catkin_make in $(WS) (python: $(PY))"
 	@cd $(WS) && catkin_make --force-cmake -DPYTHON_EXECUTABLE=$(PY) -DCATKIN_ENABLE_TESTING=ON > $(WS)/catkin_make.log 2>&1 \
 	  || { tail -40 $(WS)/catkin_make.log; echo "ws: catkin_make failed, full log in $(WS)/catkin_make.log"; exit 1; }

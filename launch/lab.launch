@@ -22,7 +22,7 @@
   <arg name="takeoff_height_m" default="0.5"/>
   <arg name="machine_address" default="localhost" doc="host of the crazyflie node (the one with the Crazyradios)"/>
   <arg name="machine_user" default="$(optenv USER root)"/>
-  <arg name="env_loader" default="$(find dandelion)/.ws/devel/env.sh" doc="env script on that host"/>
+  <arg name="env_loader" default="$(find dandelion)/../../devel/env.sh" doc="env script on that host"/>
 
   <machine name="radio" address="$(arg machine_address)" user="$(arg machine_user)"
            env-loader="$(arg env_loader)" default="never"/>
