@@ -28,6 +28,7 @@ from dandelion.drivers.base import (BatteryState, DroneHealth, DroneLink, DroneP
 from dandelion.drivers.config import CrazyflieConfig, DriverSettings, SwarmConfig
 from dandelion.drivers.health import HealthMonitor
 from dandelion.drivers.scheduler import GatePlan, SchedulerThread
+from dandelion.warning_filters import import_cflib
 
 log = logging.getLogger(__name__)
 
@@ -40,8 +41,7 @@ def init_cflib():
     global _crtp_ready
     with _crtp_lock:
         if not _crtp_ready:
-            import cflib.crtp
-            cflib.crtp.init_drivers()
+            import_cflib("cflib.crtp").init_drivers()
             _crtp_ready = True
 
 
