@@ -2,6 +2,7 @@
 #   make setup   Debian ROS packages (only missing ones), .venv (pinned PyPI set), catkin workspace .ws
 #   make demo    the main job: the full system with simulated drones, headless
 #   make test    every test: pytest (unit, protocol, real clients) and the rostests, driven by pytest
+#   make test-fast  the unit lane only (pure code and protocol cores, stepped time)
 #   make bench   the benchmarks under bench/ (figures and ratios, never pass/fail on time)
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
@@ -15,10 +16,10 @@ export PATH := $(VENV)/bin:/usr/bin:/bin:/usr/sbin:/sbin:$(PATH)
 ENV := source $(WS)/devel/setup.bash &&
 PYTEST_ARGS ?=
 
-.PHONY: help setup apt venv ws ws-source test test-unit demo bench clean
+.PHONY: help setup apt venv ws ws-source test test-fast demo bench clean
 
 help:
-	@sed -n '2,6p' $(ROOT)/Makefile
+	@sed -n '2,7p' $(ROOT)/Makefile
 
 setup: apt venv ws
 	@bash $(ROOT)/tools/npm-setup.sh
@@ -60,8 +61,9 @@ $(WS)/devel/.built: $(VENV)/.installed $(WS_INPUTS) $(ROOT)/tools/ws-source.sh
 test: setup
 	@$(ENV) cd $(ROOT) && $(PY) -m pytest $(PYTEST_ARGS) tests
 
-test-unit: setup
-	@$(ENV) cd $(ROOT) && $(PY) -m pytest $(PYTEST_ARGS) tests/unit
+# The fast lane: pure code and protocol cores in stepped time (markers: tests/conftest.py).
+test-fast: setup
+	@$(ENV) cd $(ROOT) && $(PY) -m pytest -m unit $(PYTEST_ARGS) tests
 
 demo: setup
 	@$(ENV) cd $(ROOT) && $(PY) -m dandelion.demo $(DEMO_ARGS)
