@@ -16,6 +16,9 @@
   <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
   <arg name="direct_write" default="true"/>       <!-- an idle client's frame goes out from rospy's thread -->
   <arg name="direct_read" default="true"/>        <!-- a client's message is handled as it is read -->
+  <!-- a new topic's messages of its first seconds are replayed to each ROS subscriber that connects
+       within them (what a client publishes at once after advertising arrives); 0 = off -->
+  <arg name="replay_window_s" default="1.0"/>
   <!-- CPUs the bridge runs on: auto = one (the last this machine allows), e.g. "3" or "2,3", off = any -->
   <arg name="cpu_affinity" default="auto"/>
   <arg name="node_name" default="unity_bridge"/>
@@ -42,6 +45,7 @@
     <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
     <param name="direct_write" value="$(arg direct_write)"/>
     <param name="direct_read" value="$(arg direct_read)"/>
+    <param name="replay_window_s" value="$(arg replay_window_s)"/>
     <param name="cpu_affinity" value="$(arg cpu_affinity)" type="str"/>
   </node>
 

@@ -26,6 +26,7 @@ class BridgeConfig:
     direct_write: bool = True         # an idle client's frame is written by the thread that made it
     direct_read: bool = True          # a client's message is handled as it is read, not via a task
     cpu_affinity: str = "auto"        # "auto" = one CPU (the last one allowed), "2" or "2,3" = those, "off" = any
+    replay_window_s: float = 1.0      # a new topic's first messages reach ROS subscribers connecting this late
 
     def validate(self, source="unity_bridge"):
         """Raises ValueError naming the option (and ``source``, e.g. the node name) for a bad value."""
@@ -48,8 +49,10 @@ class BridgeConfig:
             v = getattr(self, key)
             if not isinstance(v, (int, float)) or not v > 0:
                 bad(key, f"must be a positive number of seconds, got {v!r}")
-        if not isinstance(self.ping_interval_s, (int, float)) or self.ping_interval_s < 0:
-            bad("ping_interval_s", f"must be >= 0, got {self.ping_interval_s!r}")
+        for key in ("ping_interval_s", "replay_window_s"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
+                bad(key, f"must be a number of seconds >= 0 (0 = off), got {v!r}")
         for key in ("topics_glob", "services_glob", "params_glob"):
             v = getattr(self, key)
             if isinstance(v, str):

@@ -48,6 +48,8 @@ OPTIONS = [  # (name, type, help)
                            "event loop (lower latency; true/false)"),
     ("direct_read", flag, "handle a client's message as it is read, without waking a task for it "
                           "(lower latency; true/false)"),
+    ("replay_window_s", float, "a new topic's messages of its first N seconds also reach ROS subscribers "
+                               "that connect within them (0 = off)"),
     ("cpu_affinity", str, "CPUs the bridge runs on: auto (one: the last allowed), ids like 3 or 2,3, or off "
                           "(any; the scheduler moves it)"),
 ]
@@ -167,7 +169,7 @@ def main(argv=None):
                 log.exception("bridge worker failed")
         pool.submit(run)
 
-    graph = RospyGraph()
+    graph = RospyGraph(replay_window_s=cfg.replay_window_s)
     count = ClientCountPublisher(cfg.client_count_topic)
     bridge = Bridge(graph, cfg, spawn=spawn, on_client_count=count)
     count(0)

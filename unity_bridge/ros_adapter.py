@@ -4,15 +4,113 @@ The only bridge module that imports rospy. Call ``rospy.init_node`` before const
 """
 import collections
 import concurrent.futures
+import io
+import logging
 import select
 import threading
+import time
 import warnings
 
 import roslib.message
 import rosgraph
 import rospy
+import rospy.msg
 
 from .protocol.graph import RosGraph
+
+log = logging.getLogger("unity_bridge")
+
+
+class _Replay(rospy.SubscribeListener):
+    """A new publisher's first ``window_s``: what it publishes is kept (serialized, the newest ``maxlen``)
+    and written to each ROS subscriber that connects within the window before anything newer, so that
+    what a client publishes right after it advertises is not lost while subscribers connect.
+
+    rospy adds a subscriber's connection to the publisher first and tells the listeners (``peer_subscribe``)
+    after, so a plain publish in between would reach the new subscriber before the replay. So in the window
+    every message is written only to the connections that have been caught up (``caught_up``); a connection
+    is caught up by ``peer_subscribe`` (through ``_Publisher._peer_connected``, which holds the publisher's
+    write turn, so no write runs beside it). After the window the publisher writes through rospy as usual.
+    Everything here runs under rospy's per-topic lock (``publock``), as rospy's own publish does."""
+
+    def __init__(self, pub, window_s, maxlen, on_peer):
+        self._impl = pub.impl
+        self._until = time.monotonic() + window_s
+        self._on_peer = on_peer
+        self.history = collections.deque(maxlen=maxlen)
+        self.open = True
+        self._caught_up = set()
+        self._impl.add_subscriber_listener(self)
+        with self._impl.publock:  # connected before the listener was in place: they need no replay
+            self._caught_up.update(self._impl.connections)
+
+    def peer_subscribe(self, topic_name, topic_publish, peer_publish):
+        if self.open:
+            self._on_peer()
+
+    def expired(self):
+        return time.monotonic() >= self._until
+
+    def close(self):
+        with self._impl.publock:
+            self.open = False
+            self.history.clear()
+            self._caught_up.clear()
+
+    def write(self, msg):
+        """Publish ``msg`` to the caught-up subscribers and keep it for the ones still to come."""
+        impl = self._impl
+        with impl.publock:
+            impl.seq += 1
+            b = io.BytesIO()
+            rospy.msg.serialize_message(b, impl.seq, msg)
+            data = b.getvalue()
+            self.history.append(data)
+            if impl.is_latch:
+                impl.latch = msg
+            self._send(data, [c for c in impl.connections if c in self._caught_up])
+
+    def catch_up(self):
+        """Write the history to every connection not caught up yet. For a latched topic the newest message
+        is left to rospy, which sends its latch to each new subscriber right after this."""
+        impl = self._impl
+        with impl.publock:
+            if not self.open:
+                return 0
+            live = impl.connections
+            self._caught_up.intersection_update(live)
+            history = list(self.history)
+            if impl.is_latch and history:
+                history.pop()
+            n = 0
+            for c in live:
+                if c not in self._caught_up:
+                    self._caught_up.add(c)
+                    for data in history:
+                        if not self._send(data, [c]):
+                            break
+                    n += 1
+            if n:
+                log.debug("%s: %d message(s) of its first %.3g s replayed to %d new subscriber(s)",
+                          impl.resolved_name, len(history), self._until - time.monotonic(), n)
+            return n
+
+    def _send(self, data, conns):
+        """rospy's write of one serialized message (``_PublisherImpl.publish``) to ``conns``; a connection
+        that fails is closed (rospy then drops it). False if one failed."""
+        impl, ok = self._impl, True
+        for c in conns:
+            try:
+                if not rospy.is_shutdown():
+                    c.write_data(data)
+                    impl.message_data_sent += len(data)
+            except Exception:
+                ok = False
+                try:
+                    c.close()
+                except Exception:
+                    pass
+        return ok
 
 
 class _Publisher:
@@ -24,9 +122,12 @@ class _Publisher:
     - when nothing is queued and every subscriber socket has room (select says writable), the message is
       written at once by the caller (no thread hand-off: the lowest latency);
     - otherwise it goes into a deque (bounded, newest wins) that this topic's writer thread drains, so a
-      ROS subscriber that stops reading blocks only that thread, never the event loop."""
+      ROS subscriber that stops reading blocks only that thread, never the event loop.
 
-    def __init__(self, topic, msg_class, latch, queue_size):
+    For its first ``replay_window_s`` it also replays its messages to subscribers that connect (_Replay);
+    then ``_write`` is rebound to the plain rospy publish, so later messages cost what they did without it."""
+
+    def __init__(self, topic, msg_class, latch, queue_size, replay_window_s=0.0):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", SyntaxWarning)  # "explicit queue_size": we queue ourselves
             self.pub = rospy.Publisher(topic, msg_class, latch=latch, queue_size=None)
@@ -35,6 +136,10 @@ class _Publisher:
         self._cv = threading.Condition()
         self._busy = False   # a write is in progress (inline or by the thread): keeps the order
         self._closed = False
+        self._replay = None
+        if replay_window_s > 0:
+            self._write = self._write_in_window
+            self._replay = _Replay(self.pub, replay_window_s, max(1, queue_size), self._peer_connected)
         self._thread = threading.Thread(target=self._run, name=f"pub{topic}", daemon=True)
         self._thread.start()
 
@@ -75,6 +180,45 @@ class _Publisher:
         except Exception as e:  # a closed connection, a serialization error: log, keep going
             rospy.logwarn_throttle(5.0, f"unity_bridge: publishing on {self.pub.resolved_name}: {e}")
 
+    def _write_in_window(self, m):
+        r = self._replay
+        if r.open and not r.expired():
+            try:
+                r.write(m)
+            except Exception as e:
+                rospy.logwarn_throttle(5.0, f"unity_bridge: publishing on {self.pub.resolved_name}: {e}")
+            return
+        self._end_window()
+        self._write(m)
+
+    def _end_window(self):
+        """The window is over: drop the history; from now on every write is rospy's plain publish."""
+        self._replay.close()
+        self.__dict__.pop("_write", None)  # the class's _write again (the instance's one was the window's)
+
+    def _peer_connected(self):
+        """A subscriber connected (rospy's connection thread): take the write turn (publishes meanwhile
+        queue for the writer thread, so the event loop never waits for a replay), catch it up, give the
+        turn back."""
+        with self._cv:
+            while self._busy and not self._closed:
+                self._cv.wait(0.005)  # a poll: the turn's holders notify the writer thread, not us
+            if self._closed:
+                return
+            self._busy = True
+        try:
+            if self._replay.expired():
+                self._end_window()
+            else:
+                self._replay.catch_up()
+        except Exception:
+            log.exception("replaying the first messages of %s", self.pub.resolved_name)
+        finally:
+            with self._cv:
+                self._busy = False
+                if self.queue:
+                    self._cv.notify()
+
     def _run(self):
         while True:
             with self._cv:
@@ -96,6 +240,8 @@ class _Publisher:
         with self._cv:
             self._closed = True
             self._cv.notify()
+        if self._replay is not None:
+            self._replay.close()
         self.pub.unregister()
 
 
@@ -115,7 +261,8 @@ def _cached_class(cache, load, kind, type_name):
 
 
 class RospyGraph(RosGraph):
-    def __init__(self, call_threads=16):
+    def __init__(self, call_threads=16, replay_window_s=1.0):
+        self._replay_window_s = replay_window_s   # _Publisher / _Replay
         self._local = threading.local()  # xmlrpc's ServerProxy is not thread-safe ("Request-sent" errors)
         self._msg_classes = {}
         self._srv_classes = {}
@@ -183,7 +330,7 @@ class RospyGraph(RosGraph):
 
     # ----------------------------------------------------------------- topics
     def advertise(self, topic, msg_class, latch, queue_size):
-        return _Publisher(topic, msg_class, latch, queue_size)
+        return _Publisher(topic, msg_class, latch, queue_size, self._replay_window_s)
 
     def subscribe(self, topic, msg_class, callback):
         def on_msg(msg):

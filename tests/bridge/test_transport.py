@@ -236,7 +236,7 @@ def test_no_direct_write_once_the_connection_is_closed():
 @pytest.mark.parametrize("key,value", [
     ("address", "not-an-ip"), ("port", 70000), ("max_clients", 0), ("max_frame_bytes", -1),
     ("client_service_timeout_s", 0), ("ping_interval_s", -1), ("tcp_quickack", "yes"), ("direct_write", 1), ("direct_read", "on"),
-    ("token", 5),
+    ("token", 5), ("replay_window_s", -0.5), ("replay_window_s", "1 s"),
     ("topics_glob", [1, 2]),
 ])
 def test_bad_options_are_named(key, value):
