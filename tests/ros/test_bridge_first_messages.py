@@ -7,7 +7,8 @@ connects on a loaded machine) and one whose window is short (what comes after it
   websocket client), and the same as ROS# sends it (binary frames) and through an implicit advertise
   (publish with type);
 - a subscriber that comes after the burst, within the window, gets all 10 in order;
-- a subscriber that connects while a stream is flowing gets every message once, in order;
+- a subscriber that connects while a stream is flowing (the bridge's own, for a second client) gets every
+  message once, in order, and so does the one that was there first;
 - a latched topic: a late subscriber gets every message once (the latch is not doubled);
 - after the window nothing old is replayed: a late subscriber gets only what comes after it connected.
 """
@@ -136,31 +137,41 @@ class FirstMessagesTest(unittest.TestCase):
             self.assertEqual(c.wait_for(len(want) + 1), want + ["next"])
 
     def test_subscriber_joining_a_flowing_stream_gets_each_message_once_in_order(self):
+        # The late subscriber is the bridge's own rospy subscriber, for a second client (a second node:
+        # rospy shares one connection among a node's subscribers of a topic, so a second one here would
+        # only see what this node's connection gets).
         topic = "/first/stream"
         early = Collector(topic)
-        sent = []
-        with connect(self.url, open_timeout=10) as ws:
+        sent, late = [], []
+        with connect(self.url, open_timeout=10) as ws, connect(self.url, open_timeout=10) as other:
             ws.send(advertise(topic, queue_size=1000))
 
             def send(n):
                 for _ in range(n):
                     sent.append(f"{topic} {len(sent)}")
                     ws.send(publish(topic, sent[-1]))
+
+            def take(timeout_s):
+                try:
+                    late.append(json.loads(other.recv(timeout=timeout_s))["msg"]["data"])
+                    return True
+                except TimeoutError:
+                    return False
             send(100)
             handled(ws)
-            late = []
-            t = threading.Thread(target=lambda: late.append(Collector(topic)))
-            t.start()
-            # The stream goes on while the late subscriber registers and connects (at most 900 more, so
-            # that all of them fit the replay's 1000), and 100 more after it is connected.
-            while len(sent) < 1000 and not (late and late[0].sub.get_num_connections()):
+            other.send(json.dumps({"op": "subscribe", "topic": topic, "type": "std_msgs/String",
+                                   "queue_length": 2000}))
+            # The stream goes on while the bridge subscribes and connects (at most 900 more, so that all of
+            # them fit the replay's 1000), and 100 more once the second client gets messages.
+            while len(sent) < 1000 and not take(0):
                 send(1)
                 time.sleep(0.0005)
-            t.join()
-            late[0].wait_connected()
             send(100)
+            while len(late) < len(sent) and take(WAIT_S):
+                pass
+            take(0.3)  # nothing more (a duplicate) follows
             self.assertEqual(early.wait_for(len(sent)), sent)
-            self.assertEqual(late[0].wait_for(len(sent)), sent)
+            self.assertEqual(late, sent)
 
     def test_latched_topic_late_subscriber_gets_each_message_once(self):
         topic = "/first/latched"
