@@ -35,7 +35,8 @@ class _Replay(rospy.SubscribeListener):
 
     def __init__(self, pub, window_s, maxlen, on_peer):
         self._impl = pub.impl
-        self._until = time.monotonic() + window_s
+        self._t0 = time.monotonic()
+        self._until = self._t0 + window_s
         self._on_peer = on_peer
         self.history = collections.deque(maxlen=maxlen)
         self.open = True
@@ -52,8 +53,11 @@ class _Replay(rospy.SubscribeListener):
         return time.monotonic() >= self._until
 
     def close(self):
-        with self._impl.publock:
-            self.open = False
+        self.open = False
+        lock = self._impl.publock
+        if lock is None:  # rospy has closed the topic already (unregistered)
+            return
+        with lock:
             self.history.clear()
             self._caught_up.clear()
 
@@ -91,8 +95,8 @@ class _Replay(rospy.SubscribeListener):
                             break
                     n += 1
             if n:
-                log.debug("%s: %d message(s) of its first %.3g s replayed to %d new subscriber(s)",
-                          impl.resolved_name, len(history), self._until - time.monotonic(), n)
+                log.debug("%s: %d message(s) replayed to %d new subscriber(s), %.0f ms after the advertise",
+                          impl.resolved_name, len(history), n, (time.monotonic() - self._t0) * 1e3)
             return n
 
     def _send(self, data, conns):

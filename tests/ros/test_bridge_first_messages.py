@@ -10,7 +10,7 @@ connects on a loaded machine) and one whose window is short (what comes after it
 - a subscriber that connects while a stream is flowing (the bridge's own, for a second client) gets every
   message once, in order, and so does the one that was there first;
 - a latched topic: a late subscriber gets every message once (the latch is not doubled);
-- after the window nothing old is replayed: a late subscriber gets only what comes after it connected.
+- after the window nothing old is replayed: a late subscriber gets only new messages, in order.
 """
 import json
 import threading
@@ -91,36 +91,26 @@ class FirstMessagesTest(unittest.TestCase):
     def burst(self, topic, n=10):
         return [f"{topic} {i}" for i in range(n)]
 
-    def test_subscriber_before_the_advertise_gets_the_whole_burst(self):
-        topic = "/first/before"
+    def check_burst_reaches_the_earlier_subscriber(self, topic, first=(), binary=False, **publish_extra):
+        """A rospy subscriber first; then ``first`` and a burst of 10 publishes, sent at once."""
         c = Collector(topic)
         want = self.burst(topic)
         with connect(self.url, open_timeout=10) as ws:
-            ws.send(advertise(topic))
-            for text in want:
-                ws.send(publish(topic, text))
+            for f in [*first, *(publish(topic, text, **publish_extra) for text in want)]:
+                ws.send(f.encode("ascii") if binary else f)
             self.assertEqual(c.wait_for(len(want)), want)
 
+    def test_subscriber_before_the_advertise_gets_the_whole_burst(self):
+        self.check_burst_reaches_the_earlier_subscriber("/first/before", [advertise("/first/before")])
+
     def test_implicit_advertise_gets_the_whole_burst(self):
-        topic = "/first/implicit"
-        c = Collector(topic)
-        want = self.burst(topic)
-        with connect(self.url, open_timeout=10) as ws:
-            for text in want:
-                ws.send(publish(topic, text, type="std_msgs/String"))
-            self.assertEqual(c.wait_for(len(want)), want)
+        self.check_burst_reaches_the_earlier_subscriber("/first/implicit", type="std_msgs/String")
 
     def test_rossharp_burst_reaches_a_subscriber_that_was_there_first(self):
         # As ROS# sends it: ASCII JSON in binary frames, "id": null, ROS 2's type form.
         topic = "/first/rossharp"
-        c = Collector(topic)
-        want = self.burst(topic)
-        with connect(self.url, open_timeout=10) as ws:
-            ws.send(json.dumps({"op": "advertise", "id": None, "topic": topic,
-                                "type": "std_msgs/msg/String"}).encode("ascii"))
-            for text in want:
-                ws.send(publish(topic, text, id=None).encode("ascii"))
-            self.assertEqual(c.wait_for(len(want)), want)
+        adv = json.dumps({"op": "advertise", "id": None, "topic": topic, "type": "std_msgs/msg/String"})
+        self.check_burst_reaches_the_earlier_subscriber(topic, [adv], binary=True, id=None)
 
     def test_subscriber_that_comes_during_the_window_gets_the_whole_burst(self):
         topic = "/first/during"
@@ -194,9 +184,18 @@ class FirstMessagesTest(unittest.TestCase):
             time.sleep(1.5)  # the short bridge's window (0.3 s) is over: the wait only has to be longer
             c = Collector(topic)
             c.wait_connected()
-            ws.send(publish(topic, "late"))
-            self.assertEqual(c.wait_for(1), ["late"])
-
+            # The subscriber's side may count its connection before the bridge's side has added it, so
+            # publish until one arrives: what arrives is new, in order, and none of the burst.
+            lates = []
+            while not c.got and len(lates) < 2000:
+                lates.append(f"late {len(lates)}")
+                ws.send(publish(topic, lates[-1]))
+                time.sleep(0.01)
+            got = c.wait_for(1)
+            self.assertTrue(got, "no message reached the late subscriber")
+            self.assertIn(got[0], lates)
+            start = lates.index(got[0])
+            self.assertEqual(got, lates[start:start + len(got)])
 
 if __name__ == "__main__":
     rospy.init_node("test_bridge_first_messages")
