@@ -119,7 +119,7 @@ def test_cli_writes_results_json_md_and_figures(tmp_path, capsys):
     for f in ("fig6_xy_position.png", "fig7_speed_position.png", "fig6_xy_full-state.png", "fig7_speed_full-state.png"):
         assert (out / f).stat().st_size > 10_000
     err = capsys.readouterr().err
-    assert "[1/8] star position run 1/2" in err and "wrote" in err
+    assert "[1/8] star position paper run 1/2" in err and "wrote" in err
 
 
 @pytest.mark.parametrize("args,msg", [

@@ -55,6 +55,9 @@ class FollowController(abc.ABC):
         self._hand_vel = None
         self._hand_acc = np.zeros(3)
         self._last = None
+        f = params.follow
+        self.tracking = f.tracking
+        self._predict_s = f.predict_s if f.tracking != "paper" else 0.0
 
     @property
     def n(self) -> int:
@@ -109,6 +112,13 @@ class FollowController(abc.ABC):
             self._last_t = float(now_s)
         self._hand = hand.copy()
         self._hand_vel = hv.copy()
+        tau = self._predict_s
+        if tau > 0:
+            # Latency compensation: the hand where it will be when the setpoint acts, from its estimated
+            # velocity and acceleration (constant-acceleration prediction over the pipeline delay).
+            acc = self._hand_acc
+            hand = hand + tau * hv + (0.5 * tau * tau) * acc
+            hv = hv + tau * acc
         sp = self._step(dt, hand, hv, self._hand_acc, np.asarray(drone_pos, float).reshape(self.n, 3))
         self._last = sp
         return self._copy(sp)
@@ -189,6 +199,16 @@ class ImpedanceCascade(FollowController):
         self._maps_for = None                                   # the A_d the cached map was built from
         self._map = None
         self._map_still = self._link_map(np.eye(2), np.zeros(2))     # dt = 0: the state does not move
+        self._force_in = None                                   # (3,) how an external force enters a step
+        # Feed-forward of the links' response to the hand's motion (follow.tracking): a shadow link driven
+        # by the hand's velocity alone, [s, ṡ | the hand's row], stepped with the same map as the links.
+        self._shadow = np.zeros((1, 15))
+        imp = params.impedance
+        self._steady_gain = -imp.force_sign * imp.velocity_gain_ns_m / imp.stiffness_n_m
+        self._ff = np.zeros(9)
+        # External forces on the drones' links (N) and the link → drone map for them.
+        self._f_ext = None
+        self._link_child = np.asarray(t.child, int)
 
     def _reset(self, drone_pos):
         """Links start so that every proposal equals the drone's current position (no jump at the start:
@@ -202,6 +222,8 @@ class ImpedanceCascade(FollowController):
         t = self.topology
         parent_pos = np.where((t.parent == HAND)[:, None], self._hand, start[np.maximum(t.parent, 0)])
         self.links.reset(dx=start[t.child] - parent_pos - self._dof)
+        self._shadow[:] = 0.0
+        self._ff[:] = 0.0
         self._state[:, :3] = self.links.dx
         self._state[:, 3:] = self.links.dv
         self.links.dx, self.links.dv = self._x[:, 0:3], self._x[:, 3:6]
@@ -212,6 +234,9 @@ class ImpedanceCascade(FollowController):
         and prop = [x_p + Δx', v_p + Δẋ', a_p + Δẍ'] the parent's reference moved by it (the offset o_i − o_p
         is added after). Columns are 3 axes per quantity."""
         t_state, t_parent = self._link_maps(ad, bd)
+        imp = self.links.params
+        self._force_in = np.array([bd[0], bd[1], (1.0 - imp.stiffness_n_m * bd[0] - imp.damping_ns_m * bd[1])
+                                   / imp.mass_kg])
         m = np.zeros((15, 18))
         m[:6, :9] = m[:6, 9:] = t_state
         m[6:, :9] = t_parent
@@ -247,16 +272,65 @@ class ImpedanceCascade(FollowController):
         else:
             m = self._map_still
         dot = np.dot                                            # cheaper than @ for these small 2-D arrays
+        ff = self._feedforward(dt_s, m, buf[n])
+        f_ext = self._f_ext if dt_s > 0 else None
         for sl, gather, children, w, dof9 in self._levels:
             xl = x[sl]
             xl[:, 6:] = buf[gather]                             # the parents' references (a row of the hand: broadcast)
             q = dot(xl, m)                                      # (L, 18) [Δx', Δẋ', Δẍ', prop]
+            if f_ext is not None:                               # F_ext enters each link like F (ZOH)
+                inc = (f_ext[self._link_child[sl]][:, None, :] * self._force_in[None, :, None]).reshape(-1, 9)
+                q[:, :9] += inc
+                q[:, 9:] += inc
             if dt_s > 0:
                 xl[:, :6] = q[:, :6]
             prop = q[:, 9:] + dof9                              # x_p + (o_i − o_p) + Δx, v_p + Δẋ, a_p + Δẍ
+            if ff is not None:
+                prop += ff                                      # the links' response to the hand, added back
             buf[children] = prop if w is None else dot(w, prop)   # mean over incoming links
         # Views of the buffer: step() copies them, and holds them only until the next _step.
         return Setpoints._owned(buf[:n, 0:3], buf[:n, 3:6], buf[:n, 6:9], self.mode, self._zero_yaw)
+
+    def _feedforward(self, dt_s, m, hand_row):
+        """The term (9,) [position, velocity, acceleration] added to every link's proposal, or None (paper).
+
+        feedforward: minus the state of a shadow link driven by the hand's velocity alone (F = sign·K_v·v_h),
+        i.e. exactly what the hand's motion does to every link of the cascade when nothing else acts on it
+        (a child link sees its parent's reference velocity, which is then the hand's). The links themselves,
+        M, D, K and their response to anything else (a push, a neighbour, the start), are unchanged.
+        steady: the steady-state part of it only, sign·K_v/K · (v_h, a_h) taken back."""
+        if self.tracking == "feedforward":
+            xs = self._shadow
+            xs[0, 6:] = hand_row
+            q = np.dot(xs, m)
+            if dt_s > 0:
+                xs[0, :6] = q[0, :6]
+            np.negative(q[0, :9], out=self._ff)
+            return self._ff
+        if self.tracking == "steady":
+            g = self._steady_gain
+            self._ff[0:3] = g * hand_row[3:6]
+            self._ff[3:6] = g * hand_row[6:9]
+            self._ff[6:9] = 0.0
+            return self._ff
+        return None
+
+    def push(self, force_n) -> None:
+        """An external force (N, 3) N on each drone's links from now on (a step disturbance: a pull on the
+        cord, a hand pushing the drone away); None or zeros: none. Non-finite entries count as zero."""
+        if force_n is None:
+            self._f_ext = None
+            return
+        f = np.nan_to_num(np.asarray(force_n, float).reshape(self.n, 3), nan=0.0, posinf=0.0, neginf=0.0)
+        self._f_ext = f if np.any(f) else None
+
+    def displace(self, drone: int, delta_m) -> None:
+        """A step disturbance of position: drone's links (its reference) are moved by delta_m (3,) m; the
+        links then bring it back as a mass-damper-spring does."""
+        d = np.asarray(delta_m, float).reshape(3)
+        if not np.all(np.isfinite(d)) or not 0 <= int(drone) < self.n:
+            raise ValueError(f"displace: drone {drone!r} out of range or non-finite delta {delta_m!r}")
+        self._state[self._link_child == int(drone), :3] += d
 
 
 class ApfFollow(FollowController):

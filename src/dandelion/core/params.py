@@ -49,6 +49,18 @@ def _setpoint_mode(source, key, v):
         raise ConfigError(source, key, str(exc)) from None
 
 
+TRACKING_MODES = ("paper", "steady", "feedforward")
+
+
+def _tracking(source, key, v):
+    """How the impedance links' reference follows the hand: paper | steady | feedforward."""
+    k = str(v).strip().lower().replace("-", "_").replace("_", "")
+    for m in TRACKING_MODES:
+        if m == k:
+            return m
+    raise ConfigError(source, key, f"unknown tracking mode {v!r}: expected one of {list(TRACKING_MODES)}")
+
+
 def _offsets(source, key, offs):
     """Formation offsets: a non-empty list of [x, y] or [x, y, z] (m)."""
     if not isinstance(offs, (list, tuple)) or not offs:
@@ -139,11 +151,17 @@ class FollowParams:
     """How the follow controllers run. setpoint_mode: position | full_state (spec §4 'beyond the paper').
     velocity_window_s: hand velocity from the mocap poses over this window (spec §4).
     hand_accel_tau_s: low-pass time constant of the hand acceleration estimate used as feed-forward.
-    loop_rate_hz: nominal control rate (the impedance links use the measured period)."""
+    loop_rate_hz: nominal control rate (the impedance links use the measured period).
+    tracking: paper (the links alone: each lags K_v/K), steady (the links' steady lag added back to the
+    reference) or feedforward (the links' whole response to the hand's motion added back; docs/control.md).
+    predict_s: outside paper mode, the hand is predicted this far ahead (its estimated velocity and
+    acceleration) to make up for the pipeline's delay."""
     setpoint_mode: SetpointMode = _param(SetpointMode.POSITION, _setpoint_mode)
     velocity_window_s: float = _param(0.1, positive=True)
     hand_accel_tau_s: float = _param(0.1, positive=True)
     loop_rate_hz: float = _param(100.0, positive=True)
+    tracking: str = _param("paper", _tracking)
+    predict_s: float = _param(0.0, nonneg=True, hi=0.5)
 
     @classmethod
     def from_dict(cls, d, source="swarm.yaml", section="follow"):

@@ -15,7 +15,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 from dandelion.config import ConfigError, load_yaml
 from dandelion.core.dynamics import DroneModelParams
-from dandelion.core.params import ControlParams
+from dandelion.core.params import ControlParams, FollowParams
 from dandelion.core.setpoint import SetpointMode
 from dandelion.core.topology import TopologyError
 from dandelion.experiment.stacks import PIPELINES, STACKS, SquareConfig
@@ -33,6 +33,13 @@ def build_parser():
     sq.add_argument("--out", required=True, help="output directory")
     sq.add_argument("--setpoint", default="position",
                     help="position | full-state | position,full-state (both: full-state rows are extra rows)")
+    sq.add_argument("--follow", default="paper",
+                    help="paper | feedforward | steady, or a comma list (the others are extra rows): how the "
+                         "impedance links' reference follows the hand (follow.tracking, docs/control.md)")
+    sq.add_argument("--predict-s", type=float, default=None,
+                    help="outside paper mode, predict the hand this far ahead (s), default 0")
+    sq.add_argument("--no-response", action="store_true",
+                    help="skip the jitter-at-rest and push measurements of each row")
     sq.add_argument("--kv", type=float, default=None, help="velocity gain K_v (N·s/m), default 12.6")
     sq.add_argument("--force-sign", type=float, choices=(-1.0, 1.0), default=None,
                     help="F = sign·K_v·v; -1 (default) lags the hand, +1 as printed in the paper's eq. 2")
@@ -67,6 +74,10 @@ def config_from_args(a) -> SquareConfig:
         if not 1 <= a.rate_hz <= 2000:
             raise ValueError(f"--rate-hz must be in [1, 2000], got {a.rate_hz}")
         follow = replace(follow, loop_rate_hz=a.rate_hz)
+    if a.predict_s is not None:
+        if not 0 <= a.predict_s <= 0.5:
+            raise ValueError(f"--predict-s must be in [0, 0.5], got {a.predict_s}")
+        follow = replace(follow, predict_s=a.predict_s)
     params = replace(params, impedance=imp, follow=follow)
     lat_m, lat_sp = PIPELINES[a.pipeline]
     lat_m = lat_m if a.mocap_latency_s is None else a.mocap_latency_s
@@ -88,14 +99,17 @@ def main(argv=None):
         cfg = config_from_args(a)
         controllers = [c.strip() for c in a.controllers.split(",") if c.strip()]
         modes = [SetpointMode.parse(m).value for m in a.setpoint.split(",") if m.strip()]
-        if not controllers or not modes:
-            raise ValueError("--controllers and --setpoint need at least one name each")
+        follows = [FollowParams.from_dict({"tracking": f}, "--follow").tracking
+                   for f in a.follow.split(",") if f.strip()]
+        if not controllers or not modes or not follows:
+            raise ValueError("--controllers, --setpoint and --follow need at least one name each")
         n = len(cfg.params.formation.offsets_m)
         for c in controllers:   # fail before running anything
             make_follow_controller(c, cfg.params, formation_offsets(n, cfg.params.formation))
         if a.stack not in STACKS:
             raise ValueError(f"unknown --stack {a.stack!r} (available: {', '.join(STACKS)})")
-        run_experiment(controllers, modes, a.runs, cfg, a.out, seed=a.seed, stack=a.stack, plots=not a.no_plots)
+        run_experiment(controllers, modes, a.runs, cfg, a.out, seed=a.seed, stack=a.stack, plots=not a.no_plots,
+                       follows=follows, responses=not a.no_response)
     except (ValueError, ConfigError, TopologyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -21,6 +21,7 @@ class RunLog:
     setpoint_mode: str = "position"
     seed: int = 0
     safety_counts: dict = field(default_factory=dict)
+    setpoints: np.ndarray = None     # (T, N, 3) m, the filtered position setpoints, where a stack logs them
 
     def __post_init__(self):
         self.t = np.asarray(self.t, float).reshape(-1)
@@ -76,13 +77,17 @@ def lag_s(t, hand, drone_minus_offset, max_lag_s=MAX_LAG_S, min_lag_s=-1.0):
 
 def run_metrics(log: RunLog) -> dict:
     """Table I/II metrics of one run: errors per axis (mean over drones and time; max per drone, averaged
-    over drones), planar speeds (max per drone averaged, mean over drones and time), lag (averaged)."""
+    over drones), planar speeds (max per drone averaged, mean over drones and time), lag (averaged); also
+    the mean 3-D error |drone − (hand + offset)| and the smallest drone–hand distance of the run."""
     target = log.hand[:, None, :] + log.offsets[None]
     err = np.abs(log.drones - target)                      # (T, N, 3)
     sp = planar_speed(log.t, log.drones)                   # (T, N)
     hs = planar_speed(log.t, log.hand)
     lags = [lag_s(log.t, log.hand, log.drones[:, i] - log.offsets[i]) for i in range(log.offsets.shape[0])]
+    sep = np.linalg.norm(log.drones - log.hand[:, None, :], axis=-1)    # (T, N) drone–hand distance
     return {
+        "mean_err_3d": float(np.linalg.norm(log.drones - target, axis=-1).mean()),
+        "min_hand_sep_m": float(sep.min()),
         "mean_err_x": float(err[..., 0].mean()), "mean_err_y": float(err[..., 1].mean()),
         "max_err_x": float(err[..., 0].max(axis=0).mean()), "max_err_y": float(err[..., 1].max(axis=0).mean()),
         "max_speed": float(sp.max(axis=0).mean()), "mean_speed": float(sp.mean()),
@@ -91,7 +96,8 @@ def run_metrics(log: RunLog) -> dict:
     }
 
 
-METRIC_KEYS = ("mean_err_x", "mean_err_y", "max_err_x", "max_err_y", "max_speed", "mean_speed", "lag_s")
+METRIC_KEYS = ("mean_err_x", "mean_err_y", "max_err_x", "max_err_y", "max_speed", "mean_speed", "lag_s",
+               "mean_err_3d", "min_hand_sep_m")
 
 
 def average_runs(per_run: list) -> dict:

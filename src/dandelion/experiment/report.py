@@ -21,9 +21,13 @@ LABELS = {"ring": "Impedance, ring", "tree": "Impedance, tree", "star": "Impedan
           "apf": "Potential field", "rigid": "No impedance (rigid)"}
 
 
-def result_key(controller: str, mode: str, first_mode: str) -> str:
-    """results.json key: the controller name for the first setpoint mode, 'name@mode' for the others."""
-    return controller if mode == first_mode else f"{controller}@{mode.replace('_', '-')}"
+def result_key(controller: str, mode: str, first_mode: str, follow=None, first_follow=None) -> str:
+    """results.json key: the controller name for the first setpoint mode and follow mode; otherwise
+    'name@mode', 'name@follow' or 'name@mode+follow' naming what differs from the first."""
+    parts = [] if mode == first_mode else [mode.replace("_", "-")]
+    if follow is not None and follow != first_follow:
+        parts.append(follow)
+    return controller if not parts else f"{controller}@{'+'.join(parts)}"
 
 
 def write_json(path, results: dict):
@@ -77,8 +81,43 @@ def markdown(results: dict) -> str:
     for k in rows:
         lines.append(f"| {LABELS.get(_base(k), _base(k))}{' [' + k.split('@')[1] + ']' if '@' in k else ''} | "
                      f"{_fmt(results[k]['lag_s'], 2)} | {PAPER_LAG_S if _base(k) in ('ring', 'tree', 'star') else '–'} |")
+    lines += tracking_table(results)
     lines += ["", "## Parameters", "", "```", json.dumps(par, indent=1), "```", ""]
     return "\n".join(lines)
+
+
+def _label(k):
+    return LABELS.get(_base(k), _base(k)) + (f" [{k.split('@')[1]}]" if "@" in k else "")
+
+
+def tracking_table(results: dict) -> list:
+    """Markdown lines: per row the tracking figures and what following must not cost (jitter at rest, the
+    response to a push; experiment.response), when they were measured."""
+    rows = [k for k in results if k not in ("ground_truth", "parameters")]
+    out = ["", "## Tracking and compliance", "",
+           "Mean 3-D error |drone − (hand + offset)|; min hand sep.: the smallest drone–hand distance; safety: "
+           "the safety filter's interventions in the first run. Jitter at rest: RMS of the setpoints and of the "
+           "drones' mocap positions, hand still. Push: a 2 N step force on the drone most others hang from, "
+           "the hand on a 0.15 m circle at 0.25 m/s: the drone's peak displacement, its settling time (within "
+           "10 % of the peak), the other drones' largest displacement; step: its reference moved by 0.1 m.", "",
+           "| controller | mean 3-D err (m) | lag (s) | max speed (m/s) | min hand sep. (m) | safety | "
+           "jitter setpoint / drone (mm) | push: peak (m) / settle (s) | others (m) | step: peak (m) / settle (s) |",
+           "|---|---|---|---|---|---|---|---|---|---|"]
+    for k in rows:
+        r = results[k]
+        rs = r.get("response") or {}
+        j = (f"{rs['jitter_setpoint_m'] * 1e3:.2f} / {rs['jitter_drone_m'] * 1e3:.2f}"
+             if rs.get("jitter_setpoint_m") is not None else "–")
+        push = (f"{rs['force_peak_drone_m']:.4f} / {rs['force_settle_drone_s']:.2f}"
+                if rs.get("force_peak_drone_m") is not None else "–")
+        others = _fmt(rs.get("force_peak_others_m"), 4)
+        step = (f"{rs['position_peak_setpoint_m']:.4f} / {rs['position_settle_setpoint_s']:.2f}"
+                if rs.get("position_peak_setpoint_m") is not None else "–")
+        safety = ", ".join(f"{a} {b}" for a, b in sorted((r.get("safety_counts") or {}).items())) or "none"
+        out.append(f"| {_label(k)} | {_fmt(r.get('mean_err_3d'))} | {_fmt(r.get('lag_s'), 2)} | "
+                   f"{_fmt(r.get('max_speed'), 2)} | {_fmt(r.get('min_hand_sep_m'))} | {safety} | {j} | {push} | "
+                   f"{others} | {step} |")
+    return out
 
 
 def plot_xy(path, logs: dict, title="XY trajectories (paper Fig. 6)"):

@@ -44,6 +44,11 @@ class SquareConfig:
         f = replace(self.params.follow, setpoint_mode=SetpointMode.parse(mode))
         return replace(self, params=replace(self.params, follow=f))
 
+    def with_tracking(self, tracking) -> "SquareConfig":
+        """The same config with follow.tracking set (paper | steady | feedforward), validated."""
+        f = FollowParams.from_dict({"tracking": tracking}, "--follow")
+        return replace(self, params=replace(self.params, follow=replace(self.params.follow, tracking=f.tracking)))
+
     def describe(self) -> dict:
         p, tr = self.params, self.trajectory
         return {
@@ -55,7 +60,8 @@ class SquareConfig:
             "safety": {k: getattr(p.safety, k) for k in p.safety.__dataclass_fields__},
             "formation_offsets_m": formation_offsets(len(p.formation.offsets_m), p.formation).tolist(),
             "loop_rate_hz": self.rate_hz, "velocity_window_s": p.follow.velocity_window_s,
-            "hand_accel_tau_s": p.follow.hand_accel_tau_s,
+            "hand_accel_tau_s": p.follow.hand_accel_tau_s, "tracking": p.follow.tracking,
+            "predict_s": p.follow.predict_s,
             "mocap_noise_m": self.mocap_noise_m, "mocap_latency_s": self.mocap_latency_s,
             "setpoint_latency_s": self.setpoint_latency_s,
             "trajectory": {"side_m": tr.side_m, "accel_m_s2": tr.accel_m_s2, "plateau_m_s": tr.plateau_m_s,
@@ -77,7 +83,9 @@ class HeadlessStack(Stack):
     """The pure-core loop with the simulated closed-loop drones; deterministic for a given seed."""
     name = "headless"
 
-    def fly(self, controller: str, config: SquareConfig, seed: int) -> RunLog:
+    def fly(self, controller: str, config: SquareConfig, seed: int, on_tick=None) -> RunLog:
+        """on_tick(t_s, controller), if given, is called before each controller step (disturbances); the
+        log then also holds the safety-filtered setpoints (RunLog.setpoints)."""
         p = config.params
         dt = 1.0 / config.rate_hz
         offsets = formation_offsets(len(p.formation.offsets_m), p.formation)
@@ -104,6 +112,7 @@ class HeadlessStack(Stack):
         drone_noise = rng.normal(0.0, noise, (steps, n, 3))
         log_drones = np.empty((steps, n, 3))
         sp_queue = deque()
+        log_sp = np.empty((steps, n, 3)) if on_tick is not None else None
         ctrl.reset(0.0, log_hand[0], plant.position)
         t_list = t_all.tolist()
         for k in range(steps):
@@ -114,8 +123,12 @@ class HeadlessStack(Stack):
             drone_m = log_drones[j]
             hv = hand_est.update(t_cap, hand_m)
             dv = drone_est.update(t_cap, drone_m) if drone_est is not None else None
+            if on_tick is not None:
+                on_tick(t_list[k], ctrl)
             sp = ctrl.step(t_list[k], hand_m, hv, drone_m, dv)
             sp, _ = safety.apply(sp, drone_m, hand_m, dt)
+            if log_sp is not None:
+                log_sp[k] = sp.position
             sp_queue.append(sp)
             applied = sp_queue[0] if len(sp_queue) > k_sp else None
             if len(sp_queue) > k_sp:
@@ -125,7 +138,8 @@ class HeadlessStack(Stack):
             else:
                 plant.step(dt, *applied.effective())
         return RunLog(t_all, log_hand, log_drones, offsets, controller=controller,
-                      setpoint_mode=p.follow.setpoint_mode.value, seed=seed, safety_counts=dict(safety.counts))
+                      setpoint_mode=p.follow.setpoint_mode.value, seed=seed, safety_counts=dict(safety.counts),
+                      setpoints=log_sp)
 
 
 STACKS = {"headless": HeadlessStack}
