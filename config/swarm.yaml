@@ -76,5 +76,10 @@ follow:
   setpoint_mode: full_state # position | full_state (velocity and acceleration feed-forward)
   velocity_window_s: 0.1
   loop_rate_hz: 100.0
+  # feedforward: each link's reference also gets the links' response to the hand's motion taken back, so
+  # the drones follow within ~2 cm while the links (M, D, K) still answer every push as the paper's do.
+  # paper: the paper's links alone (0.6 s of lag per link). The launch files' tracking arg overrides it.
+  tracking: feedforward
+  predict_s: 0.0            # hand prediction (s) over the pipeline delay; measured no gain (docs/control.md)
 
 graphs: {}                  # more topologies: name: [[H, D1], [D1, D2], ...]

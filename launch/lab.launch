@@ -8,6 +8,7 @@
   <arg name="crazyflies_yaml" default="$(find dandelion)/config/crazyflies.yaml"/>
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
+  <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
   <arg name="hand_relay" default="false" doc="true: the hand pose comes from Unity (/dandelion/hand), relayed to /vicon/hand/hand"/>
   <arg name="haptics" default="true" doc="run the haptics node"/>
@@ -35,6 +36,7 @@
   <include file="$(find dandelion)/launch/swarm.launch">
     <arg name="topology" value="$(arg topology)"/>
     <arg name="setpoint_mode" value="$(arg setpoint_mode)"/>
+    <arg name="tracking" value="$(arg tracking)"/>
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
   </include>

@@ -7,6 +7,7 @@
   <arg name="crazyflies_yaml" default="$(find dandelion)/config/sim/crazyflies_$(arg n_drones).yaml"/>
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
+  <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
   <arg name="script" default="demo" doc="session script: short | demo | hand_dropout | square | circle"/>
   <arg name="hand" default="true" doc="run the scripted hand and Unity side (false: a client drives them)"/>
@@ -50,6 +51,7 @@
   <include file="$(find dandelion)/launch/swarm.launch">
     <arg name="topology" value="$(arg topology)"/>
     <arg name="setpoint_mode" value="$(arg setpoint_mode)"/>
+    <arg name="tracking" value="$(arg tracking)"/>
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
     <arg name="mocap_timeout_s" value="$(arg mocap_timeout_s)"/>

@@ -11,8 +11,8 @@ same kind of data.
 
 The square is flown where the session scripts put the object (DEFAULT_OBJECT_M), not at the headless
 default (0, 0, 1) right above the drones' start positions: the metrics only see hand − drone differences,
-which a translation leaves unchanged. One launch serves every controller of a setpoint mode; a new mode
-restarts the nodes (the mode is a swarm node parameter).
+which a translation leaves unchanged. One launch serves every controller of a setpoint mode and tracking
+mode; a new one restarts the nodes (both are swarm node parameters).
 """
 import atexit
 import contextlib
@@ -70,7 +70,8 @@ class RosStack(Stack):
     # ---- the stack's processes -------------------------------------------------------------------------
     def _start(self, config: SquareConfig, controller: str):
         mode = config.params.follow.setpoint_mode.value
-        if self.launch is not None and self.mode == mode:
+        tracking = config.params.follow.tracking
+        if self.launch is not None and self.mode == (mode, tracking):
             return
         self._stop_launch()
         if self.master_uri is None:
@@ -83,16 +84,16 @@ class RosStack(Stack):
         swarm.update(control_to_dict(config.params))
         swarm["topology"] = controller
         # The hand is steered by this process; the session ends only by proximity.
-        yaml_path = os.path.join(self.log_dir, f"swarm-{mode}.yaml")
+        yaml_path = os.path.join(self.log_dir, f"swarm-{mode}-{tracking}.yaml")
         with open(yaml_path, "w") as f:
             yaml.safe_dump(swarm, f)
         env = dict(os.environ, ROS_LOG_DIR=os.path.join(self.log_dir, "log"))
-        log = open(os.path.join(self.log_dir, f"roslaunch-{mode}.log"), "w")
+        log = open(os.path.join(self.log_dir, f"roslaunch-{mode}-{tracking}.log"), "w")
         cmd = ["roslaunch", "dandelion", "sim.launch", "headless:=true", "hand:=false",
                "bag:=false", "haptics:=false", "bridge:=false", f"topology:={controller}",
-               f"setpoint_mode:={mode}", f"swarm_yaml:={yaml_path}"]
+               f"setpoint_mode:={mode}", f"tracking:={tracking}", f"swarm_yaml:={yaml_path}"]
         self.launch = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        self.mode = mode
+        self.mode = (mode, tracking)
         self._init_ros()
         self._wait(lambda: self._state is not None and self._health_ok(), self.ready_timeout_s,
                    f"the stack did not come up (see {log.name})")

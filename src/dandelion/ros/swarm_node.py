@@ -117,9 +117,10 @@ class SwarmNode:
         self._driver_thread = threading.Thread(target=self._driver_worker, name="swarm-driver", daemon=True)
         self._driver_thread.start()
         rospy.on_shutdown(self.shutdown)
-        rospy.loginfo("swarm: %d drones (%s), topology %s, %.0f Hz, setpoints %s; state %s", n,
+        follow = self.params.control.follow
+        rospy.loginfo("swarm: %d drones (%s), topology %s, %.0f Hz, setpoints %s, tracking %s; state %s", n,
                       ", ".join(f"{c.name}:{c.finger}" for c in self.drones), self.sup.topology,
-                      self.params.rate_hz, self.params.control.follow.setpoint_mode.value, self.sup.machine.state.value)
+                      self.params.rate_hz, follow.setpoint_mode.value, follow.tracking, self.sup.machine.state.value)
 
     # ---- configuration --------------------------------------------------------------------------------
     def _load_drones(self, own):
