@@ -9,43 +9,41 @@
   the push, and the time after which it stays within 10 % of the peak of its final value) and for the other
   drones (their peak displacement: how much they yield through the topology).
 
-Both use HeadlessStack.fly with the hand on a ``CircleTrajectory`` (speed 0: still)."""
-from dataclasses import dataclass, replace
+Both use HeadlessStack.fly with the hand on ``HandOnCircle`` (speed 0: still)."""
+from dataclasses import replace
+import math
 
 import numpy as np
 
 from dandelion.experiment.stacks import HeadlessStack, SquareConfig
+from dandelion.sim.hand import Circle
 
 SETTLE_BAND = 0.10        # settled: within this fraction of the peak displacement of the final value
 
 
-@dataclass(frozen=True)
-class CircleTrajectory:
-    """The hand on a horizontal circle of radius_m at speed_m_s (reached over ramp_s), starting at rest
-    at start_m; speed 0: the hand stays at start_m. The same interface as SquareTrajectory for the stacks."""
-    radius_m: float = 0.15
-    speed_m_s: float = 0.25
-    ramp_s: float = 1.0
-    duration_s: float = 12.0
-    start_m: tuple = (0.0, 0.0, 1.0)
+class HandOnCircle:
+    """The hand as the stacks read the square's leader (duration_s, vectorized sample(t) -> pos, vel): on
+    dandelion.sim.hand's Circle (radius_m, speed_m_s, ramped in over ramp_s) around start_m, or at rest at
+    start_m for speed 0."""
+
+    def __init__(self, speed_m_s=0.25, radius_m=0.15, duration_s=12.0, ramp_s=1.0, start_m=(0.0, 0.0, 1.0)):
+        self.duration_s = float(duration_s)
+        self.start_m = np.asarray(start_m, float)
+        laps = (duration_s + 2 * ramp_s) * speed_m_s / (2 * math.pi * radius_m)
+        self._circle = (Circle(center=self.start_m, radius_m=radius_m, speed_mps=speed_m_s, laps=laps,
+                               ramp_s=ramp_s) if speed_m_s > 0 else None)
 
     def sample(self, t_s):
         t = np.atleast_1d(np.asarray(t_s, float))
-        w = self.speed_m_s / self.radius_m
-        r = self.ramp_s
-        phi = np.where(t < r, w * t * t / (2 * r), w * (t - r / 2))
-        dphi = np.where(t < r, w * t / r, w)
-        c = np.asarray(self.start_m, float)
-        pos = np.column_stack([c[0] + self.radius_m * np.sin(phi), c[1] + self.radius_m * (1 - np.cos(phi)),
-                               np.full(len(t), c[2])])
-        vel = np.column_stack([self.radius_m * dphi * np.cos(phi), self.radius_m * dphi * np.sin(phi),
-                               np.zeros(len(t))])
-        return pos, vel
+        if self._circle is None:
+            return np.tile(self.start_m, (len(t), 1)), np.zeros((len(t), 3))
+        pv = [self._circle.sample(x) for x in t.tolist()]
+        return np.array([p for p, _ in pv]), np.array([v for _, v in pv])
 
 
 def jitter_at_rest(controller: str, config: SquareConfig, seed: int, duration_s=10.0, settle_s=3.0) -> dict:
     """RMS (m) over time, drones and axes of setpoint and drone mocap positions minus their means."""
-    cfg = replace(config, trajectory=CircleTrajectory(speed_m_s=0.0, duration_s=duration_s))
+    cfg = replace(config, trajectory=HandOnCircle(speed_m_s=0.0, duration_s=duration_s))
     log = HeadlessStack().fly(controller, cfg, seed, on_tick=lambda t, c: None)
     keep = log.t >= settle_s
 
@@ -70,7 +68,7 @@ def disturbance_response(controller: str, config: SquareConfig, seed: int, kind=
     for the drone, and the other drones' largest peak (m)."""
     if kind not in ("force", "position"):
         raise ValueError(f"disturbance_response: kind must be force or position, got {kind!r}")
-    cfg = replace(config, trajectory=CircleTrajectory(speed_m_s=hand_speed_m_s, duration_s=duration_s))
+    cfg = replace(config, trajectory=HandOnCircle(speed_m_s=hand_speed_m_s, duration_s=duration_s))
     state = {"done": False, "drone": 0}
 
     def push(t, ctrl):
