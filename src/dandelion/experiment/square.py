@@ -17,7 +17,8 @@ def run_experiment(controllers, modes, runs, config: SquareConfig, out_dir, seed
     """Returns the results dict (also written to out_dir/results.json and results.md). progress: a text
     stream for one line per run, "stderr" (the default, resolved at call time) or None. follows: the
     follow.tracking modes to run (default: the config's); every mode × follow pair is a row. responses:
-    add each row's jitter at rest and step responses (headless, seed ``seed``; experiment.response)."""
+    add each row's jitter at rest and step responses (headless stack only, seed ``seed``;
+    experiment.response)."""
     if progress == "stderr":
         progress = sys.stderr
     if stack not in STACKS:
@@ -59,7 +60,7 @@ def run_experiment(controllers, modes, runs, config: SquareConfig, out_dir, seed
             entry["setpoint_mode"] = mode
             entry["tracking"] = fol
             entry["safety_counts"] = first_logs[key].safety_counts
-            if responses:
+            if responses and stack == "headless":     # the push and rest runs are headless ones
                 entry["response"] = response_metrics(name, cfg, seed)
             results[key] = entry
     results["ground_truth"] = {"max_speed": float(np.mean([g["max_speed"] for g in gt])),
