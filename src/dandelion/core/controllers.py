@@ -5,6 +5,9 @@
   proposes x_p + (o_i − o_p) + Δx for drone i; x_p, v_p are the hand's measured pose and velocity or the
   parent drone's virtual reference. Several incoming links → the mean of the proposals; a link between two
   drones at the same depth uses the partner's previous-step reference. Computed level by level, vectorized.
+  follow.tracking = feedforward adds back to every proposal what the hand's motion alone does to a link (a
+  shadow link driven by the hand's velocity), so the drones follow without the links' lag while the links
+  still answer a push (``push``, ``displace``) as the paper's do; steady adds back only its steady state.
 - ApfFollow: the potential field of spec §3 with the goal at hand + offset.
 - RigidFollow: no impedance, the formation rigidly attached to the hand (the paper's reference).
 
