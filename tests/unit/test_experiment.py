@@ -130,6 +130,8 @@ def test_cli_writes_results_json_md_and_figures(tmp_path, capsys):
     (["--stack", "gazebo"], "unknown --stack"),
     (["--runs", "0"], "runs must be >= 1"),
     (["--rate-hz", "0"], "--rate-hz"),
+    (["--follow", "paper,fast"], "unknown tracking mode 'fast'"),
+    (["--predict-s", "-1"], "--predict-s"),
 ])
 def test_cli_refuses_bad_options_clearly(tmp_path, capsys, args, msg):
     rc = main(["square", "--out", str(tmp_path / "x"), "--runs", "1", "--laps", "1"] + args)
