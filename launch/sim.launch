@@ -20,7 +20,8 @@
   <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
   <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
-  <arg name="base_port" default="19850" doc="UDP port of the first software Crazyflie (cflib's scan range)"/>
+  <arg name="base_port" default="19850"
+       doc="UDP port of the first software Crazyflie (cflib's scan range); 0: any free ports (two sims side by side)"/>
   <arg name="firmware" default="dandelion"
        doc="software Crazyflies' firmware: dandelion (the paper's modified one: vibro.freq, any frequency at once) | stock (buzzer deck sound.*, host gating below 5 Hz)"/>
   <arg name="vibration_actuator" default="auto" doc="crazyflie node: auto (modified firmware if the drone has it) | stock | modified"/>
@@ -30,7 +31,8 @@
        for a few hundred ms, which a lab's Vicon does not do. -->
   <arg name="mocap_timeout_s" default="0.5"/>
 
-  <node pkg="dandelion" type="sim_crazyflies" name="sim_crazyflies" output="screen" required="true">
+  <!-- clear_params: ~uris left on the master by an earlier run must not point the crazyflie node at old ports. -->
+  <node pkg="dandelion" type="sim_crazyflies" name="sim_crazyflies" output="screen" required="true" clear_params="true">
     <param name="config" value="$(arg crazyflies_yaml)"/>
     <param name="base_port" value="$(arg base_port)"/>
     <param name="mocap_noise_m" value="$(arg mocap_noise_m)"/>
@@ -41,7 +43,7 @@
     <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <param name="uri_template" value="udp://127.0.0.1:{port}"/>
     <param name="base_port" value="$(arg base_port)"/>
-    <!-- The sim may pick free ports (base_port:=0): take the URIs it actually listens on. -->
+    <!-- Connect where the sim really listens: it sets ~uris once bound (with base_port:=0, on free ports). -->
     <param name="uris_from" value="/sim_crazyflies"/>
     <param name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
     <param name="vibration_actuator" value="$(arg vibration_actuator)"/>

@@ -4,7 +4,8 @@ import os
 import pytest
 
 from dandelion.config import ConfigError
-from dandelion.drivers.config import (DriverSettings, SIM_URI_TEMPLATE, load_crazyflies)
+from dandelion.drivers.config import (DriverSettings, SIM_URI_TEMPLATE, driver_base_port, load_crazyflies,
+                                      with_uris)
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
 DEFAULT = os.path.join(ROOT, "config", "crazyflies.yaml")
@@ -35,6 +36,20 @@ def test_sim_override_one_port_per_drone_and_explicit_uri_wins():
     cfg = load(drone(10), drone(11, uri="udp://127.0.0.1:4242"), uri_template=SIM_URI_TEMPLATE)
     assert cfg.uris == ["udp://127.0.0.1:19850", "udp://127.0.0.1:4242"]
     assert load(drone(26)).uris == ["radio://0/80/2M/E7E7E7E71A"]
+
+
+def test_free_ports_take_the_sims_uris_and_need_them():
+    # base_port 0: the file's base stands in until the sim's URIs replace every drone's.
+    base = driver_base_port(0, "/sim_crazyflies", "/crazyflie")
+    assert base is None
+    cfg = load_crazyflies(DEFAULT, uri_template=SIM_URI_TEMPLATE, base_port=base)
+    sim = {"cf1": "udp://127.0.0.1:40001", "cf2": "udp://127.0.0.1:40007", "cf3": "udp://127.0.0.1:40003"}
+    assert with_uris(cfg, sim, "/sim_crazyflies/uris").uris == list(sim.values())
+    assert driver_base_port(21000, "", "/crazyflie") == 21000
+    assert driver_base_port(None, "", "/crazyflie") is None
+    # Without the sim's namespace nobody knows the ports: an error naming the node and the key.
+    with pytest.raises(ConfigError, match=r"^/crazyflie: base_port: 0 \(free ports\) needs uris_from"):
+        driver_base_port(0, "", "/crazyflie")
 
 
 @pytest.mark.parametrize("drones, top, match", [

@@ -34,6 +34,8 @@ def test_sim_launch_default_and_headless_off():
     p = {x.key: x.value for x in cfg.params.values()}
     assert p["/swarm/topology"] == "ring" and p["/swarm/crazyflies_yaml"].endswith("crazyflies_2.yaml")
     assert p["/crazyflie/uri_template"] == "udp://127.0.0.1:{port}"
+    # ~uris from an earlier run must not survive into this one (the crazyflie node would connect there).
+    assert "/sim_crazyflies/" in cfg.clear_params and p["/crazyflie/uris_from"] == "/sim_crazyflies"
 
 
 def test_lab_launch_radio_on_a_machine():

@@ -19,6 +19,17 @@ def test_layout_from_crazyflies_yaml_matches_the_driver_uris():
     assert [f"udp://127.0.0.1:{p}" for p in ports] == cfg.uris
 
 
+def test_free_ports_with_crazyflies_yaml():
+    # base_port 0 keeps the file's drones and positions but binds free ports (the URIs go out as ~uris).
+    path = os.path.join(ROOT, "config", "sim", "crazyflies_3.yaml")
+    ids, pos, ports, base = sim_layout({"config": path, "base_port": 0})
+    assert (ids, ports, base) == ([1, 2, 3], None, 0)
+    assert pos == [[0.0, 0.3, 0.0], [0.0, 0.0, 0.0], [0.0, -0.3, 0.0]]
+    for bad in (-1, 65536):
+        with pytest.raises(ValueError, match="base_port must be 0 \\(free ports\\) or a UDP port"):
+            sim_layout({"config": path, "base_port": bad})
+
+
 def test_layout_from_params_and_bad_params(tmp_path):
     assert sim_layout({"count": 2}) == ([1, 2], None, None, 19850)
     assert sim_layout({"ids": [4, 7], "base_port": 0})[0] == [4, 7]

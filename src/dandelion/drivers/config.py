@@ -15,6 +15,8 @@ RADIO_URI_TEMPLATE = "radio://0/{channel}/2M/E7E7E7E7{id:02X}"
 # The software Crazyflies listen on one UDP port per drone, from cflib's scan base (crtp.md "Transport").
 SIM_URI_TEMPLATE = "udp://127.0.0.1:{port}"
 SIM_BASE_PORT = 19850
+# base_port 0: the software Crazyflies bind free UDP ports, and only the sim node knows which (its ~uris).
+FREE_PORTS = 0
 URI_SCHEMES = ("radio", "udp", "usb", "serial", "tcp")
 TEMPLATE_FIELDS = {"id", "channel", "index", "port"}
 DRONE_KEYS = ("id", "channel", "initialPosition", "type", "finger", "uri")
@@ -154,6 +156,18 @@ def load_crazyflies(path: str, uri_template: Optional[str] = None, base_port: Op
         if fingers.index(f) != i:
             raise ConfigError(src, f"crazyflies[{i}].finger", f"finger {f!r} is served by two drones")
     return SwarmConfig(src, tuple(drones), tmpl, port0)
+
+
+def driver_base_port(base_port: Optional[int], uris_from: str, source: str) -> Optional[int]:
+    """The base_port the crazyflie node builds `{port}` URIs from. FREE_PORTS (0) means the sim picks free
+    ports: only the sim knows them, so `uris_from` (the sim node's namespace) must be set, and the file's
+    base (None here) only fills the URIs until with_uris replaces every one. ConfigError names `source`."""
+    if base_port is None or base_port != FREE_PORTS:
+        return base_port
+    if not uris_from:
+        raise ConfigError(source, "base_port", "0 (free ports) needs uris_from: only the sim knows the ports "
+                                               "it bound")
+    return None
 
 
 def with_uris(cfg: SwarmConfig, uris: Dict[str, str], source: str) -> SwarmConfig:

@@ -3,7 +3,8 @@
 Params (private):
   ~crazyflies_yaml   path of crazyflies.yaml (default: the package's config/crazyflies.yaml)
   ~uri_template      override the file's URI template (sim: "udp://127.0.0.1:{port}"); "" keeps the file's
-  ~base_port         first UDP port of the software Crazyflies (with uri_template's {port})
+  ~base_port         first UDP port of the software Crazyflies (with uri_template's {port}); 0: the sim
+                     picked free ports, so ~uris_from must be set
   ~uris_from         namespace of a sim node (e.g. /sim_crazyflies): take each drone's URI from its ~names
                      and ~uris params once set (the sim may pick free ports); "" (default) = off
   ~<DriverSettings field>  any driver setting, e.g. ~setpoint_rate_hz, ~extpos_rate_hz, ~link_timeout_s,
@@ -30,7 +31,7 @@ from dandelion.config import ConfigError
 from dandelion.core.setpoint import SetpointMode
 from dandelion.drivers.base import FlightMode
 from dandelion.drivers.cflib_driver import CflibSwarm
-from dandelion.drivers.config import DriverSettings, load_crazyflies, with_uris
+from dandelion.drivers.config import DriverSettings, driver_base_port, load_crazyflies, with_uris
 from dandelion.msg import DroneCommand, DroneHealth, VibrationCommand
 from dandelion.ros import contract
 
@@ -60,8 +61,9 @@ class CrazyflieNode:
         base_port = rospy.get_param("~base_port", None)
         settings_in = {f.name: rospy.get_param("~" + f.name) for f in fields(DriverSettings)
                        if rospy.has_param("~" + f.name)}
-        self.config = load_crazyflies(path, uri_template=template, base_port=base_port)
         uris_from = rospy.get_param("~uris_from", "")
+        self.config = load_crazyflies(path, uri_template=template,
+                                      base_port=driver_base_port(base_port, uris_from, rospy.get_name()))
         if uris_from:
             self.config = with_uris(self.config, self._wait_for_sim_uris(uris_from), f"{uris_from}/uris")
         self.settings = DriverSettings.from_dict(rospy.get_name(), settings_in, section="params")

@@ -12,7 +12,8 @@ Params (private):
   ~count             number of drones when no ~config/~ids (default 3)
   ~ids               list of drone ids (default 1..count); names cf<id>
   ~base_port         UDP port of the first drone (default 19850); drone k listens on base_port + k;
-                     0 picks free ports. The node sets ~uris and ~names once it listens.
+                     0 binds free ports, also with ~config. The node sets ~uris and ~names once it listens
+                     (the crazyflie node's ~uris_from reads them).
   ~host              address to bind (default 127.0.0.1)
   ~initial_positions list of [x, y, z] (m, world) per drone (default: from ~config, else a line on x)
   ~mocap_rate_hz     pose publishing rate (default 100)
@@ -33,6 +34,7 @@ import rospy
 from geometry_msgs.msg import TransformStamped
 from std_msgs.msg import String
 
+from dandelion.drivers.config import FREE_PORTS, SIM_URI_TEMPLATE, load_crazyflies
 from dandelion.msg import VibrationEdge
 from dandelion.ros import contract
 from dandelion.sim.server import DEFAULT_BASE_PORT, SimServer
@@ -42,12 +44,16 @@ SIM_FAULT = "/sim/fault"      # std_msgs/String: "<drone> <action> [value]"
 
 def sim_layout(params: dict):
     """(ids, initial_positions, ports or None, base_port) from the node's params; ValueError names the
-    problem. With ~config, crazyflies.yaml decides ids, positions and (for udp:// URIs) ports."""
+    problem. With ~config, crazyflies.yaml decides ids, positions and (for udp:// URIs) ports, unless
+    ~base_port is 0: then every drone gets a free port (ports None), whatever the file says."""
     base_port = int(params.get("base_port", DEFAULT_BASE_PORT))
+    if not 0 <= base_port <= 65535:
+        raise ValueError(f"~base_port must be 0 (free ports) or a UDP port, got {base_port}")
+    free = base_port == FREE_PORTS
     path = params.get("config")
     if path:
-        from dandelion.drivers.config import SIM_URI_TEMPLATE, load_crazyflies
-        cfg = load_crazyflies(path, uri_template=SIM_URI_TEMPLATE, base_port=base_port)
+        # With free ports the file's base only checks its URIs; the ports are the ones bound at start.
+        cfg = load_crazyflies(path, uri_template=SIM_URI_TEMPLATE, base_port=None if free else base_port)
         ids = [c.id for c in cfg.crazyflies]
         pos = [list(c.initial_position_m) for c in cfg.crazyflies]
         ports = []
@@ -58,7 +64,7 @@ def sim_layout(params: dict):
             ports.append(u.port)
         if "initial_positions" in params:
             pos = params["initial_positions"]
-        return ids, pos, ports, base_port
+        return ids, pos, None if free else ports, base_port
     ids = params.get("ids")
     if ids is None:
         count = int(params.get("count", 3))
