@@ -71,7 +71,7 @@ def test_every_script_is_a_whole_session(name):
     assert np.allclose(s.hand(0.0)[0], [-0.2, 0.2, 0.9])
     off = next(e for e in s.events if e.kind == "proximity" and not e.value)
     assert np.allclose(s.hand(s.duration_s)[0], s.hand(off.t_s)[0] - [0.3, 0, 0])
-    if name in ("short", "demo"):   # the four directions bring the hand back where it started
+    if name in ("short", "demo", "patterns"):   # the four directions bring the hand back where it started
         assert np.allclose(s.hand(off.t_s)[0], [0.1, 0.2, 0.9])
     t = np.arange(0, s.duration_s, 0.01)
     p = np.array([s.hand(x)[0] for x in t])
@@ -89,6 +89,16 @@ def test_short_session_touches_in_the_four_directions_moving_that_way():
     for e in begins:
         _, v = s.hand(e.t_s + 0.3)
         assert np.dot(v, session.DIRECTIONS[e.direction]) > 0.05, (e.direction, v)
+
+
+def test_patterns_session_plays_every_surface_in_every_direction():
+    s = build("patterns")
+    begins = [e for e in s.events if e.kind == "contact" and e.event == BEGIN]
+    assert sorted((e.surface, e.direction) for e in begins) == sorted(
+        (t, d) for t in ("soft", "elastic", "rigid") for d in ("forward", "backward", "right", "left"))
+    for e in begins:     # the hand moves that way while it touches (a contact's velocity gives the direction)
+        _, v = s.hand(e.t_s + 0.2)
+        assert np.dot(v, session.DIRECTIONS[e.direction]) > 0.1, (e.direction, v)
 
 
 def test_events_between_is_half_open():

@@ -31,6 +31,8 @@ def test_sim_launch_default_and_headless_off():
     assert swarm_params["/swarm/crazyflies_yaml"].endswith("config/sim/crazyflies_3.yaml")
     cfg = load("sim.launch", headless="false", bag="false", hand="false", n_drones="2", topology="ring")
     assert "rviz" in names(cfg) and "session_bag" not in names(cfg) and "hand_source" not in names(cfg)
+    # hand:=false: the client's /dandelion/hand becomes the hand subject; never both hand sources at once.
+    assert "hand_relay" in names(cfg) and "hand_relay" not in names(load("sim.launch"))
     p = {x.key: x.value for x in cfg.params.values()}
     assert p["/swarm/topology"] == "ring" and p["/swarm/crazyflies_yaml"].endswith("crazyflies_2.yaml")
     assert p["/crazyflie/uri_template"] == "udp://127.0.0.1:{port}"

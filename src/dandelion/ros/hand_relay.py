@@ -2,8 +2,8 @@
 
 Labs without a mocap marker on the hand can use the headset's hand tracking instead; the relay makes it
 look like any other vicon_bridge subject (/vicon/hand/hand, TransformStamped), so the swarm node has
-one hand input. Poses with NaN/Inf or a non-unit quaternion are dropped with a throttled warning: a bad
-input never reaches the controllers.
+one hand input. It logs the first pose it relays. Poses with NaN/Inf or a non-unit quaternion are dropped
+with a throttled warning: a bad input never reaches the controllers.
 """
 import math
 
@@ -33,6 +33,7 @@ class HandRelay:
         self.subject = rospy.get_param("~subject", contract.HAND_SUBJECT)
         self.frame_id = rospy.get_param("~frame_id", "world")
         self.dropped = 0
+        self.relayed = 0
         self.pub = rospy.Publisher(contract.vicon_topic(self.subject), TransformStamped, queue_size=10)
         self.sub = rospy.Subscriber(rospy.get_param("~input", contract.HAND_POSE), PoseStamped,
                                     self.on_pose, queue_size=10)
@@ -53,6 +54,11 @@ class HandRelay:
         out.transform.translation.z = msg.pose.position.z
         out.transform.rotation = msg.pose.orientation
         self.pub.publish(out)
+        self.relayed += 1
+        if self.relayed == 1:
+            # The one line that tells a Unity developer the scene's hand has arrived.
+            rospy.loginfo(f"hand_relay: first hand pose on {self.sub.name} (frame {msg.header.frame_id!r}), "
+                          f"relayed to {self.pub.name} as subject {self.subject!r}")
 
 
 def main():

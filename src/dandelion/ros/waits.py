@@ -20,6 +20,34 @@ def wait_for_connections(endpoints, timeout_s: float, poll_s: float = 0.05) -> b
     return True
 
 
+def publisher_reaches_all(node: str, topic: str) -> bool:
+    """True when ``node`` (another process, e.g. the bridge) publishes ``topic`` and is connected to every
+    subscriber of it that the master knows (from the node's own getBusInfo). A message it publishes now
+    reaches them all; before that, rospy hands it only to the subscribers already connected."""
+    from xmlrpc.client import ServerProxy
+    import rosgraph
+    master = rosgraph.Master(rospy.get_name())
+    try:
+        _, subs, _ = master.getSystemState()
+        code, _, info = ServerProxy(master.lookupNode(node)).getBusInfo(rospy.get_name())
+    except (rosgraph.MasterError, OSError):
+        return False
+    want = set(next((nodes for t, nodes in subs if t == topic), ()))
+    have = {c[1] for c in info if c[2] == "o" and c[4] == topic} if code == 1 else set()
+    return bool(want) and want <= have
+
+
+def wait_for_publisher_links(node: str, topics, timeout_s: float, poll_s: float = 0.1) -> bool:
+    """Wait until ``node`` reaches every subscriber of each of ``topics`` (publisher_reaches_all);
+    False after timeout_s or on shutdown."""
+    deadline = time.monotonic() + timeout_s
+    while not all(publisher_reaches_all(node, t) for t in topics):
+        if time.monotonic() > deadline or rospy.is_shutdown():
+            return False
+        time.sleep(poll_s)
+    return True
+
+
 def wait_for_param(name: str, timeout_s: float, poll_s: float = 0.1):
     """The value of parameter ``name`` once it exists (a node sets it when it is ready to be used);
     KeyError naming it if it is still unset after timeout_s."""

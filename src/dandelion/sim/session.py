@@ -197,12 +197,22 @@ def _interaction(b: SessionBuilder, distance_m: float) -> SessionBuilder:
              .touch("soft", "left", distance_m).rest(1.0))
 
 
+def _all_patterns(b: SessionBuilder, distance_m: float) -> SessionBuilder:
+    """Every pattern once: each surface touched moving forward, backward, right and left (the hand ends where
+    it started)."""
+    for surface in ("soft", "elastic", "rigid"):
+        for direction in ("forward", "backward", "right", "left"):
+            b.touch(surface, direction, distance_m).rest(0.6)
+    return b
+
+
 DEFAULT_OBJECT_M = (-0.5, 0.0, 0.7)   # where the hand meets the object: behind and below the drones' points
 
 
 def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> Session:
     """A named script. ``short``: the rostests' session (~20 s of script after the swarm follows);
-    ``demo``: the same, with longer moves; ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
+    ``demo``: the same, with longer moves; ``patterns``: all 12 (3 surfaces x 4 directions, the Unity-session
+    rostest); ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
     ``square``: the experiment's square (spec control §4) with the session around it; ``circle``; ``hold``: the
     hand stays at the object for ~50 s (the fault-injection tests)."""
     start = np.asarray(start, float)
@@ -215,6 +225,8 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
         _interaction(b, 0.12)
     elif name == "demo":
         _interaction(b, 0.2)
+    elif name == "patterns":
+        _all_patterns(b, 0.12)
     elif name == "hand_dropout":
         b.touch("soft", "forward", 0.12).rest(1.0).hand_dropout(6.0).rest(2.0)
     elif name == "square":
@@ -231,7 +243,7 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
     return b.build()
 
 
-SCRIPTS = ("short", "demo", "hand_dropout", "square", "circle", "hold")
+SCRIPTS = ("short", "demo", "patterns", "hand_dropout", "square", "circle", "hold")
 
 
 class _SquareAdapter:

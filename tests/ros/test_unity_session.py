@@ -1,0 +1,272 @@
+#!/usr/bin/env python3
+"""rostest (tests/ros/unity_session.test): a Unity scene drives `sim.launch hand:=false` over the bridge.
+
+The client is a real websocket client that frames rosbridge v2 exactly as ROS# does: ASCII JSON in binary
+messages (split into 1024-byte frames when longer), advertise ids equal to the topic, `"id": null` on every
+publish, subscribes with `throttle_rate`, `queue_length: 1`, `fragment_size: 2147483647` and
+`compression: "none"`. It plays the scene's scripts: HandPosePublisher (the hand on /dandelion/hand at
+90 Hz), ContactPublisher (/dandelion/proximity once on entering, /dandelion/contact with the touched
+object's tag as surface, direction "" and the hand's velocity) and SwarmStateView (/dandelion/state), plus
+/dandelion/haptics/played. The script is dandelion.sim.session "patterns": all 12 contacts, 3 surfaces x 4
+directions, while the drones follow.
+
+Asserted: the session goes IDLE -> TAKEOFF -> APPROACH -> FOLLOW -> LAND -> IDLE, FOLLOW holds through all 12
+contacts and the drones move with the hand; each contact is played as its pattern (texture from the tag,
+direction from the velocity) and rendered by every simulated drone (/sim/vibration: an on edge at the
+texture's frequency, every motor off after END); the client sees FOLLOW and the 12 patterns over the
+bridge; after proximity false every drone lands, motors off; the log lines the README promises appear.
+Printed, not asserted (figures, not thresholds): proximity -> FOLLOW, contact frame -> rendered edge."""
+import json
+import statistics
+import threading
+import time
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+
+from dandelion.msg import VibrationEdge
+from dandelion.ros import contract
+from dandelion.ros.waits import Inbox, wait_for_param, wait_for_publisher_links
+from dandelion.sim import session as sessions
+from swarm_watch import SwarmWatch
+
+HAND_RATE_HZ = 90.0
+FRAME_BYTES = 1024                 # ROS# splits a message into frames of this size
+SURFACE_TAG = {"soft": "sponge", "elastic": "rubber", "rigid": "wood"}      # config/haptics.yaml surfaces
+TEXTURE = {"soft": ("S", 3.3), "elastic": ("E", 8.0), "rigid": ("R", 100.0)}
+DIRECTION = {"forward": "F", "backward": "B", "right": "R", "left": "L"}
+DRONES = ("cf1", "cf2", "cf3")
+
+
+def ros_time(t_s):
+    secs = int(t_s)
+    return {"secs": secs, "nsecs": int(round((t_s - secs) * 1e9)) % 1000000000}
+
+
+class RosSharpClient:
+    """rosbridge v2 framed as ROS# frames it (see the module docstring); what arrives is kept per topic."""
+
+    def __init__(self, url):
+        from websockets.sync.client import connect
+        self.ws = connect(url, open_timeout=10, max_size=None)
+        self.send_lock = threading.Lock()
+        self.inbox = Inbox()
+        self.received = {}             # topic -> [(t_wall_s, msg)]
+        self.subscriptions = 0
+        self.reader = threading.Thread(target=self._read, name="ros#-reader", daemon=True)
+        self.reader.start()
+
+    def send(self, frame):
+        data = json.dumps(frame, ensure_ascii=True).encode("ascii")
+        chunks = [data[i:i + FRAME_BYTES] for i in range(0, len(data), FRAME_BYTES)]
+        with self.send_lock:
+            # One binary frame, or a binary frame and continuation frames (websockets fragments an iterable).
+            self.ws.send(chunks[0] if len(chunks) == 1 else chunks)
+
+    def advertise(self, topic, type_name):
+        self.send({"op": "advertise", "id": topic, "topic": topic, "type": type_name})
+
+    def publish(self, topic, msg):
+        self.send({"op": "publish", "id": None, "topic": topic, "msg": msg})
+
+    def subscribe(self, topic, type_name, throttle_rate_ms=0):
+        sid = f"{topic}:{self.subscriptions}"
+        self.subscriptions += 1
+        self.send({"op": "subscribe", "id": sid, "topic": topic, "type": type_name,
+                   "throttle_rate": throttle_rate_ms, "queue_length": 1, "fragment_size": 2147483647,
+                   "compression": "none"})
+
+    def _read(self):
+        from websockets.exceptions import ConnectionClosed
+        while True:
+            try:
+                raw = self.ws.recv()
+            except (ConnectionClosed, OSError):
+                return
+            frame = json.loads(raw)
+            if frame.get("op") == "publish":
+                with self.inbox.cv:
+                    self.received.setdefault(frame["topic"], []).append((time.time(), frame["msg"]))
+                    self.inbox.cv.notify_all()
+
+    def messages(self, topic):
+        with self.inbox.cv:
+            return [m for _, m in self.received.get(topic, [])]
+
+    def close(self):
+        self.ws.close()
+        self.reader.join(timeout=5)
+
+
+class Scene:
+    """The Unity scene's scripts on one clock: the hand streamed at HAND_RATE_HZ along the session's path,
+    its proximity and contacts when the script reaches them. The script waits at its barrier (FOLLOW) for the
+    state the scene itself receives over the bridge, as a scene would show it."""
+
+    def __init__(self, client, session):
+        self.client, self.session = client, session
+        self.clock = sessions.ScriptClock(session)
+        self.sent = []                 # (t_wall_s, UnityEvent)
+        self.seq = 0
+        self.stop = threading.Event()
+        self.error = None
+        self.thread = threading.Thread(target=self._run, name="scene", daemon=True)
+
+    def state(self):
+        states = self.client.messages(contract.STATE)
+        return states[-1]["state"] if states else ""
+
+    def header(self, t_s):
+        self.seq += 1
+        return {"seq": self.seq, "stamp": ros_time(t_s), "frame_id": "world"}
+
+    def publish_event(self, e):
+        now = time.time()
+        if e.kind == "proximity":
+            self.sent.append((now, e))
+            self.client.publish(contract.PROXIMITY, {"data": e.value})
+        elif e.kind == "contact":
+            # ContactPublisher: the touched object's tag, no direction, the hand's velocity (sampled a moment
+            # into the move: in a scene the hand is already sliding when its collider touches).
+            _, v = self.session.hand(e.t_s + 0.2)
+            msg = {"header": self.header(now), "event": e.event, "surface": SURFACE_TAG[e.surface],
+                   "direction": "", "hand_velocity": dict(zip("xyz", map(float, v))), "fingers": []}
+            self.sent.append((time.time(), e))
+            self.client.publish(contract.CONTACT, msg)
+
+    def _run(self):
+        try:
+            period = 1.0 / HAND_RATE_HZ
+            last = next_t = time.monotonic()
+            while not self.stop.is_set():
+                now = time.monotonic()
+                prev = self.clock.t_s
+                t = self.clock.advance(now - last, self.state())
+                last = now
+                for e in self.session.events_between(prev if prev > 0 else -1.0, t):
+                    self.publish_event(e)
+                p, _ = self.session.hand(t)
+                self.client.publish(contract.HAND_POSE, {
+                    "header": self.header(time.time()),
+                    "pose": {"position": dict(zip("xyz", map(float, p))),
+                             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}})
+                next_t += period
+                self.stop.wait(max(0.0, next_t - time.monotonic()))
+        except Exception as exc:            # reported by the test, never a silent dead thread
+            self.error = exc
+
+
+class UnitySessionTest(unittest.TestCase):
+    def test_unity_scene_flies_a_whole_session(self):
+        w = SwarmWatch(3)
+        inbox = Inbox()
+        edges = []
+        self.edge_sub = rospy.Subscriber(contract.SIM_VIBRATION, VibrationEdge, inbox.callback(
+            lambda m: edges.append((m.header.stamp.to_sec(), m.drone, m.on, m.freq_hz))), queue_size=1000)
+        port = wait_for_param("/unity_bridge/bound_port", 60)
+        w.wait_state("IDLE", 60)
+        w.wait(lambda: len(w.health) == 3 and all(h.link_up for h in w.health.values()), 60, "3 drones linked")
+
+        client = RosSharpClient(f"ws://127.0.0.1:{port}")
+        self.addCleanup(client.close)
+        client.subscribe(contract.STATE, "dandelion/SwarmState", throttle_rate_ms=20)
+        client.subscribe(contract.HAPTICS_PLAYED, "dandelion/HapticsPlayed")
+        client.advertise(contract.HAND_POSE, "geometry_msgs/PoseStamped")
+        client.advertise(contract.PROXIMITY, "std_msgs/Bool")
+        client.advertise(contract.CONTACT, "dandelion/Contact")
+        # ContactPublisher sends proximity once: it must find the swarm node already connected.
+        self.assertTrue(wait_for_publisher_links("/unity_bridge", [contract.HAND_POSE, contract.PROXIMITY,
+                                                                    contract.CONTACT], 30),
+                        "the bridge's publishers never reached the nodes' subscribers")
+        self.assertTrue(client.inbox.wait(lambda: client.messages(contract.STATE), 10),
+                        "no /dandelion/state over the bridge")
+
+        session = sessions.build("patterns", follow_timeout_s=90.0)
+        scene = Scene(client, session)
+        scene.thread.start()
+        self.addCleanup(scene.stop.set)
+        w.wait(lambda: scene.clock.done or scene.error, session.duration_s + 150, "the scene's script to end")
+        self.assertIsNone(scene.error)
+        self.assertEqual(scene.clock.timed_out, [], "the script went on without FOLLOW")
+        w.wait_sequence_ends(["FOLLOW", "LAND", "IDLE"], 60)
+        w.wait(w.all_landed, 30, "every drone landed with motors off")
+        self.assertEqual(w.sequence, ["IDLE", "TAKEOFF", "APPROACH", "FOLLOW", "LAND", "IDLE"])
+        scene.stop.set()
+        scene.thread.join(timeout=5)
+        rospy.sleep(0.5)
+
+        sent = scene.sent
+        t_prox = next(t for t, e in sent if e.kind == "proximity" and e.value)
+        t_leave = next(t for t, e in sent if e.kind == "proximity" and not e.value)
+        begins = [(t, e) for t, e in sent if e.kind == "contact" and e.event == sessions.BEGIN]
+        ends = [t for t, e in sent if e.kind == "contact" and e.event == sessions.END]
+        self.assertEqual(len(begins), 12)
+        self.assertEqual(len(ends), 12)
+
+        # The hand came from the client through the relay: the swarm node saw it, and followed it.
+        states = [(t, m) for t, m in list(w.states)]
+        during = [m for t, m in states if begins[0][0] <= t <= ends[-1] + 0.5]
+        self.assertTrue(during and all(m.state == "FOLLOW" and m.hand_valid for m in during),
+                        sorted({(m.state, m.hand_valid) for m in during}))
+        moved = []
+        for k, (t0, e) in enumerate(begins):
+            t1 = begins[k + 1][0] if k + 1 < len(begins) else ends[-1] + 0.6
+            a = next(m for t, m in states if t >= t0)
+            b = next(m for t, m in reversed(states) if t <= t1)
+            mean = [np.mean([[d.position.x, d.position.y] for d in m.drones], axis=0) for m in (a, b)]
+            hand = [np.array([m.hand.position.x, m.hand.position.y]) for m in (a, b)]
+            u = np.array(sessions.DIRECTIONS[e.direction][:2])
+            moved.append((float(np.dot(mean[1] - mean[0], u)), float(np.dot(hand[1] - hand[0], u))))
+        for (drones_m, hand_m), (_, e) in zip(moved, begins):
+            self.assertGreater(hand_m, 0.1, f"the hand did not move {e.direction}")
+            self.assertGreater(drones_m, hand_m / 4, f"the drones did not follow the hand {e.direction}: {moved}")
+
+        # Every contact played as its pattern and rendered by every drone.
+        want = [TEXTURE[e.surface][0] + DIRECTION[e.direction] for _, e in begins]
+        w.wait(lambda: len(w.played) >= 12, 10, "12 haptic patterns")
+        self.assertEqual([p.pattern for p in w.played], want)
+        self.assertEqual([p["pattern"] for p in client.messages(contract.HAPTICS_PLAYED)], want)
+        with inbox.cv:
+            edges = sorted(edges)
+        first_edge_s, onset_err_s = [], []
+        for k, ((t0, e), played) in enumerate(zip(begins, w.played)):
+            t1 = begins[k + 1][0] if k + 1 < len(begins) else t_leave + 5.0
+            window = [x for x in edges if t0 <= x[0] < t1]
+            planned = dict(zip(played.drones, played.planned_onset_s))
+            for d in DRONES:
+                mine = [x for x in window if x[1] == d]
+                on = next((x for x in mine if x[2]), None)
+                self.assertIsNotNone(on, f"contact {k} ({played.pattern}): {d} never vibrated")
+                self.assertAlmostEqual(on[3], TEXTURE[e.surface][1], delta=1e-3 * TEXTURE[e.surface][1])
+                self.assertFalse(mine[-1][2], f"contact {k} ({played.pattern}): {d} left vibrating after END")
+                onset_err_s.append(on[0] - (t0 + planned[d]))
+            first_edge_s.append(min(x[0] for x in window if x[2]) - t0)
+
+        # The client saw the session over the bridge as a scene shows it.
+        seen = [m["state"] for m in client.messages(contract.STATE)]
+        self.assertIn("FOLLOW", seen)
+        self.assertEqual(seen[-1], "IDLE")
+        # The log lines the README names.
+        self.assertTrue(w.logged("hand_relay", "hand_relay: first hand pose on /dandelion/hand"))
+        self.assertTrue(w.logged("swarm", "IDLE -> TAKEOFF"))
+        self.assertTrue(w.logged("swarm", "-> FOLLOW"))
+        self.assertEqual(len(w.logged("swarm", "contact BEGIN surface=")), 12)
+        self.assertFalse(w.logged("swarm", "mocap is stale"))
+
+        t_follow = next(t for t, m in states if m.state == "FOLLOW")
+        t_idle = next(t for t, m in states if t > t_leave and m.state == "IDLE")
+        ms = [x * 1e3 for x in first_edge_s]
+        err = [x * 1e3 for x in onset_err_s]
+        print(f"unity_session: proximity -> FOLLOW {t_follow - t_prox:.2f} s; proximity false -> IDLE "
+              f"{t_idle - t_leave:.2f} s; contact frame -> first rendered edge over {len(ms)} contacts: median "
+              f"{statistics.median(ms):.1f} ms, max {max(ms):.1f} ms; each finger's rendered onset vs frame + "
+              f"planned onset over {len(err)}: median {statistics.median(err):.1f} ms, max {max(err):.1f} ms; "
+              f"drones moved {min(d for d, _ in moved):.3f}..{max(d for d, _ in moved):.3f} m per touch "
+              f"(hand {min(h for _, h in moved):.3f} m)", flush=True)
+
+
+if __name__ == "__main__":
+    rospy.init_node("test_unity_session")
+    rostest.rosrun("dandelion", "unity_session", UnitySessionTest)
