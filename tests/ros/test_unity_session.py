@@ -14,9 +14,10 @@ Asserted: the session goes IDLE -> TAKEOFF -> APPROACH -> FOLLOW -> LAND -> IDLE
 contacts and the drones move with the hand; each contact is played as its pattern (texture from the tag,
 direction from the velocity) and rendered by every simulated drone (/sim/vibration: an on edge at the
 texture's frequency, every motor off after END); the client sees FOLLOW and the 12 patterns over the
-bridge; after proximity false every drone lands, motors off; the log lines the README promises appear.
+bridge; after proximity false every drone lands, motors off; the README's log lines appear word for word.
 Printed, not asserted (figures, not thresholds): proximity -> FOLLOW, contact frame -> rendered edge."""
 import json
+import os
 import statistics
 import threading
 import time
@@ -38,6 +39,16 @@ SURFACE_TAG = {"soft": "sponge", "elastic": "rubber", "rigid": "wood"}      # co
 TEXTURE = {"soft": ("S", 3.3), "elastic": ("E", 8.0), "rigid": ("R", 100.0)}
 DIRECTION = {"forward": "F", "backward": "B", "right": "R", "left": "L"}
 DRONES = ("cf1", "cf2", "cf3")
+
+
+def readme_log_lines():
+    """The log lines the README's "Drive the simulation from your Unity scene" shows, without the
+    "[INFO] [...]: " prefix (the section's first code block that starts with "[INFO]")."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "README.md")
+    section = open(path).read().split("## Drive the simulation from your Unity scene", 1)[1].split("\n## ", 1)[0]
+    blocks = section.split("```")[1::2]
+    block = next(b for b in blocks if b.strip().startswith("[INFO]"))
+    return [line.split("]: ", 1)[1] for line in block.strip().splitlines()]
 
 
 def ros_time(t_s):
@@ -248,10 +259,13 @@ class UnitySessionTest(unittest.TestCase):
         seen = [m["state"] for m in client.messages(contract.STATE)]
         self.assertIn("FOLLOW", seen)
         self.assertEqual(seen[-1], "IDLE")
-        # The log lines the README names.
-        self.assertTrue(w.logged("hand_relay", "hand_relay: first hand pose on /dandelion/hand"))
-        self.assertTrue(w.logged("swarm", "IDLE -> TAKEOFF"))
-        self.assertTrue(w.logged("swarm", "-> FOLLOW"))
+        # Every log line the README's Unity section shows, word for word, and nothing about a stale hand.
+        lines = readme_log_lines()
+        self.assertGreaterEqual(len(lines), 7)
+        with w.lock:
+            logged = {m.msg for m in w.rosout}
+        for line in lines:
+            self.assertIn(line, logged)
         self.assertEqual(len(w.logged("swarm", "contact BEGIN surface=")), 12)
         self.assertFalse(w.logged("swarm", "mocap is stale"))
 

@@ -18,6 +18,10 @@ def load(name, **args):
     return cfg
 
 
+def p_of(cfg):
+    return {x.key: x.value for x in cfg.params.values()}
+
+
 def names(cfg):
     return sorted(n.name for n in cfg.nodes)
 
@@ -33,6 +37,9 @@ def test_sim_launch_default_and_headless_off():
     assert "rviz" in names(cfg) and "session_bag" not in names(cfg) and "hand_source" not in names(cfg)
     # hand:=false: the client's /dandelion/hand becomes the hand subject; never both hand sources at once.
     assert "hand_relay" in names(cfg) and "hand_relay" not in names(load("sim.launch"))
+    # The README's Unity lines: ws://127.0.0.1:9090 by default, bridge_address:=0.0.0.0 for another machine.
+    assert (p_of(cfg)["/unity_bridge/address"], p_of(cfg)["/unity_bridge/port"]) == ("127.0.0.1", 9090)
+    assert p_of(load("sim.launch", hand="false", bridge_address="0.0.0.0"))["/unity_bridge/address"] == "0.0.0.0"
     p = {x.key: x.value for x in cfg.params.values()}
     assert p["/swarm/topology"] == "ring" and p["/swarm/crazyflies_yaml"].endswith("crazyflies_2.yaml")
     assert p["/crazyflie/uri_template"] == "udp://127.0.0.1:{port}"

@@ -277,3 +277,15 @@ def test_random_event_sequences_keep_the_invariants(seq):
             assert m.active, "flying with no active drone"
         if before.state is S.IDLE and m.state is S.TAKEOFF:
             assert A.TAKEOFF in [a.kind for a in acts]
+
+
+def test_proximity_before_the_hand_arrives_takes_off_once_it_does():
+    # A Unity scene whose hand is not (yet) relayed: the log line the README points to, then the session
+    # starts by itself when the hand's mocap turns fresh.
+    m = replace(Machine.initial(N, now_s=T0), mocap_ok=False)
+    m, acts = step(m, ev(E.PROXIMITY_ENTER), T0 + 0.5, P)
+    assert m.state is S.IDLE
+    assert [a.reason for a in acts if a.kind is A.LOG] == [
+        "takeoff refused in IDLE on proximity_enter: mocap is stale; will take off when it is fresh again"]
+    m, acts = step(m, ev(E.MOCAP_FRESH), T0 + 1.0, P)
+    assert m.state is S.TAKEOFF and any(a.kind is A.TAKEOFF for a in acts)
