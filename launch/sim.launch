@@ -8,9 +8,10 @@
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
-  <arg name="script" default="demo" doc="session script: short | demo | patterns (all 12 contacts) | hand_dropout | square | circle"/>
+  <arg name="script" default="demo"
+       doc="session script: short | demo | patterns (all 12 contacts) | hand_dropout | square | circle | hold"/>
   <arg name="hand" default="true"
-       doc="run the scripted hand and Unity side; false: a client (Unity over the bridge) drives them: its hand pose on /dandelion/hand (PoseStamped) is relayed to /vicon/hand/hand"/>
+       doc="run the scripted hand and Unity side; false: a client (Unity) drives them, its /dandelion/hand relayed to /vicon/hand/hand"/>
   <arg name="object_m" default="[-0.5, 0.0, 0.7]" doc="where the scripted hand meets the object (m, world)"/>
   <arg name="headless" default="true" doc="false: RViz with config/dandelion.rviz (apt install rviz)"/>
   <arg name="bag" default="true" doc="record the contract topics with rosbag"/>

@@ -6,9 +6,9 @@ latched, repeated at 2 Hz like a client that publishes its state) and /dandelion
 The script clock waits at the script's barriers for the swarm state (/dandelion/state), so touches happen
 while the drones follow, however long takeoff and approach take.
 
-Params: ~script (short | demo | patterns | hand_dropout | square | circle | hold), ~object_m [x, y, z] (where the hand meets the
-object), ~rate_hz (100), ~start_delay_s (1.0), ~follow_timeout_s (40), ~unity (true: also publish proximity
-and contact), ~subject (hand), ~frame_id (world).
+Params: ~script (short | demo | patterns | hand_dropout | square | circle | hold), ~object_m [x, y, z] (where
+the hand meets the object), ~rate_hz (100), ~start_delay_s (1.0), ~follow_timeout_s (40), ~unity (true: also
+publish proximity and contact), ~subject (hand), ~frame_id (world).
 """
 import rospy
 from geometry_msgs.msg import TransformStamped, Vector3
