@@ -226,7 +226,7 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
     elif name == "demo":
         _interaction(b, 0.2)
     elif name == "patterns":
-        _all_patterns(b, 0.12)
+        _all_patterns(b, 0.2)
     elif name == "hand_dropout":
         b.touch("soft", "forward", 0.12).rest(1.0).hand_dropout(6.0).rest(2.0)
     elif name == "square":
