@@ -29,7 +29,7 @@ import rostest
 
 from dandelion.msg import VibrationEdge
 from dandelion.ros import contract
-from dandelion.ros.waits import Inbox, wait_for_param, wait_for_publisher_links
+from dandelion.ros.waits import Inbox, publisher_reaches_all, wait_for_param, wait_for_publisher_links
 from dandelion.sim import session as sessions
 from swarm_watch import SwarmWatch
 
@@ -188,9 +188,10 @@ class UnitySessionTest(unittest.TestCase):
         client.advertise(contract.PROXIMITY, "std_msgs/Bool")
         client.advertise(contract.CONTACT, "dandelion/Contact")
         # ContactPublisher sends proximity once: it must find the swarm node already connected.
-        self.assertTrue(wait_for_publisher_links("/unity_bridge", [contract.HAND_POSE, contract.PROXIMITY,
-                                                                    contract.CONTACT], 30),
-                        "the bridge's publishers never reached the nodes' subscribers")
+        scene_topics = [contract.HAND_POSE, contract.PROXIMITY, contract.CONTACT]
+        if not wait_for_publisher_links("/unity_bridge", scene_topics, 30):
+            self.fail("no subscriber, or not all connected to the bridge, on "
+                      f"{[t for t in scene_topics if not publisher_reaches_all('/unity_bridge', t)]}")
         self.assertTrue(client.inbox.wait(lambda: client.messages(contract.STATE), 10),
                         "no /dandelion/state over the bridge")
 
