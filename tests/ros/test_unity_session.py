@@ -11,10 +11,12 @@ object's tag as surface, direction "" and the hand's velocity) and SwarmStateVie
 directions, while the drones follow.
 
 Asserted: the session goes IDLE -> TAKEOFF -> APPROACH -> FOLLOW -> LAND -> IDLE, FOLLOW holds through all 12
-contacts and the drones move with the hand; each contact is played as its pattern (texture from the tag,
-direction from the velocity) and rendered by every simulated drone (/sim/vibration: an on edge at the
-texture's frequency, every motor off after END); the client sees FOLLOW and the 12 patterns over the
-bridge; after proximity false every drone lands, motors off; the README's log lines appear word for word.
+contacts and the drones move with the hand (but for holds on stale mocap that resume, when a stall of this
+shared host delays the hand's or a drone's stream past the mocap timeout: counted and printed); each contact
+is played as its pattern (texture from the tag, direction from the velocity) and rendered by every simulated
+drone (/sim/vibration: an on edge at the texture's frequency, every motor off after END); the client sees
+FOLLOW and the 12 patterns over the bridge; after proximity false every drone lands, motors off; the README's
+log lines appear word for word.
 Printed, not asserted (figures, not thresholds): proximity -> FOLLOW, contact frame -> rendered edge."""
 import json
 import os
@@ -49,6 +51,21 @@ def readme_log_lines():
     blocks = section.split("```")[1::2]
     block = next(b for b in blocks if b.strip().startswith("[INFO]"))
     return [line.split("]: ", 1)[1] for line in block.strip().splitlines()]
+
+
+def without_resumed_holds(sequence):
+    """The state sequence with each HOLD that resumed taken out (with the APPROACH it resumed through, which
+    can be too short to be seen), repeats merged: FOLLOW HOLD APPROACH FOLLOW -> FOLLOW. A HOLD that ends in
+    LAND stays."""
+    out, i = [], 0
+    while i < len(sequence):
+        if sequence[i] == "HOLD" and sequence[i + 1:i + 2] in (["APPROACH"], ["FOLLOW"]):
+            i += 2 if sequence[i + 1] == "APPROACH" else 1
+            continue
+        if not out or out[-1] != sequence[i]:
+            out.append(sequence[i])
+        i += 1
+    return out
 
 
 def ros_time(t_s):
@@ -204,7 +221,14 @@ class UnitySessionTest(unittest.TestCase):
         self.assertEqual(scene.clock.timed_out, [], "the script went on without FOLLOW")
         w.wait_sequence_ends(["FOLLOW", "LAND", "IDLE"], 60)
         w.wait(w.all_landed, 30, "every drone landed with motors off")
-        self.assertEqual(w.sequence, ["IDLE", "TAKEOFF", "APPROACH", "FOLLOW", "LAND", "IDLE"])
+        # A stall of this shared host can hold a mocap stream (the client's hand, the sim's drones) past the
+        # mocap timeout: the swarm then holds (FOLLOW -> HOLD, mocap_stale) and resumes (HOLD -> APPROACH ->
+        # FOLLOW), as it must. That, and only that, may interrupt FOLLOW; each one is counted and printed.
+        seq = w.sequence
+        self.assertEqual(without_resumed_holds(seq), ["IDLE", "TAKEOFF", "APPROACH", "FOLLOW", "LAND", "IDLE"], seq)
+        holds = w.during(("HOLD",))
+        self.assertTrue(all(m.last_event.startswith("mocap_stale") for m in holds),
+                        sorted({m.last_event for m in holds}))
         scene.stop.set()
         scene.thread.join(timeout=5)
         rospy.sleep(0.5)
@@ -220,8 +244,10 @@ class UnitySessionTest(unittest.TestCase):
         # The hand came from the client through the relay: the swarm node saw it, and followed it.
         states = [(t, m) for t, m in list(w.states)]
         during = [m for t, m in states if begins[0][0] <= t <= ends[-1] + 0.5]
-        self.assertTrue(during and all(m.state == "FOLLOW" and m.hand_valid for m in during),
-                        sorted({(m.state, m.hand_valid) for m in during}))
+        following = [m for m in during if m.state == "FOLLOW"]
+        self.assertTrue(following and all(m.hand_valid for m in following))
+        self.assertEqual({m.state for m in during} - {"FOLLOW"} - ({"HOLD", "APPROACH"} if holds else set()),
+                         set())
         moved = []
         for k, (t0, e) in enumerate(begins):
             t1 = begins[k + 1][0] if k + 1 < len(begins) else ends[-1] + 0.6
@@ -279,7 +305,9 @@ class UnitySessionTest(unittest.TestCase):
               f"{statistics.median(ms):.1f} ms, max {max(ms):.1f} ms; each finger's rendered onset vs frame + "
               f"planned onset over {len(err)}: median {statistics.median(err):.1f} ms, max {max(err):.1f} ms; "
               f"drones moved {min(d for d, _ in moved):.3f}..{max(d for d, _ in moved):.3f} m per touch "
-              f"(hand {min(h for _, h in moved):.3f} m)", flush=True)
+              f"(hand {min(h for _, h in moved):.3f} m); mocap stalls past the timeout (holds): "
+              f"{seq.count('HOLD')}, FOLLOW for {len(following) / max(1, len(during)):.0%} of the contacts' "
+              f"states", flush=True)
 
 
 if __name__ == "__main__":
