@@ -17,7 +17,6 @@ import subprocess
 import sys
 import time
 
-from dandelion.sim.server import free_port_block
 
 TIMEOUT_S = 240.0
 
@@ -102,7 +101,6 @@ def main(argv=None):
     os.makedirs(bag_dir, exist_ok=True)
     port = free_tcp_port()
     bridge_port = free_tcp_port()
-    base = free_port_block(a.n_drones)
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
                ROS_HOME=os.path.join(out, "ros"))
     env.pop("ROS_HOSTNAME", None)
@@ -110,7 +108,7 @@ def main(argv=None):
     os.environ.pop("ROS_HOSTNAME", None)
     cmd = ["roslaunch", "-p", str(port), "dandelion", "sim.launch", "headless:=true", f"script:={a.script}",
            f"topology:={a.topology}", f"n_drones:={a.n_drones}", "bag:=true", f"bag_dir:={bag_dir}",
-           f"base_port:={base}", f"bridge_port:={bridge_port}"]
+           "base_port:=0", f"bridge_port:={bridge_port}"]   # 0: the sim binds free UDP ports
     print(f"demo: {' '.join(cmd)}\ndemo: output in {out} (roslaunch log: {out}/roslaunch.log); "
           f"the Unity bridge listens on ws://127.0.0.1:{bridge_port}", flush=True)
     log = open(os.path.join(out, "roslaunch.log"), "w")
