@@ -9,8 +9,10 @@
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
-  <arg name="script" default="demo" doc="session script: short | demo | hand_dropout | square | circle"/>
-  <arg name="hand" default="true" doc="run the scripted hand and Unity side (false: a client drives them)"/>
+  <arg name="script" default="demo"
+       doc="session script: short | demo | patterns (all 12 contacts) | hand_dropout | square | circle | hold"/>
+  <arg name="hand" default="true"
+       doc="run the scripted hand and Unity side; false: a client (Unity) drives them, its /dandelion/hand relayed to /vicon/hand/hand"/>
   <arg name="object_m" default="[-0.5, 0.0, 0.7]" doc="where the scripted hand meets the object (m, world)"/>
   <arg name="headless" default="true" doc="false: RViz with config/dandelion.rviz (apt install rviz)"/>
   <arg name="bag" default="true" doc="record the contract topics with rosbag"/>
@@ -21,7 +23,8 @@
   <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
   <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
-  <arg name="base_port" default="19850" doc="UDP port of the first software Crazyflie (cflib's scan range)"/>
+  <arg name="base_port" default="19850"
+       doc="UDP port of the first software Crazyflie (cflib's scan range); 0: any free ports (two sims side by side)"/>
   <arg name="firmware" default="dandelion"
        doc="software Crazyflies' firmware: dandelion (the paper's modified one: vibro.freq, any frequency at once) | stock (buzzer deck sound.*, host gating below 5 Hz)"/>
   <arg name="vibration_actuator" default="auto" doc="crazyflie node: auto (modified firmware if the drone has it) | stock | modified"/>
@@ -31,7 +34,8 @@
        for a few hundred ms, which a lab's Vicon does not do. -->
   <arg name="mocap_timeout_s" default="0.5"/>
 
-  <node pkg="dandelion" type="sim_crazyflies" name="sim_crazyflies" output="screen" required="true">
+  <!-- clear_params: ~uris left on the master by an earlier run must not point the crazyflie node at old ports. -->
+  <node pkg="dandelion" type="sim_crazyflies" name="sim_crazyflies" output="screen" required="true" clear_params="true">
     <param name="config" value="$(arg crazyflies_yaml)"/>
     <param name="base_port" value="$(arg base_port)"/>
     <param name="mocap_noise_m" value="$(arg mocap_noise_m)"/>
@@ -42,7 +46,7 @@
     <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <param name="uri_template" value="udp://127.0.0.1:{port}"/>
     <param name="base_port" value="$(arg base_port)"/>
-    <!-- The sim may pick free ports (base_port:=0): take the URIs it actually listens on. -->
+    <!-- Connect where the sim really listens: it sets ~uris once bound (with base_port:=0, on free ports). -->
     <param name="uris_from" value="/sim_crazyflies"/>
     <param name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
     <param name="vibration_actuator" value="$(arg vibration_actuator)"/>
@@ -61,6 +65,8 @@
     <param name="script" value="$(arg script)"/>
     <rosparam param="object_m" subst_value="true">$(arg object_m)</rosparam>
   </node>
+  <!-- hand:=false: the client's hand (Unity's HandPosePublisher) becomes the vicon_bridge hand subject. -->
+  <node unless="$(arg hand)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen"/>
 
   <node if="$(arg haptics)" pkg="dandelion" type="haptics" name="haptics" output="screen">
     <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
