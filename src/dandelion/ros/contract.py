@@ -58,3 +58,9 @@ def drone_vibration_topic(drone_id: int) -> str:
 def drone_health_topic(name: str) -> str:
     """/<name>/health for a Crazyswarm drone name (cf<id>)."""
     return f"/{name}/health"
+
+
+def vicon_child_frame(subject: str) -> str:
+    """vicon_bridge's child_frame_id for a subject: vicon/<subject>/<segment>, the segment being the subject
+    for a Vicon Tracker object (the topic without its leading slash)."""
+    return vicon_topic(subject)[1:]

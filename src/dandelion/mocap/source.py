@@ -1,0 +1,170 @@
+"""Where frames come from: the MocapSource interface, its errors, the reconnect backoff, and
+LibmotioncaptureSource, which runs motioncapture.connect in a worker process (dandelion.mocap.worker).
+
+A source is used as: open(timeout_s) once, then next_frame(timeout_s) until it raises, then close().
+  * open raises MocapError when no connection came up within timeout_s (fatal=True when retrying cannot
+    help, e.g. a type the library does not know);
+  * next_frame returns a Frame, or None when none arrived within timeout_s (the caller decides how long
+    is too long), and raises ConnectionLost when the connection is gone;
+  * close may be called at any time, from any thread, more than once.
+"""
+import json
+import os
+import pickle
+import select
+import struct
+import subprocess
+import sys
+import time
+
+from dandelion.mocap.frame import Body, Frame
+
+_LEN = struct.Struct("<I")
+MAX_MESSAGE_BYTES = 16 * 1024 * 1024
+
+
+class MocapError(RuntimeError):
+    """No connection; ``fatal`` when retrying cannot help (a configuration problem)."""
+
+    def __init__(self, text: str, fatal: bool = False):
+        super().__init__(text)
+        self.fatal = fatal
+
+
+class ConnectionLost(MocapError):
+    """An open connection stopped: the worker ended, the system reported an error, or the stream broke."""
+
+
+def encode(message) -> bytes:
+    """One worker message on the wire: u32 little-endian length, then the pickled tuple."""
+    data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    return _LEN.pack(len(data)) + data
+
+
+def frame_from_message(message) -> Frame:
+    """A Frame from a worker's ("frame", t_s, [(name, x, y, z, qx, qy, qz, qw), ...])."""
+    _, t_s, bodies = message
+    return Frame(float(t_s), tuple(Body(b[0], tuple(b[1:4]), tuple(b[4:8])) for b in bodies))
+
+
+class Backoff:
+    """Waits before reconnecting: initial_s, doubling on every failure up to max_s; reset() after a
+    connection that delivered frames."""
+
+    def __init__(self, initial_s: float, max_s: float):
+        self.initial_s, self.max_s = float(initial_s), float(max_s)
+        self.next_s = self.initial_s
+
+    def next(self) -> float:
+        s = self.next_s
+        self.next_s = min(self.max_s, self.next_s * 2.0)
+        return s
+
+    def reset(self) -> None:
+        self.next_s = self.initial_s
+
+
+class MocapSource:
+    """The interface (see the module docstring). ``description`` names the system in log lines."""
+    description = "mocap"
+
+    def open(self, timeout_s: float) -> None:
+        raise NotImplementedError
+
+    def next_frame(self, timeout_s: float):
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+
+class LibmotioncaptureSource(MocapSource):
+    """motioncapture.connect(kind, options) in a worker process whose messages arrive over a pipe."""
+
+    def __init__(self, kind: str, options: dict, description: str = None, python: str = sys.executable):
+        self.kind, self.options = kind, {str(k): str(v) for k, v in options.items()}
+        self.description = description or kind
+        self.python = python
+        self.proc = None
+        self._buf = bytearray()
+
+    @property
+    def worker_pid(self):
+        return self.proc.pid if self.proc is not None else None
+
+    def open(self, timeout_s: float) -> None:
+        self.close()
+        spec = json.dumps({"type": self.kind, "options": self.options, "parent_pid": os.getpid()})
+        self._buf = bytearray()
+        self.proc = subprocess.Popen([self.python, "-m", "dandelion.mocap.worker", spec],
+                                     stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, bufsize=0)
+        try:
+            msg = self._read(time.monotonic() + timeout_s)
+        except ConnectionLost as exc:
+            self.close()
+            raise MocapError(f"{self.description}: {exc}") from None
+        if msg is None:
+            self.close()
+            raise MocapError(f"{self.description}: no connection within {timeout_s:g} s")
+        if msg[0] == "error":
+            self.close()
+            raise MocapError(f"{self.description}: {msg[2]}", fatal=msg[1] == "type")
+        if msg[0] != "connected":
+            self.close()
+            raise MocapError(f"{self.description}: unexpected first message {msg[0]!r} from the worker")
+
+    def next_frame(self, timeout_s: float):
+        if self.proc is None:
+            raise ConnectionLost(f"{self.description}: not connected")
+        msg = self._read(time.monotonic() + timeout_s)
+        if msg is None:
+            return None
+        if msg[0] == "error":
+            raise ConnectionLost(f"{self.description}: {msg[2]}")
+        return frame_from_message(msg)
+
+    def close(self) -> None:
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.kill()
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        if proc.stdout is not None:
+            proc.stdout.close()
+
+    def _read(self, deadline: float):
+        """The next whole message, None at the deadline; ConnectionLost when the worker's stream ended."""
+        proc = self.proc
+        if proc is None:
+            raise ConnectionLost("closed")
+        fd = proc.stdout.fileno()
+        while True:
+            if len(self._buf) >= _LEN.size:
+                (n,) = _LEN.unpack_from(self._buf)
+                if n > MAX_MESSAGE_BYTES:
+                    raise ConnectionLost(f"worker sent a {n}-byte message (limit {MAX_MESSAGE_BYTES})")
+                if len(self._buf) >= _LEN.size + n:
+                    data = bytes(self._buf[_LEN.size:_LEN.size + n])
+                    del self._buf[:_LEN.size + n]
+                    return pickle.loads(data)
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            try:
+                ready, _, _ = select.select([fd], [], [], remaining)
+            except (ValueError, OSError):    # closed from another thread
+                raise ConnectionLost("closed") from None
+            if not ready:
+                return None
+            try:
+                chunk = os.read(fd, 65536)
+            except OSError as exc:
+                raise ConnectionLost(f"worker stream broke: {exc}") from None
+            if not chunk:
+                code = proc.wait(timeout=5.0) if proc.poll() is None else proc.returncode
+                raise ConnectionLost(f"worker process ended (exit code {code})")
+            self._buf += chunk
