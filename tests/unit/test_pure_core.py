@@ -7,7 +7,7 @@ import sys
 import pytest
 
 SRC = os.path.join(os.path.dirname(__file__), "..", "..", "src", "dandelion")
-PURE_DIRS = ["core", "haptics"]
+PURE_DIRS = ["core", "haptics", "mocap"]
 FORBIDDEN = {"rospy", "rosgraph", "roslib", "genpy", "std_msgs", "geometry_msgs"}
 
 

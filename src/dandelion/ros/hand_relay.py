@@ -5,27 +5,21 @@ look like any other vicon_bridge subject (/vicon/hand/hand, TransformStamped), s
 one hand input. Poses with NaN/Inf or a non-unit quaternion are dropped with a throttled warning: a bad
 input never reaches the controllers.
 """
-import math
-
 import rospy
 from geometry_msgs.msg import PoseStamped, TransformStamped
 
+from dandelion.mocap.frame import pose_problem as frame_pose_problem
 from dandelion.ros import contract
 
 
 def pose_problem(position, orientation) -> str:
     """'' when a position (x, y, z) and orientation quaternion (x, y, z, w) are usable, else what is wrong.
 
-    Shared by every node that takes poses from outside (this relay, the swarm node's mocap inputs): NaN/Inf
-    or a quaternion whose norm is off by more than 5 % never reaches the controllers."""
+    Shared by every node that takes poses from outside (this relay, the swarm node's mocap inputs, the mocap
+    node through dandelion.mocap.frame.pose_problem): NaN/Inf or a quaternion whose norm is off by more than
+    5 % never reaches the controllers."""
     p, q = position, orientation
-    values = (p.x, p.y, p.z, q.x, q.y, q.z, q.w)
-    if not all(math.isfinite(v) for v in values):
-        return "non-finite value in pose"
-    norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
-    if abs(norm - 1.0) > 0.05:
-        return f"quaternion norm {norm:.3f} is not 1"
-    return ""
+    return frame_pose_problem((p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
 
 
 class HandRelay:
