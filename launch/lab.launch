@@ -9,6 +9,10 @@
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
+  <arg name="mocap" default="vicon_bridge" doc="vicon_bridge (external, run it yourself) | vicon | optitrack | qualisys | vrpn | mock: the mocap node on libmotioncapture"/>
+  <arg name="mocap_host" default="localhost" doc="host (or host:port) of the motion-capture server, for mocap:=vicon etc."/>
+  <arg name="mocap_options" default="{}" doc="YAML dict handed to motioncapture.connect, e.g. {rigid_bodies: 'hand(0,0,1,1,0,0,0);cf1(0,0.3,0,1,0,0,0)'} for mock"/>
+  <arg name="mocap_rate" default="0" doc="highest publish rate of the mocap node (Hz); 0: every frame of the system"/>
   <arg name="hand_relay" default="false" doc="true: the hand pose comes from Unity (/dandelion/hand), relayed to /vicon/hand/hand"/>
   <arg name="haptics" default="true" doc="run the haptics node"/>
   <arg name="bridge" default="true" doc="run the Unity bridge"/>
@@ -38,6 +42,13 @@
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
   </include>
+
+  <node if="$(eval mocap != 'vicon_bridge')" pkg="dandelion" type="mocap" name="mocap" output="screen" required="true">
+    <param name="type" value="$(arg mocap)"/>
+    <param name="hostname" value="$(arg mocap_host)"/>
+    <param name="options" type="yaml" value="$(arg mocap_options)"/>
+    <param name="rate" value="$(arg mocap_rate)"/>
+  </node>
 
   <node if="$(arg hand_relay)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen"/>
 

@@ -77,3 +77,21 @@ def test_bridge_impl_choice():
     else:
         cfg = load("lab.launch", bridge_impl="rosbridge")
         assert "rosbridge_websocket" in names(cfg) and "unity_bridge" not in names(cfg)
+
+
+def test_lab_launch_mocap_choice():
+    assert "mocap" not in names(load("lab.launch"))        # vicon_bridge, external, stays the default
+    cfg = load("lab.launch", mocap="optitrack", mocap_host="10.0.0.5", mocap_options="{port_command: 1511}",
+               mocap_rate="120")
+    node = next(n for n in cfg.nodes if n.name == "mocap")
+    assert node.type == "mocap" and node.required
+    p = {x.key: x.value for x in cfg.params.values()}
+    assert (p["/mocap/type"], p["/mocap/hostname"], p["/mocap/rate"]) == ("optitrack", "10.0.0.5", 120)
+    assert p["/mocap/options"] == {"port_command": 1511}
+    p = {x.key: x.value for x in load("lab.launch", mocap="mock",
+                                      mocap_options="{rigid_bodies: 'hand(0,0,1,1,0,0,0);cf1(0,0.3,0,1,0,0,0)'}"
+                                      ).params.values()}
+    assert p["/mocap/options"] == {"rigid_bodies": "hand(0,0,1,1,0,0,0);cf1(0,0.3,0,1,0,0,0)"}
+    from dandelion.mocap.config import MocapConfig
+    cfg = MocapConfig.from_params({k.split("/")[-1]: v for k, v in p.items() if k.startswith("/mocap/")})
+    assert cfg.type == "mock" and cfg.rate_hz == 0.0

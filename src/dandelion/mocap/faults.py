@@ -64,7 +64,7 @@ class FaultInjectingSource(MocapSource):
             hidden, corrupt = set(self._hidden), set(self._corrupt)
         if drop:
             self.inner.close()
-            raise ConnectionLost(f"{self.description}: connection dropped (injected)")
+            raise ConnectionLost("connection dropped (injected)")
         frame = self.inner.next_frame(timeout_s)
         if frame is None or not (hidden or corrupt):
             return frame

@@ -32,7 +32,8 @@ class MocapError(RuntimeError):
 
 
 class ConnectionLost(MocapError):
-    """An open connection stopped: the worker ended, the system reported an error, or the stream broke."""
+    """An open connection stopped: the worker ended, the system reported an error, or the stream broke.
+    The text says what happened; the caller adds which system."""
 
 
 def encode(message) -> bytes:
@@ -115,12 +116,12 @@ class LibmotioncaptureSource(MocapSource):
 
     def next_frame(self, timeout_s: float):
         if self.proc is None:
-            raise ConnectionLost(f"{self.description}: not connected")
+            raise ConnectionLost("not connected")
         msg = self._read(time.monotonic() + timeout_s)
         if msg is None:
             return None
         if msg[0] == "error":
-            raise ConnectionLost(f"{self.description}: {msg[2]}")
+            raise ConnectionLost(msg[2])
         return frame_from_message(msg)
 
     def close(self) -> None:

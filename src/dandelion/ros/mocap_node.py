@@ -83,8 +83,7 @@ class MocapNode:
             now = time.monotonic()
             if frame is None:
                 if now - last > self.cfg.frame_timeout_s:
-                    raise ConnectionLost(f"no frame from {self.source.description} "
-                                         f"for {self.cfg.frame_timeout_s:g} s")
+                    raise ConnectionLost(f"no frame for {self.cfg.frame_timeout_s:g} s")
                 continue
             last = now
             self.backoff.reset()
