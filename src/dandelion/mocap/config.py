@@ -2,7 +2,7 @@
 
 ``MocapConfig.from_params(d)`` takes the node's private parameters as a dict (keys without the ``~``):
 type (required), hostname, options, rate, frame_id, frame_timeout_s, connect_timeout_s, backoff_s,
-backoff_max_s. ``options`` is handed to motioncapture.connect as a dict of strings: numbers become their
+backoff_max_s, direct_write. ``options`` is handed to motioncapture.connect as a dict of strings: numbers become their
 decimal text, booleans "true"/"false"; nested values are refused. ``hostname`` goes in as
 options["hostname"] (libmotioncapture's key) unless options already holds one.
 """
@@ -14,7 +14,7 @@ from dandelion.config import ConfigError, number, unknown_keys
 # What the motioncapture 1.1 wheel on PyPI is built with; other names are refused by the library itself.
 KNOWN_TYPES = ("vicon", "optitrack", "qualisys", "vrpn", "mock")
 KEYS = ("type", "hostname", "options", "rate", "frame_id", "frame_timeout_s", "connect_timeout_s",
-        "backoff_s", "backoff_max_s")
+        "backoff_s", "backoff_max_s", "direct_write")
 
 
 def _option_text(source, key, v) -> str:
@@ -43,6 +43,7 @@ class MocapConfig:
     connect_timeout_s: float = 10.0  # connect() that has not finished by then is given up
     backoff_s: float = 0.5           # first wait before reconnecting; doubles up to backoff_max_s
     backoff_max_s: float = 8.0
+    direct_write: bool = True        # publish writes to the subscribers' sockets itself (no writer threads)
 
     @property
     def connect_options(self) -> dict:
@@ -85,7 +86,11 @@ class MocapConfig:
         nums = {k: number(source, k, d[k], positive=True) for k in
                 ("frame_timeout_s", "connect_timeout_s", "backoff_s", "backoff_max_s") if k in d}
         rate = number(source, "rate", d.get("rate", 0.0), nonneg=True)
-        cfg = cls(type=kind, hostname=hostname.strip(), options=opts, rate_hz=rate, frame_id=frame_id, **nums)
+        direct = d.get("direct_write", True)
+        if not isinstance(direct, bool):
+            raise ConfigError(source, "direct_write", f"must be true or false, got {direct!r}")
+        cfg = cls(type=kind, hostname=hostname.strip(), options=opts, rate_hz=rate, frame_id=frame_id,
+                  direct_write=direct, **nums)
         if cfg.backoff_max_s < cfg.backoff_s:
             raise ConfigError(source, "backoff_max_s", f"must be >= backoff_s ({cfg.backoff_s}), "
                                                        f"got {cfg.backoff_max_s}")

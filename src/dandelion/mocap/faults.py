@@ -75,3 +75,7 @@ class FaultInjectingSource(MocapSource):
 
     def close(self):
         self.inner.close()
+
+    @property
+    def stale_skipped(self):
+        return self.inner.stale_skipped

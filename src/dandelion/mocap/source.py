@@ -5,7 +5,8 @@ A source is used as: open(timeout_s) once, then next_frame(timeout_s) until it r
   * open raises MocapError when no connection came up within timeout_s (fatal=True when retrying cannot
     help, e.g. a type the library does not know);
   * next_frame returns a Frame, or None when none arrived within timeout_s (the caller decides how long
-    is too long), and raises ConnectionLost when the connection is gone;
+    is too long), and raises ConnectionLost when the connection is gone; when several frames are waiting
+    (the caller fell behind) it returns the newest and counts the others in ``stale_skipped``;
   * close may be called at any time, from any thread, more than once.
 """
 import json
@@ -66,8 +67,10 @@ class Backoff:
 
 
 class MocapSource:
-    """The interface (see the module docstring). ``description`` names the system in log lines."""
+    """The interface (see the module docstring). ``description`` names the system in log lines;
+    ``stale_skipped`` counts frames left out because a newer one was already waiting."""
     description = "mocap"
+    stale_skipped = 0
 
     def open(self, timeout_s: float) -> None:
         raise NotImplementedError
@@ -82,10 +85,14 @@ class MocapSource:
 class LibmotioncaptureSource(MocapSource):
     """motioncapture.connect(kind, options) in a worker process whose messages arrive over a pipe."""
 
-    def __init__(self, kind: str, options: dict, description: str = None, python: str = sys.executable):
+    WORKER = (sys.executable, "-m", "dandelion.mocap.worker")
+
+    def __init__(self, kind: str, options: dict, description: str = None, worker=WORKER):
+        """worker: the command of the worker process, its JSON spec appended (another worker speaking the
+        same messages can stand in, e.g. bench/bench_mocap.py's paced one)."""
         self.kind, self.options = kind, {str(k): str(v) for k, v in options.items()}
         self.description = description or kind
-        self.python = python
+        self.worker = tuple(worker)
         self.proc = None
         self._buf = bytearray()
 
@@ -97,7 +104,7 @@ class LibmotioncaptureSource(MocapSource):
         self.close()
         spec = json.dumps({"type": self.kind, "options": self.options, "parent_pid": os.getpid()})
         self._buf = bytearray()
-        self.proc = subprocess.Popen([self.python, "-m", "dandelion.mocap.worker", spec],
+        self.proc = subprocess.Popen([*self.worker, spec],
                                      stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, bufsize=0)
         try:
             msg = self._read(time.monotonic() + timeout_s)
@@ -120,6 +127,12 @@ class LibmotioncaptureSource(MocapSource):
         msg = self._read(time.monotonic() + timeout_s)
         if msg is None:
             return None
+        while msg[0] == "frame":            # frames that queued up while the caller was busy: newest wins
+            newer = self._read(time.monotonic())
+            if newer is None:
+                break
+            msg = newer
+            self.stale_skipped += 1
         if msg[0] == "error":
             raise ConnectionLost(msg[2])
         return frame_from_message(msg)
@@ -152,9 +165,7 @@ class LibmotioncaptureSource(MocapSource):
                     data = bytes(self._buf[_LEN.size:_LEN.size + n])
                     del self._buf[:_LEN.size + n]
                     return pickle.loads(data)
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                return None
+            remaining = max(0.0, deadline - time.monotonic())   # past the deadline: only what is there
             try:
                 ready, _, _ = select.select([fd], [], [], remaining)
             except (ValueError, OSError):    # closed from another thread

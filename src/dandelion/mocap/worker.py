@@ -25,7 +25,7 @@ from dandelion.mocap.source import encode
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent(parent_pid: int) -> None:
+def die_with_parent(parent_pid: int) -> None:
     try:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):
@@ -34,7 +34,7 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(0)
 
 
-def _stream_fd() -> int:
+def stream_fd() -> int:
     """A private copy of stdout for the messages; fd 1 becomes stderr for the SDKs' own printing."""
     out = os.dup(1)
     os.dup2(2, 1)
@@ -42,42 +42,55 @@ def _stream_fd() -> int:
     return out
 
 
-def _write(fd: int, data: bytes) -> None:
+def write(fd: int, data: bytes) -> None:
     view = memoryview(data)
     while view:
         view = view[os.write(fd, view):]
 
 
-def run(kind: str, options: dict, fd: int) -> int:
+def connect(kind: str, options: dict, fd: int):
+    """motioncapture.connect(kind, options), announced on fd: the connection, or None after an error message."""
     import numpy  # noqa: F401  (the binding imports it at the first position read: not mid-stream)
     import motioncapture   # only here: nothing else in dandelion needs the library
     try:
         mc = motioncapture.connect(kind, options)
     except RuntimeError as exc:
         text = str(exc)
-        _write(fd, encode(("error", "type" if "Unknown motion capture type" in text else "connect", text)))
+        write(fd, encode(("error", "type" if "Unknown motion capture type" in text else "connect", text)))
+        return None
+    write(fd, encode(("connected",)))
+    return mc
+
+
+def run(kind: str, options: dict, fd: int) -> int:
+    mc = connect(kind, options, fd)
+    if mc is None:
         return 1
-    _write(fd, encode(("connected",)))
     while True:
         try:
             mc.waitForNextFrame()
-            t_s = time.time()
-            bodies = []
-            for name, rb in mc.rigidBodies.items():
-                p, q = rb.position, rb.rotation
-                bodies.append((str(name), float(p[0]), float(p[1]), float(p[2]),
-                               float(q.x), float(q.y), float(q.z), float(q.w)))
+            message = frame_message(time.time(), mc.rigidBodies)
         except RuntimeError as exc:
-            _write(fd, encode(("error", "frame", str(exc))))
+            write(fd, encode(("error", "frame", str(exc))))
             return 1
-        _write(fd, encode(("frame", t_s, bodies)))
+        write(fd, encode(message))
+
+
+def frame_message(t_s: float, rigid_bodies: dict):
+    """The ("frame", t_s, bodies) message of a libmotioncapture rigidBodies dict."""
+    bodies = []
+    for name, rb in rigid_bodies.items():
+        p, q = rb.position, rb.rotation
+        bodies.append((str(name), float(p[0]), float(p[1]), float(p[2]),
+                       float(q.x), float(q.y), float(q.z), float(q.w)))
+    return ("frame", t_s, bodies)
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     spec = json.loads(argv[0])
-    _die_with_parent(int(spec["parent_pid"]))
-    fd = _stream_fd()
+    die_with_parent(int(spec["parent_pid"]))
+    fd = stream_fd()
     try:
         return run(spec["type"], {str(k): str(v) for k, v in spec["options"].items()}, fd)
     except (BrokenPipeError, KeyboardInterrupt):

@@ -135,7 +135,10 @@ class MocapNode:
             self.warn(name, "vanished", "mocap: body %s is no longer in the frames; not publishing it", name)
 
     def advertise(self, name):
-        pub = rospy.Publisher(contract.vicon_topic(name), TransformStamped, queue_size=10, tcp_nodelay=True)
+        # direct_write: queue_size None, rospy writes to each subscriber's socket inside publish(); otherwise
+        # one writer thread per subscriber takes the message from a queue of 10.
+        pub = rospy.Publisher(contract.vicon_topic(name), TransformStamped,
+                              queue_size=None if self.cfg.direct_write else 10, tcp_nodelay=True)
         self.pubs[name] = pub
         return pub
 
@@ -158,7 +161,8 @@ class MocapNode:
     def report(self, _event=None):
         with self.lock:
             s = self.stats.snapshot(time.time())
-            s.update(connected=self.connected, reconnects=self.reconnects, last_error=self.last_error,
+            s.update(skipped_stale=self.source.stale_skipped, connected=self.connected,
+                     reconnects=self.reconnects, last_error=self.last_error,
                      system=self.source.description, bodies=sorted(self.presence.names))
         try:
             rospy.set_param("~" + STATS_PARAM, s)
