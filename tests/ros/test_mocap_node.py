@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """rostest: the mocap node on libmotioncapture's mock backend publishes every body on its vicon_bridge topic
 with the configured pose, frame ids and frame-time stamps, once per frame; the NaN body never; ~rate caps
-the rate; a body that vanishes stops being published and comes back; a dropped connection (injected) and a
-killed worker process (real) both end in a reconnect, and ~stats reports it."""
+the rate; a body that vanishes stops being published and comes back; a dropped connection (injected), a killed
+worker process and a hung one (real) each end in a reconnect, and ~stats reports it."""
 import statistics
 import unittest
 import xmlrpc.client
@@ -138,6 +138,19 @@ class MocapNodeTest(unittest.TestCase):
         self.wait_for_gap("hand", start, 0.5)    # backoff_s of mocap
         self.assertTrue(self.inbox.wait(lambda: self.stats("mocap")["reconnects"] > before, WAIT_S))
         self.assertNotEqual(self.worker_of("/mocap").pid, worker.pid)
+
+    def test_reconnect_after_worker_hangs(self):
+        before = self.stats("mocap")["reconnects"]
+        worker = self.worker_of("/mocap")
+        start = self.count("hand")
+        self.wait_more("hand", 3, start)
+        worker.suspend()                          # a connection that stays open but sends nothing
+        self.assertTrue(self.inbox.wait(lambda: "no frame for 1 s" in self.stats("mocap")["last_error"], WAIT_S),
+                        "the node did not notice that frames stopped")
+        self.wait_for_gap("hand", start, 1.0 + 0.5)   # frame_timeout_s, then backoff_s
+        self.assertTrue(self.inbox.wait(lambda: self.stats("mocap")["reconnects"] > before, WAIT_S))
+        self.assertFalse(psutil.pid_exists(worker.pid) and worker.status() != psutil.STATUS_ZOMBIE,
+                         "the hung worker was left behind")
 
     def worker_of(self, node):
         uri = rosnode.get_api_uri(rosgraph.Master(rospy.get_name()), node)

@@ -122,7 +122,7 @@ def test_worker_messages_round_trip():
 
 def test_config_defaults_and_connect_options():
     c = MocapConfig.from_params({"type": "Vicon", "hostname": "192.168.1.5"})
-    assert (c.type, c.rate_hz, c.frame_id, c.frame_timeout_s) == ("vicon", 0.0, "world", 1.0)
+    assert (c.type, c.rate_hz, c.frame_id, c.frame_timeout_s, c.direct_write) == ("vicon", 0.0, "world", 1.0, True)
     assert c.connect_options == {"hostname": "192.168.1.5"} and c.description == "vicon at 192.168.1.5"
     c = MocapConfig.from_params({"type": "optitrack", "options": {"hostname": "10.0.0.2", "port_command": 1510,
                                                                   "enable_objects": True}, "rate": 100})
@@ -140,6 +140,7 @@ def test_config_defaults_and_connect_options():
     ({"type": "vicon", "frame_timeout_s": 0}, "frame_timeout_s", "> 0"),
     ({"type": "vicon", "backoff_s": 2, "backoff_max_s": 1}, "backoff_max_s", ">= backoff_s"),
     ({"type": "vicon", "hostnmae": "x"}, "hostnmae", "unknown"),
+    ({"type": "vicon", "direct_write": "yes"}, "direct_write", "true or false"),
 ])
 def test_config_errors_name_the_key(params, key, text):
     with pytest.raises(ConfigError) as e:

@@ -114,3 +114,13 @@ def test_the_worker_dies_with_its_node(tmp_path):
     while psutil.pid_exists(pid) and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
         assert time.monotonic() < deadline, f"worker {pid} outlived its parent"
         time.sleep(0.05)
+
+
+def test_frames_that_queued_up_give_way_to_the_newest(mock):
+    next_frame(mock)
+    time.sleep(0.3)                   # the mock keeps sending at 100 Hz: ~30 frames wait in the pipe
+    f = next_frame(mock)
+    assert mock.stale_skipped >= 10
+    assert time.time() - f.t_s < 0.1 + 0.3   # the newest of them (an old one would be ~0.3 s old)
+    g = next_frame(mock)
+    assert g.t_s > f.t_s
