@@ -11,8 +11,9 @@ Runs, each with its own node process (this script with --node) on a private rosc
                 connection's rigidBodies every frame but is paced by a clock (the mock cannot go faster
                 than 100 Hz), speaking the worker's messages through the same pipe.
 Figures: p50/p99/max over every body message, the same for the last body of each frame (what a consumer
-that needs the whole frame waits for), messages lost, and the node's own ~stats (host latency up to
-publish). Target: the last body's p99 under 1 ms, a tenth of the swarm node's 100 Hz control period, so a
+that needs the whole frame waits for), frames with all 12 bodies received, the node's own ~stats (host
+latency up to publish, frames skipped as stale), and the CPU time (user + system) per frame of the node
+process and of its worker: unlike the latencies, that figure hardly depends on what else the machine runs. Target: the last body's p99 under 1 ms, a tenth of the swarm node's 100 Hz control period, so a
 frame is on the topics well within the tick it arrived in; ratio = measured / target.
 Never fails on time: prints figures and ratios. Run under `source .ws/devel/setup.bash`.
 
@@ -27,6 +28,7 @@ import threading
 import time
 
 import numpy as np
+import psutil
 
 HERE = os.path.abspath(__file__)
 N_BODIES = 12
@@ -100,9 +102,13 @@ def measure(mode: str, rate_hz: float, direct_write: bool, seconds: float) -> di
         while not all(s.get_num_connections() for s in subs) and time.monotonic() < deadline:
             time.sleep(0.05)
         time.sleep(1.0)                      # warm-up: connections settled
+        node_p = psutil.Process(proc.pid)
+        procs = [node_p] + node_p.children(recursive=True)
+        cpu0 = [sum(p.cpu_times()[:2]) for p in procs]
         recording.set()
         time.sleep(seconds)
         recording.clear()
+        cpu = [sum(p.cpu_times()[:2]) - c for p, c in zip(procs, cpu0)]
         stats = rospy.get_param("/mocap/stats", {})
     finally:
         from dandelion.testing.processes import stop_process_group
@@ -123,7 +129,8 @@ def measure(mode: str, rate_hz: float, direct_write: bool, seconds: float) -> di
                 complete_frames=complete, p50=pct(lat_ms, 50), p99=pct(lat_ms, 99), max=float(lat_ms.max()) if len(lat_ms) else float("nan"),
                 last_p50=pct(last_ms, 50), last_p99=pct(last_ms, 99), last_max=float(last_ms.max()) if len(last_ms) else float("nan"),
                 node_p50=stats.get("latency_p50_ms"), node_p99=stats.get("latency_p99_ms"),
-                stale=stats.get("skipped_stale"))
+                stale=stats.get("skipped_stale"),
+                node_cpu_us=cpu[0] / max(1, len(by_frame)) * 1e6, worker_cpu_us=sum(cpu[1:]) / max(1, len(by_frame)) * 1e6)
 
 
 def main(argv=None):
@@ -151,12 +158,12 @@ def main(argv=None):
             results.append(measure(mode, hz, direct, a.seconds))
     print(f"\nframe -> topic latency, {N_BODIES} bodies (ms; target last-body p99 <= {TARGET_P99_MS:g} ms)")
     print(f"{'run':<20}{'rate Hz':>9}{'frames':>8}{'complete':>9}{'p50':>8}{'p99':>8}{'max':>8}"
-          f"{'last p50':>10}{'last p99':>10}{'last max':>10}{'ratio':>8}{'node p50':>10}{'node p99':>10}{'stale':>7}")
+          f"{'last p50':>10}{'last p99':>10}{'last max':>10}{'ratio':>8}{'node p50':>10}{'node p99':>10}{'stale':>7}{'node CPU/frame':>15}{'worker CPU/frame':>17}")
     for r in results:
         print(f"{r['mode'] + ' ' + format(r['rate_hz'], 'g'):<20}{r['measured_rate_hz']:>9.1f}{r['frames']:>8}"
               f"{r['complete_frames']:>9}{r['p50']:>8.3f}{r['p99']:>8.3f}{r['max']:>8.2f}{r['last_p50']:>10.3f}"
               f"{r['last_p99']:>10.3f}{r['last_max']:>10.2f}{r['last_p99'] / TARGET_P99_MS:>8.2f}"
-              f"{r['node_p50'] or float('nan'):>10.3f}{r['node_p99'] or float('nan'):>10.3f}{r['stale'] or 0:>7}")
+              f"{r['node_p50'] or float('nan'):>10.3f}{r['node_p99'] or float('nan'):>10.3f}{r['stale'] or 0:>7}{r['node_cpu_us']:>12.0f} us{r['worker_cpu_us']:>14.0f} us")
     return 0
 
 
