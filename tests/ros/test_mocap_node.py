@@ -88,6 +88,8 @@ class MocapNodeTest(unittest.TestCase):
         common = set.intersection(*({m.header.stamp for m in msgs} for msgs in got.values()))
         self.assertGreaterEqual(len(common), 40)
         self.assertEqual(self.count("ghost"), 0, "the NaN body was published")
+        # ~stats is set once a second: wait for a snapshot taken while the frames above were flowing.
+        self.assertTrue(self.inbox.wait(lambda: self.stats("mocap")["frame_rate_hz"] > 0, WAIT_S))
         s = self.stats("mocap")
         self.assertTrue(s["connected"])
         self.assertEqual(s["bodies"], ["cf1", "cf2", "hand"])
@@ -149,8 +151,11 @@ class MocapNodeTest(unittest.TestCase):
                         "the node did not notice that frames stopped")
         self.wait_for_gap("hand", start, 1.0 + 0.5)   # frame_timeout_s, then backoff_s
         self.assertTrue(self.inbox.wait(lambda: self.stats("mocap")["reconnects"] > before, WAIT_S))
-        self.assertFalse(psutil.pid_exists(worker.pid) and worker.status() != psutil.STATUS_ZOMBIE,
-                         "the hung worker was left behind")
+        try:
+            left = worker.status() != psutil.STATUS_ZOMBIE
+        except psutil.NoSuchProcess:
+            left = False
+        self.assertFalse(left, "the hung worker was left behind")
 
     def worker_of(self, node):
         uri = rosnode.get_api_uri(rosgraph.Master(rospy.get_name()), node)

@@ -64,7 +64,7 @@ class MocapNode:
             opened_before = True
             rospy.loginfo("mocap: connected to %s", self.source.description)
             with self.lock:
-                self.connected, self.last_error = True, ""
+                self.connected = True     # last_error stays: the most recent trouble, for ~stats
             try:
                 self.stream()
             except ConnectionLost as exc:
