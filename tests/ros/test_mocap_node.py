@@ -93,7 +93,7 @@ class MocapNodeTest(unittest.TestCase):
         s = self.stats("mocap")
         self.assertTrue(s["connected"])
         self.assertEqual(s["bodies"], ["cf1", "cf2", "hand"])
-        self.assertGreater(s["rejected"].get("ghost", 0), 0)
+        self.assertGreater(dict(s["rejected"]).get("ghost", 0), 0)
         self.assertGreater(s["frame_rate_hz"], 0.0)
         self.assertLessEqual(s["frame_rate_hz"], 110.0)
         self.assertGreaterEqual(s["latency_max_ms"], s["latency_p99_ms"])

@@ -100,7 +100,8 @@ def test_frame_stats_over_the_window():
     assert snap["latency_p50_ms"] == pytest.approx(1.0) and snap["latency_max_ms"] == pytest.approx(9.0)
     s.reject("ghost")
     s.reject("ghost")
-    assert s.snapshot(2.0)["rejected"] == {"ghost": 2}
+    s.reject("a/b")
+    assert s.snapshot(2.0)["rejected"] == [["a/b", 1], ["ghost", 2]]
 
 
 def test_backoff_doubles_to_the_cap_and_resets():

@@ -124,3 +124,12 @@ def test_frames_that_queued_up_give_way_to_the_newest(mock):
     assert time.time() - f.t_s < 0.1 + 0.3   # the newest of them (an old one would be ~0.3 s old)
     g = next_frame(mock)
     assert g.t_s > f.t_s
+
+
+def test_a_worker_that_cannot_start_or_speaks_garbage_is_an_error_not_a_crash(tmp_path):
+    with pytest.raises(MocapError, match="cannot start the worker"):
+        LibmotioncaptureSource("mock", {}, worker=(str(tmp_path / "missing"),)).open(5.0)
+    garbage = tmp_path / "garbage.py"
+    garbage.write_text("import os, struct, time\nos.write(1, struct.pack('<I', 5) + b'abcde')\ntime.sleep(30)\n")
+    with pytest.raises(MocapError, match="unreadable message"):
+        LibmotioncaptureSource("mock", {}, worker=(sys.executable, str(garbage))).open(10.0)

@@ -104,8 +104,11 @@ class LibmotioncaptureSource(MocapSource):
         self.close()
         spec = json.dumps({"type": self.kind, "options": self.options, "parent_pid": os.getpid()})
         self._buf = bytearray()
-        self.proc = subprocess.Popen([*self.worker, spec],
-                                     stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, bufsize=0)
+        try:
+            self.proc = subprocess.Popen([*self.worker, spec],
+                                         stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, bufsize=0)
+        except OSError as exc:
+            raise MocapError(f"{self.description}: cannot start the worker {self.worker[0]}: {exc}") from None
         try:
             msg = self._read(time.monotonic() + timeout_s)
         except ConnectionLost as exc:
@@ -164,7 +167,13 @@ class LibmotioncaptureSource(MocapSource):
                 if len(self._buf) >= _LEN.size + n:
                     data = bytes(self._buf[_LEN.size:_LEN.size + n])
                     del self._buf[:_LEN.size + n]
-                    return pickle.loads(data)
+                    try:
+                        msg = pickle.loads(data)
+                    except Exception as exc:       # a broken stream: whatever unpickling raised
+                        raise ConnectionLost(f"unreadable message from the worker: {exc!r}") from None
+                    if not isinstance(msg, tuple) or not msg:
+                        raise ConnectionLost(f"unexpected message from the worker: {msg!r:.80}")
+                    return msg
             remaining = max(0.0, deadline - time.monotonic())   # past the deadline: only what is there
             try:
                 ready, _, _ = select.select([fd], [], [], remaining)

@@ -29,7 +29,9 @@ class FrameStats:
     def snapshot(self, now_s: float) -> dict:
         """Figures over the frames of the last window_s before now_s (zeros when there were none)."""
         lat = np.array([l for t, l in self._recent if t >= now_s - self.window_s])
-        out = {"frames": self.frames, "skipped_by_rate": self.skipped, "rejected": dict(self.rejected),
+        # rejected as [name, count] pairs: a rejected name may be one a parameter key cannot be ("a/b", "")
+        out = {"frames": self.frames, "skipped_by_rate": self.skipped,
+               "rejected": [[n, c] for n, c in sorted(self.rejected.items())],
                "frame_rate_hz": round(len(lat) / self.window_s, 2)}
         if len(lat):
             ms = lat * 1e3

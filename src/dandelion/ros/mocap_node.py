@@ -70,6 +70,9 @@ class MocapNode:
             except ConnectionLost as exc:
                 if not rospy.is_shutdown():
                     self.lost(exc)
+            except rospy.ROSException:      # publish() on a topic closed by the shutdown
+                if not rospy.is_shutdown():
+                    raise
             finally:
                 with self.lock:
                     self.connected = False
