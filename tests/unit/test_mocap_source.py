@@ -73,13 +73,13 @@ def test_unknown_type_is_fatal_and_a_refused_connection_is_not():
     src = LibmotioncaptureSource("qualisys", {"hostname": "127.0.0.1", "port": str(port)}, "qualisys at 127.0.0.1")
     with pytest.raises(MocapError) as e:
         src.open(30.0)
-    assert not e.value.fatal and "qualisys at 127.0.0.1" in str(e.value) and src.worker_pid is None
+    assert not e.value.fatal and "Error connecting QTM" in str(e.value) and src.worker_pid is None
 
 
 def test_a_system_that_never_answers_is_given_up_at_the_deadline():
     # The Vicon SDK's connect blocks (holding the GIL) while no DataStream server answers.
     src = LibmotioncaptureSource("vicon", {"hostname": "127.0.0.1"}, "vicon at 127.0.0.1")
-    with pytest.raises(MocapError, match=r"vicon at 127.0.0.1: no connection within 1 s") as e:
+    with pytest.raises(MocapError, match=r"^no connection within 1 s$") as e:
         src.open(1.0)
     assert not e.value.fatal and src.worker_pid is None
 

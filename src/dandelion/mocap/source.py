@@ -25,7 +25,8 @@ MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 
 
 class MocapError(RuntimeError):
-    """No connection; ``fatal`` when retrying cannot help (a configuration problem)."""
+    """No connection; ``fatal`` when retrying cannot help (a configuration problem). The text says what
+    went wrong; the caller adds which system."""
 
     def __init__(self, text: str, fatal: bool = False):
         super().__init__(text)
@@ -108,21 +109,21 @@ class LibmotioncaptureSource(MocapSource):
             self.proc = subprocess.Popen([*self.worker, spec],
                                          stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, bufsize=0)
         except OSError as exc:
-            raise MocapError(f"{self.description}: cannot start the worker {self.worker[0]}: {exc}") from None
+            raise MocapError(f"cannot start the worker {self.worker[0]}: {exc}") from None
         try:
             msg = self._read(time.monotonic() + timeout_s)
         except ConnectionLost as exc:
             self.close()
-            raise MocapError(f"{self.description}: {exc}") from None
+            raise MocapError(str(exc)) from None
         if msg is None:
             self.close()
-            raise MocapError(f"{self.description}: no connection within {timeout_s:g} s")
+            raise MocapError(f"no connection within {timeout_s:g} s")
         if msg[0] == "error":
             self.close()
-            raise MocapError(f"{self.description}: {msg[2]}", fatal=msg[1] == "type")
+            raise MocapError(msg[2], fatal=msg[1] == "type")
         if msg[0] != "connected":
             self.close()
-            raise MocapError(f"{self.description}: unexpected first message {msg[0]!r} from the worker")
+            raise MocapError(f"unexpected first message {msg[0]!r} from the worker")
 
     def next_frame(self, timeout_s: float):
         if self.proc is None:

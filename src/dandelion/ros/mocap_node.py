@@ -55,7 +55,7 @@ class MocapNode:
                 if rospy.is_shutdown():
                     break
                 if exc.fatal:
-                    rospy.logfatal("mocap: %s", exc)
+                    rospy.logfatal("mocap: %s: %s", self.source.description, exc)
                     return 2
                 self.wait_before_retry(f"cannot connect to {self.source.description}: {exc}")
                 continue
