@@ -6,6 +6,7 @@ from dandelion.ros import contract
 def test_vicon_topic_follows_vicon_bridge():
     assert contract.vicon_topic("hand") == "/vicon/hand/hand"
     assert contract.vicon_topic(contract.drone_name(3)) == "/vicon/cf3/cf3"
+    assert contract.vicon_child_frame("cf3") == "vicon/cf3/cf3"      # <tracked_frame_suffix>/<subject>/<segment>
 
 
 @pytest.mark.parametrize("bad", ["", "a/b"])
