@@ -26,6 +26,7 @@ class BridgeConfig:
     direct_write: bool = True         # an idle client's frame is written by the thread that made it
     direct_read: bool = True          # a client's message is handled as it is read, not via a task
     cpu_affinity: str = "auto"        # "auto" = one CPU (the last one allowed), "2" or "2,3" = those, "off" = any
+    tcp_endpoint_port: int = 0        # ROS-TCP-Connector endpoint (tcp_endpoint/); 0 = off, its default is 10000
 
     def validate(self, source="unity_bridge"):
         """Raises ValueError naming the option (and ``source``, e.g. the node name) for a bad value."""
@@ -66,6 +67,15 @@ class BridgeConfig:
             bad("cpu_affinity", str(e))
         if not isinstance(self.token, str):
             bad("token", "must be a string")
+        if (not isinstance(self.tcp_endpoint_port, int) or isinstance(self.tcp_endpoint_port, bool)
+                or not 0 <= self.tcp_endpoint_port <= 65535):
+            bad("tcp_endpoint_port", f"must be an integer 1..65535 (0 = off), got {self.tcp_endpoint_port!r}")
+        if self.tcp_endpoint_port and self.port and self.tcp_endpoint_port == self.port:
+            bad("tcp_endpoint_port", f"{self.tcp_endpoint_port} is also the websocket's port")
+        if self.tcp_endpoint_port and self.token:
+            bad("tcp_endpoint_port", "ROS-TCP-Connector has no way to present a token, so the endpoint would be "
+                                     "open while the websocket is not: leave token empty to use it (bind "
+                                     "address and allow-lists still apply)")
         return self
 
 

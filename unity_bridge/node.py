@@ -48,6 +48,8 @@ OPTIONS = [  # (name, type, help)
                            "event loop (lower latency; true/false)"),
     ("direct_read", flag, "handle a client's message as it is read, without waking a task for it "
                           "(lower latency; true/false)"),
+    ("tcp_endpoint_port", int, "also serve Unity's ROS-TCP-Connector on this TCP port (its default: 10000; "
+                               "0 = off, the default)"),
     ("cpu_affinity", str, "CPUs the bridge runs on: auto (one: the last allowed), ids like 3 or 2,3, or off "
                           "(any; the scheduler moves it)"),
 ]
@@ -124,11 +126,17 @@ def _cpu_list(cpus):
     return ",".join(str(c) for c in sorted(cpus))
 
 
+class _ListenError(Exception):
+    """(where, the OSError): a second listening socket could not be opened."""
+
+
 def main(argv=None):
     import rospy  # only the entry point and the adapter touch rospy
 
     from .protocol.core import Bridge
     from .ros_adapter import ClientCountPublisher, RospyGraph
+    from .tcp_endpoint.endpoint import Endpoint
+    from .tcp_endpoint.server import TcpEndpointServer
     from .transport import WebsocketServer
 
     argv = rospy.myargv(sys.argv if argv is None else argv)[1:]
@@ -171,6 +179,7 @@ def main(argv=None):
     count = ClientCountPublisher(cfg.client_count_topic)
     bridge = Bridge(graph, cfg, spawn=spawn, on_client_count=count)
     count(0)
+    endpoint = Endpoint(graph, cfg, spawn=spawn) if cfg.tcp_endpoint_port else None
 
     async def serve():
         loop = asyncio.get_running_loop()
@@ -187,8 +196,17 @@ def main(argv=None):
         server = await WebsocketServer(bridge, cfg).start()
         rospy.set_param("~bound_port", server.port)  # with port 0 (tests): the port actually taken
         where = f"ws://{cfg.address}:{server.port}"
+        tcp = None
+        if endpoint is not None:
+            try:
+                tcp = await TcpEndpointServer(endpoint, cfg).start()
+            except OSError as e:
+                server.close()
+                raise _ListenError(f"{cfg.address}:{cfg.tcp_endpoint_port} (tcp_endpoint_port)", e) from None
+            rospy.loginfo("unity_bridge: ROS-TCP-Connector endpoint on %s:%d", cfg.address, tcp.port)
+            print(f"unity_bridge: ROS-TCP-Connector endpoint on {cfg.address}:{tcp.port}", flush=True)
         rospy.loginfo("unity_bridge: listening on %s%s", where, " (token required)" if cfg.token else "")
-        print(f"unity_bridge: listening on {where}", flush=True)
+        print(f"unity_bridge: listening on {where}", flush=True)  # last: everything is up (tests wait for it)
         # Everything made so far (rospy, genpy classes, websockets) lives as long as the process: move it out
         # of the collector's generations, so a collection walks only what clients create (CPython's gc.freeze,
         # meant for exactly this: shorter, rarer pauses in a long-running server).
@@ -196,10 +214,17 @@ def main(argv=None):
         gc.freeze()
         await stop.wait()
         server.close()
+        if tcp is not None:
+            await tcp.close()
         await server.server.wait_closed()
 
     try:
         asyncio.run(serve())
+    except _ListenError as e:
+        msg = f"unity_bridge: cannot listen on {e.args[0]}: {e.args[1]}"
+        rospy.logfatal(msg)
+        print(msg, file=sys.stderr)
+        return 1
     except OSError as e:
         msg = f"unity_bridge: cannot listen on {cfg.address}:{cfg.port}: {e}"
         rospy.logfatal(msg)
@@ -208,6 +233,9 @@ def main(argv=None):
     finally:
         for s in list(bridge.sessions.values()):
             bridge.close_session(s)
+        if endpoint is not None:
+            for c in list(endpoint.connections.values()):
+                endpoint.close(c)
         pool.shutdown(wait=False, cancel_futures=True)
         rospy.signal_shutdown("unity_bridge stopped")
     return 0

@@ -209,7 +209,11 @@ class RospyGraph(RosGraph):
                 proxy.close()
 
     def advertise_service(self, service, srv_class, handler):
-        return rospy.Service(service, srv_class, handler)
+        def failed(e, exc_type, exc_value, tb):
+            # The handler's failure is the caller's error text; rospy's default also logs a traceback for
+            # what is an expected outcome here (the client left, did not answer, answered false).
+            rospy.logwarn("unity_bridge: %s failed for its ROS caller: %s", service, e)
+        return rospy.Service(service, srv_class, handler, error_handler=failed)
 
     # ----------------------------------------------------------------- params
     def get_param(self, name):

@@ -7,9 +7,12 @@ import sys
 
 import pytest
 
-CORE = os.path.join(os.path.dirname(__file__), "..", "..", "unity_bridge", "protocol")
+PKG = os.path.join(os.path.dirname(__file__), "..", "..", "unity_bridge")
+CORE = os.path.join(PKG, "protocol")
 FORBIDDEN = {"rospy", "rosgraph", "rosservice", "socket", "asyncio", "websockets", "subprocess"}
 MODULES = sorted(f for f in os.listdir(CORE) if f.endswith(".py"))
+# The ROS-TCP-Connector endpoint's codec and command layer are pure too (server.py is its I/O).
+MODULES += ["../tcp_endpoint/frames.py", "../tcp_endpoint/endpoint.py", "../tcp_endpoint/__init__.py"]
 
 
 @pytest.mark.parametrize("name", MODULES)
@@ -25,7 +28,7 @@ def test_no_ros_or_io_imports(name):
 
 
 def test_importing_the_core_pulls_in_no_rospy():
-    code = ("import sys, unity_bridge.protocol, unity_bridge.config\n"
+    code = ("import sys, unity_bridge.protocol, unity_bridge.config, unity_bridge.tcp_endpoint.endpoint\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in ('rospy', 'rosgraph', 'websockets')]\n"
             "print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

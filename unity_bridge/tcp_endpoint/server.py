@@ -1,0 +1,170 @@
+"""The ROS-TCP-Connector server: an asyncio TCP server feeding endpoint.Connection, one per Unity instance.
+
+Per connection: frames are cut from the stream by frames.Decoder and handed to the Connection in order;
+what the Connection queues in its Outbox is written by ``_flush`` on the event loop (woken from any
+thread), at most as fast as the socket takes it (asyncio's write flow control): a slow Unity only fills its
+own bounded queues. Reading stops while the connection's serial backlog is over ``max_inbound_backlog``
+(TCP pushes back). A frame whose lengths cannot be right gets an ``__error`` and the connection is closed:
+the stream cannot be read on after it.
+"""
+import asyncio
+import logging
+import socket
+import time
+
+from ..protocol.outbox import Outbox
+from . import frames
+
+log = logging.getLogger("unity_bridge")
+
+_QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
+_WRITE_BATCH = 64  # frames joined into one write
+
+
+class _UnityProtocol(asyncio.Protocol):
+    def __init__(self, server):
+        self.server = server
+        self.cfg = server.config
+        self.conn = None
+        self.transport = None
+        self.closed = False
+        self._paused = False   # the transport's buffer is full (pause_writing)
+        self._ack_sock = None
+        self._reading_paused = False
+
+    # ----------------------------------------------------------------- lifecycle
+    def connection_made(self, transport):
+        self.transport = transport
+        self.loop = asyncio.get_running_loop()
+        peer = transport.get_extra_info("peername")
+        self.peer = "%s:%s" % tuple(peer[:2]) if peer else "?"
+        cfg = self.cfg
+        endpoint = self.server.endpoint
+        if endpoint.count() >= cfg.max_clients:
+            log.warning("tcp endpoint: refusing %s: %d Unity connections (max_clients)", self.peer, cfg.max_clients)
+            transport.write(frames.command("__error", {"text": f"unity_bridge: max_clients ({cfg.max_clients}) "
+                                                               "reached; connection refused"}))
+            transport.close()
+            return
+        sock = transport.get_extra_info("socket")
+        if cfg.tcp_quickack and _QUICKACK is not None and sock is not None:
+            self._ack_sock = sock
+            self._quickack()
+        self.decoder = frames.Decoder(cfg.max_frame_bytes)
+        outbox = Outbox(time.monotonic, self._wake, control_limit=cfg.control_queue_length,
+                        default_queue_length=cfg.default_queue_length)
+        self.conn = endpoint.open(outbox, self.peer)
+        self.server.protocols.add(self)
+
+    def connection_lost(self, exc):
+        self.closed = True
+        self.server.protocols.discard(self)
+        if self.conn is not None:
+            # Fail waiting ROS callers and drop registrations now, off the loop (master calls block).
+            fut = self.loop.run_in_executor(None, self.server.endpoint.close, self.conn)
+            self.server.closing.add(fut)
+            fut.add_done_callback(self.server.closing.discard)
+
+    # ----------------------------------------------------------------- reading
+    def data_received(self, data):
+        if self.conn is None or self.closed:
+            return
+        try:
+            items = self.decoder.feed(data)
+        except frames.FrameError as e:
+            self._fatal(str(e))
+            return
+        conn = self.conn
+        for dest, payload in items:
+            conn.receive(dest, payload)
+        if self.decoder.failed:
+            self._fatal(self.decoder.failed)
+            return
+        if self._ack_sock is not None:
+            self._quickack()
+        if conn.backlog() > self.cfg.max_inbound_backlog and not self._reading_paused:
+            self._reading_paused = True
+            self.transport.pause_reading()
+            self.loop.call_later(0.002, self._check_backlog)
+
+    def _check_backlog(self):
+        if self.closed:
+            return
+        if self.conn.backlog() > self.cfg.max_inbound_backlog and not self.conn.closed:
+            self.loop.call_later(0.002, self._check_backlog)
+            return
+        self._reading_paused = False
+        self.transport.resume_reading()
+
+    def _fatal(self, text):
+        log.warning("tcp endpoint: Unity %d (%s): %s; closing the connection", self.conn.id, self.peer, text)
+        self.transport.pause_reading()
+        self._flush()
+        self.transport.write(frames.command("__error", {"text": f"{text}; closing the connection"}))
+        self.transport.close()
+
+    def _quickack(self):
+        try:
+            self._ack_sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
+        except OSError:
+            self._ack_sock = None
+
+    # ----------------------------------------------------------------- writing
+    def _wake(self):  # any thread: the outbox has something after being idle
+        if not self.closed:
+            try:
+                self.loop.call_soon_threadsafe(self._flush)
+            except RuntimeError:
+                pass  # the loop is closed: shutting down
+
+    def _flush(self):
+        if self.closed or self.transport.is_closing():
+            return
+        outbox = self.conn.outbox
+        while not self._paused:
+            batch = []
+            while len(batch) < _WRITE_BATCH:
+                got, _ = outbox.pop()  # lanes have no throttle here, so nothing waits on a timer
+                if not got:
+                    break
+                batch.extend(got)
+            if not batch:
+                return
+            self.transport.write(b"".join(batch))  # may call pause_writing: then stop until resumed
+
+    def pause_writing(self):
+        self._paused = True
+
+    def resume_writing(self):
+        self._paused = False
+        self._flush()
+
+
+class TcpEndpointServer:
+    """Listens on ``config.address``:``config.tcp_endpoint_port``."""
+
+    def __init__(self, endpoint, config):
+        self.endpoint = endpoint
+        self.config = config
+        self.server = None
+        self.port = None
+        self.protocols = set()
+        self.closing = set()
+
+    async def start(self):
+        loop = asyncio.get_running_loop()
+        self.server = await loop.create_server(lambda: _UnityProtocol(self), self.config.address or None,
+                                               self.config.tcp_endpoint_port, reuse_address=True)
+        self.port = self.server.sockets[0].getsockname()[1]
+        return self
+
+    async def close(self):
+        """Stop listening, close every connection, wait (bounded) for their cleanup."""
+        if self.server is None:
+            return
+        self.server.close()
+        for p in list(self.protocols):
+            p.transport.close()
+        await asyncio.sleep(0)
+        if self.closing:
+            await asyncio.wait(list(self.closing), timeout=5.0)
