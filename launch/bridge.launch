@@ -18,6 +18,9 @@
   <arg name="direct_read" default="true"/>        <!-- a client's message is handled as it is read -->
   <!-- CPUs the bridge runs on: auto = one (the last this machine allows), e.g. "3" or "2,3", off = any -->
   <arg name="cpu_affinity" default="auto"/>
+  <!-- Unity's ROS-TCP-Connector (Unity Robotics Hub) on this TCP port as well, e.g. 10000 (its default); 0 = off.
+       Same address, allow-lists and size limits as the websocket; no token (the connector cannot send one). -->
+  <arg name="tcp_endpoint_port" default="0"/>
   <arg name="node_name" default="unity_bridge"/>
   <!-- impl: unity_bridge (this package) or rosbridge (rosbridge_suite's rosbridge_websocket + rosapi, where a
        lab has it installed; it gets address, port and the allow-lists; the other options are ours only). -->
@@ -43,6 +46,7 @@
     <param name="direct_write" value="$(arg direct_write)"/>
     <param name="direct_read" value="$(arg direct_read)"/>
     <param name="cpu_affinity" value="$(arg cpu_affinity)" type="str"/>
+    <param name="tcp_endpoint_port" value="$(arg tcp_endpoint_port)" type="int"/>
   </node>
 
   <include if="$(eval impl == 'rosbridge')" file="$(find rosbridge_server)/launch/rosbridge_websocket.launch">

@@ -20,6 +20,7 @@
   <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
   <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
+  <arg name="bridge_tcp_endpoint_port" default="0" doc="also serve Unity's ROS-TCP-Connector on this port (e.g. 10000); 0 = off"/>
   <arg name="base_port" default="19850" doc="UDP port of the first software Crazyflie (cflib's scan range)"/>
   <arg name="firmware" default="dandelion"
        doc="software Crazyflies' firmware: dandelion (the paper's modified one: vibro.freq, any frequency at once) | stock (buzzer deck sound.*, host gating below 5 Hz)"/>
@@ -69,6 +70,7 @@
     <arg name="address" value="$(arg bridge_address)"/>
     <arg name="port" value="$(arg bridge_port)"/>
     <arg name="cpu_affinity" value="$(arg bridge_cpu_affinity)"/>
+    <arg name="tcp_endpoint_port" value="$(arg bridge_tcp_endpoint_port)"/>
   </include>
 
   <node if="$(arg bag)" pkg="rosbag" type="record" name="session_bag" output="log"

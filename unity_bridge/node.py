@@ -203,6 +203,7 @@ def main(argv=None):
             except OSError as e:
                 server.close()
                 raise _ListenError(f"{cfg.address}:{cfg.tcp_endpoint_port} (tcp_endpoint_port)", e) from None
+            rospy.set_param("~tcp_endpoint_bound_port", tcp.port)
             rospy.loginfo("unity_bridge: ROS-TCP-Connector endpoint on %s:%d", cfg.address, tcp.port)
             print(f"unity_bridge: ROS-TCP-Connector endpoint on {cfg.address}:{tcp.port}", flush=True)
         rospy.loginfo("unity_bridge: listening on %s%s", where, " (token required)" if cfg.token else "")

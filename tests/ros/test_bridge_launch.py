@@ -1,8 +1,13 @@
 #!/usr/bin/env python3
 """rostest: launch/bridge.launch brings up unity_bridge with its ~params (port, topics_glob); a roslibpy
 client publishes through it to this rospy node, which answers on another topic; the client reads a
-parameter and /client_count, and /rosapi/topics lists only what topics_glob allows."""
+parameter and /client_count, and /rosapi/topics lists only what topics_glob allows. The launch file's
+tcp_endpoint_port brings up the ROS-TCP-Connector endpoint: a frame client publishes through it too."""
+import io
+import json
 import queue
+import socket
+import struct
 import time
 import unittest
 
@@ -18,6 +23,10 @@ class BridgeLaunchTest(unittest.TestCase):
         while not rospy.has_param("/unity_bridge/bound_port"):  # set once the bridge listens
             self.assertLess(time.monotonic(), deadline, "unity_bridge never reported its port")
             time.sleep(0.1)
+        self.ros = None
+
+    def connect_roslibpy(self):
+        deadline = time.monotonic() + 30
         self.ros = roslibpy.Ros("127.0.0.1", rospy.get_param("/unity_bridge/bound_port"))
         while True:  # the bridge node may still be starting
             try:
@@ -29,9 +38,11 @@ class BridgeLaunchTest(unittest.TestCase):
                 time.sleep(0.5)
 
     def tearDown(self):
-        self.ros.close()
+        if self.ros is not None:
+            self.ros.close()
 
     def test_round_trip(self):
+        self.connect_roslibpy()
         out = rospy.Publisher("/bridge_rostest/out", String, queue_size=10)
         rospy.Subscriber("/bridge_rostest/in", String, lambda m: out.publish(String("ros saw " + m.data)))
         got = queue.Queue()
@@ -54,6 +65,34 @@ class BridgeLaunchTest(unittest.TestCase):
         topics = self.ros.get_topics()
         self.assertIn("/bridge_rostest/out", topics)
         self.assertTrue(all(t.startswith(("/bridge_rostest/", "/client_count", "/rosout")) for t in topics), topics)
+
+    def test_tcp_endpoint(self):
+        port = rospy.get_param("/unity_bridge/tcp_endpoint_bound_port")  # set before bound_port
+        got = queue.Queue()
+        rospy.Subscriber("/bridge_rostest/tcp", String, got.put)
+        sock = socket.create_connection(("127.0.0.1", port), timeout=10)
+
+        def send(dest, payload):
+            sock.sendall(struct.pack("<I", len(dest)) + dest.encode() + struct.pack("<I", len(payload)) + payload)
+        buf = b""
+        while len(buf) < 4 or len(buf) < 8 + struct.unpack_from("<I", buf)[0]:
+            buf += sock.recv(4096)
+        n = struct.unpack_from("<I", buf)[0]
+        self.assertEqual(buf[4:4 + n], b"__handshake")
+        send("__publish", json.dumps({"topic": "/bridge_rostest/tcp", "message_name": "std_msgs/String",
+                                      "queue_size": 10, "latch": False}).encode())
+        data = io.BytesIO()
+        String("from tcp").serialize(data)
+        msg = None
+        for _ in range(100):
+            send("/bridge_rostest/tcp", data.getvalue())
+            try:
+                msg = got.get(timeout=0.2)
+                break
+            except queue.Empty:
+                pass
+        sock.close()
+        self.assertEqual(msg.data if msg else None, "from tcp")
 
 
 if __name__ == "__main__":

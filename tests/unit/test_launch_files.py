@@ -66,6 +66,11 @@ def test_bridge_impl_choice():
         params = {x.key: x.value for x in load(launch, bridge_cpu_affinity="2").params.values()}
         assert params["/unity_bridge/cpu_affinity"] == "2", launch
     assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
+    assert params["/unity_bridge/tcp_endpoint_port"] == 0  # the ROS-TCP-Connector endpoint: off by default
+    for launch, arg in (("bridge.launch", "tcp_endpoint_port"), ("sim.launch", "bridge_tcp_endpoint_port"),
+                        ("lab.launch", "bridge_tcp_endpoint_port")):
+        params = {x.key: x.value for x in load(launch, **{arg: "10000"}).params.values()}
+        assert params["/unity_bridge/tcp_endpoint_port"] == 10000, launch
     with pytest.raises(Exception, match="impl_must_be_unity_bridge_or_rosbridge"):
         load("bridge.launch", impl="rosbridge_suite")
     try:
