@@ -1,0 +1,274 @@
+"""The ROS-TCP-Connector endpoint next to the websocket path, in one run on one bridge. Prints measured
+figures and ratios; never fails on time.
+
+  1. ping-pong round trip client -> bridge -> rospy echo node -> bridge -> client (std_msgs/String), p50/p99
+     and the bridge's CPU time per round trip, the two transports alternating in batches so that both see the
+     same moments of this shared machine. Websocket client: websockets' synchronous client (rosbridge JSON);
+     TCP client: a blocking socket speaking the connector's frames (tests/bridge/tcp_unity.py). Both are
+     plain blocking clients with Nagle off, so the difference is the bridge's.
+  2. end-to-end messages per second: one connection floods /bench/tp_in as fast as the socket takes it, a
+     second connection of the same transport counts what comes back on /bench/tp_out (through the echo
+     node); received, lost, and the rate between the first and the last message received.
+
+Usage: python bench/bench_tcp_endpoint.py [--pings 5000] [--batches 10] [--flood 20000] [--bridge-args ...]
+(starts its own roscore, the echo node of bench_bridge.py and the bridge; stops them afterwards)
+"""
+import argparse
+import contextlib
+import io
+import json
+import os
+import shlex
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, "tests", "bridge"))
+
+from tcp_unity import TcpUnity  # noqa: E402  (the protocol client the endpoint tests use)
+
+
+def ser_string(text):
+    from std_msgs.msg import String
+    b = io.BytesIO()
+    String(text).serialize(b)
+    return b.getvalue()
+
+
+def de_string(payload):
+    from std_msgs.msg import String
+    return String().deserialize(payload).data
+
+
+def p50_p99(ms):
+    ms = sorted(ms)
+    if not ms:
+        return float("nan"), float("nan")
+    return statistics.median(ms), ms[min(len(ms) - 1, int(round(0.99 * (len(ms) - 1))))]
+
+
+# ---------------------------------------------------------------------------- the two clients
+class WsClient:
+    def __init__(self, port):
+        from websockets.sync.client import connect
+        self._cm = connect(f"ws://127.0.0.1:{port}", compression=None, max_size=None)
+        self.ws = self._cm.__enter__()
+        self.ws.socket.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+
+    def sub(self, topic, queue_length=1000):
+        self.ws.send(json.dumps({"op": "subscribe", "topic": topic, "type": "std_msgs/String",
+                                 "queue_length": queue_length}))
+
+    def pub(self, topic, queue_size=1000):
+        self.ws.send(json.dumps({"op": "advertise", "topic": topic, "type": "std_msgs/String",
+                                 "queue_size": queue_size}))
+
+    def send(self, topic, text):
+        self.ws.send('{"op":"publish","topic":"%s","msg":{"data":"%s"}}' % (topic, text))
+
+    def recv(self, timeout_s):
+        """-> the data of the next String message, or None (timeout or not a publish)."""
+        try:
+            m = json.loads(self.ws.recv(timeout_s))
+        except TimeoutError:
+            return None
+        return m.get("msg", {}).get("data") if m.get("op") == "publish" else None
+
+    def close(self):
+        self._cm.__exit__(None, None, None)
+
+
+class TcpClient:
+    def __init__(self, port):
+        self.c = TcpUnity(port)
+        dest, _ = self.c.recv()
+        assert dest == "__handshake", dest
+
+    def sub(self, topic, queue_length=None):
+        self.c.command("__subscribe", {"topic": topic, "message_name": "std_msgs/String"})
+
+    def pub(self, topic, queue_size=1000):
+        self.c.command("__publish", {"topic": topic, "message_name": "std_msgs/String", "queue_size": queue_size,
+                                     "latch": False})
+
+    def send(self, topic, text):
+        self.c.send(topic, ser_string(text))
+
+    def recv(self, timeout_s):
+        try:
+            dest, payload = self.c.recv(timeout_s)
+        except TimeoutError:
+            return None
+        return None if dest.startswith("__") else de_string(payload)
+
+    def close(self):
+        self.c.close()
+
+
+# ---------------------------------------------------------------------------- measurements
+def ping(client, tag, n):
+    """n pings; -> round trips in ms (a lost pong is skipped after 1 s and not counted)."""
+    out = []
+    for i in range(n):
+        text = f"{tag}{i}"
+        t0 = time.perf_counter()
+        client.send("/bench/ping", text)
+        deadline = t0 + 1.0
+        while time.perf_counter() < deadline:
+            if client.recv(max(0.0, deadline - time.perf_counter())) == text:
+                out.append((time.perf_counter() - t0) * 1e3)
+                break
+    return out
+
+
+def warm(client, tag):
+    """Until a pong comes back (the ROS connections between bridge and echo node come up)."""
+    for i in range(200):
+        client.send("/bench/ping", f"{tag}w{i}")
+        deadline = time.perf_counter() + 0.1
+        while time.perf_counter() < deadline:
+            got = client.recv(0.1)
+            if got and got.startswith(f"{tag}w"):
+                return
+    raise RuntimeError(f"{tag}: no pong")
+
+
+def flood(make, port, tag, n):
+    """-> dict(sent, received, in_order, send_s, rate_msg_s) for one publisher and one subscriber connection."""
+    sub, pub = make(port), make(port)
+    sub.sub("/bench/tp_out", n)
+    pub.pub("/bench/tp_in", n)
+    for i in range(200):  # the path is up when a marker comes back
+        pub.send("/bench/tp_in", f"{tag}warm")
+        if sub.recv(0.1) == f"{tag}warm":
+            break
+    while sub.recv(0.3) is not None:
+        pass  # drain the markers
+    times, seen = [], []
+
+    def reader():
+        idle_until = time.perf_counter() + 10
+        while len(seen) < n and time.perf_counter() < idle_until:
+            got = sub.recv(0.5)
+            if got is None or not got.startswith(tag + ":"):
+                continue
+            times.append(time.perf_counter())
+            seen.append(int(got.split(":", 1)[1]))
+            idle_until = time.perf_counter() + 3  # give up 3 s after the last message
+    r = threading.Thread(target=reader)
+    r.start()
+    t0 = time.perf_counter()
+    for i in range(n):
+        pub.send("/bench/tp_in", f"{tag}:{i}")
+    send_s = time.perf_counter() - t0
+    r.join()
+    sub.close()
+    pub.close()
+    rate = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 else 0.0
+    return {"sent": n, "received": len(seen), "in_order": seen == sorted(seen), "send_s": send_s,
+            "rate_msg_s": rate}
+
+
+def cpu_s(pid):
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start(cmd, ready, env, procs, stderr=subprocess.DEVNULL):
+    p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=stderr, text=True,
+                         start_new_session=True)
+    procs.append(p)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        line = p.stdout.readline()
+        if not line:
+            raise RuntimeError(f"{cmd} exited")
+        if ready in line:
+            threading.Thread(target=lambda: [None for _ in p.stdout], daemon=True).start()
+            return p, line
+    raise RuntimeError(f"{cmd} not ready")
+
+
+def run(args):
+    from dandelion.testing.processes import stop_process_group
+    from dandelion.testing.roscore import private_roscore
+    procs = []
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(private_roscore())
+        stack.callback(lambda: [stop_process_group(p, timeout_s=10) for p in reversed(procs) if p.poll() is None])
+        env = dict(os.environ)
+        env.pop("ROS_HOSTNAME", None)
+        start([sys.executable, os.path.join(HERE, "bench_bridge.py"), "--echo-node"], "echo ready", env, procs)
+        tcp_port = free_port()
+        bridge, line = start([sys.executable, "-m", "unity_bridge", "--port", "0", "--tcp-endpoint-port",
+                              str(tcp_port), "--default-queue-length", "1000", *shlex.split(args.bridge_args)],
+                             "listening on ws://", env, procs)
+        ws_port = int(line.strip().rsplit(":", 1)[1])
+        load_before = os.getloadavg()
+        clients = {"websocket": WsClient(ws_port), "tcp": TcpClient(tcp_port)}
+        for name, c in clients.items():
+            c.sub("/bench/pong")
+            c.pub("/bench/ping")
+            warm(c, name)
+        rtts = {name: [] for name in clients}
+        cpu = {name: 0.0 for name in clients}
+        per_batch = max(1, args.pings // args.batches)
+        for b in range(args.batches):
+            order = list(clients) if b % 2 == 0 else list(reversed(list(clients)))
+            for name in order:
+                c0 = cpu_s(bridge.pid)
+                rtts[name] += ping(clients[name], f"{name}{b}:", per_batch)
+                cpu[name] += cpu_s(bridge.pid) - c0
+        for c in clients.values():
+            c.close()
+        tp = {"websocket": flood(WsClient, ws_port, "ws", args.flood),
+              "tcp": flood(TcpClient, tcp_port, "tcp", args.flood)}
+        load_after = os.getloadavg()
+    return {"rtts": rtts, "cpu": cpu, "tp": tp, "load": (load_before[0], load_after[0]), "per_batch": per_batch}
+
+
+def report(res, args):
+    print(f"\nunity_bridge: ROS-TCP-Connector endpoint vs websocket ({time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+          f"load {res['load'][0]:.1f} -> {res['load'][1]:.1f}, {args.batches} alternating batches of "
+          f"{res['per_batch']} pings each way)")
+    print(f"{'':12s} {'pongs':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'bridge CPU us/rt':>17s} "
+          f"{'flood msg/s':>12s} {'received':>14s} {'in order':>9s}")
+    figs = {}
+    for name in ("websocket", "tcp"):
+        p50, p99 = p50_p99(res["rtts"][name])
+        n = len(res["rtts"][name])
+        cpu_us = res["cpu"][name] / n * 1e6 if n else float("nan")
+        tp = res["tp"][name]
+        figs[name] = (p50, p99, cpu_us, tp["rate_msg_s"])
+        print(f"{name:12s} {n:7d} {p50:8.3f} {p99:8.3f} {cpu_us:17.0f} {tp['rate_msg_s']:12.0f} "
+              f"{tp['received']:>7d}/{tp['sent']:<6d} {str(tp['in_order']):>9s}")
+    w, t = figs["websocket"], figs["tcp"]
+    print(f"tcp / websocket: p50 {t[0] / w[0]:.2f}x, p99 {t[1] / w[1]:.2f}x, CPU per round trip "
+          f"{t[2] / w[2]:.2f}x, flood rate {t[3] / w[3]:.2f}x")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--pings", type=int, default=5000, help="pings per transport")
+    p.add_argument("--batches", type=int, default=10, help="alternating batches the pings are split into")
+    p.add_argument("--flood", type=int, default=20000, help="messages per transport in the throughput flood")
+    p.add_argument("--bridge-args", default="", help="extra options for the bridge")
+    args = p.parse_args()
+    report(run(args), args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
