@@ -8,7 +8,8 @@ figures and ratios; never fails on time.
      plain blocking clients with Nagle off, so the difference is the bridge's.
   2. end-to-end messages per second: one connection floods /bench/tp_in as fast as the socket takes it, a
      second connection of the same transport counts what comes back on /bench/tp_out (through the echo
-     node); received, lost, and the rate between the first and the last message received.
+     node); received, lost, the rate between the first and the last message received, and what the
+     bridge's own counters say it dropped (a subscriber lane holds the newest 1000 on both transports).
 
 Usage: python bench/bench_tcp_endpoint.py [--pings 5000] [--batches 10] [--flood 20000] [--bridge-args ...]
 (starts its own roscore, the echo node of bench_bridge.py and the bridge; stops them afterwards)
@@ -18,6 +19,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import shlex
 import socket
 import statistics
@@ -138,10 +140,14 @@ def warm(client, tag):
     raise RuntimeError(f"{tag}: no pong")
 
 
+QUEUE = 1000  # both transports' per-subscription bound: the websocket's queue_length, the bridge's
+# default_queue_length for the TCP endpoint (which has no per-subscription setting)
+
+
 def flood(make, port, tag, n):
     """-> dict(sent, received, in_order, send_s, rate_msg_s) for one publisher and one subscriber connection."""
     sub, pub = make(port), make(port)
-    sub.sub("/bench/tp_out", n)
+    sub.sub("/bench/tp_out", QUEUE)
     pub.pub("/bench/tp_in", n)
     for i in range(200):  # the path is up when a marker comes back
         pub.send("/bench/tp_in", f"{tag}warm")
@@ -212,9 +218,11 @@ def run(args):
         env.pop("ROS_HOSTNAME", None)
         start([sys.executable, os.path.join(HERE, "bench_bridge.py"), "--echo-node"], "echo ready", env, procs)
         tcp_port = free_port()
+        import tempfile
+        log = stack.enter_context(tempfile.TemporaryFile("w+"))
         bridge, line = start([sys.executable, "-m", "unity_bridge", "--port", "0", "--tcp-endpoint-port",
-                              str(tcp_port), "--default-queue-length", "1000", *shlex.split(args.bridge_args)],
-                             "listening on ws://", env, procs)
+                              str(tcp_port), "--default-queue-length", str(QUEUE), *shlex.split(args.bridge_args)],
+                             "listening on ws://", env, procs, stderr=log)
         ws_port = int(line.strip().rsplit(":", 1)[1])
         load_before = os.getloadavg()
         clients = {"websocket": WsClient(ws_port), "tcp": TcpClient(tcp_port)}
@@ -233,8 +241,14 @@ def run(args):
                 cpu[name] += cpu_s(bridge.pid) - c0
         for c in clients.values():
             c.close()
-        tp = {"websocket": flood(WsClient, ws_port, "ws", args.flood),
-              "tcp": flood(TcpClient, tcp_port, "tcp", args.flood)}
+        tp = {}
+        for name, make, port in (("websocket", WsClient, ws_port), ("tcp", TcpClient, tcp_port)):
+            mark = log.tell()
+            tp[name] = flood(make, port, name, args.flood)
+            time.sleep(1.0)  # the bridge logs each connection's drop count when it has left
+            log.seek(mark)
+            tp[name]["bridge_dropped"] = sum(int(m) for m in re.findall(r"(\d+) frames dropped", log.read()))
+            log.seek(0, 2)
         load_after = os.getloadavg()
     return {"rtts": rtts, "cpu": cpu, "tp": tp, "load": (load_before[0], load_after[0]), "per_batch": per_batch}
 
@@ -244,7 +258,7 @@ def report(res, args):
           f"load {res['load'][0]:.1f} -> {res['load'][1]:.1f}, {args.batches} alternating batches of "
           f"{res['per_batch']} pings each way)")
     print(f"{'':12s} {'pongs':>7s} {'p50 ms':>8s} {'p99 ms':>8s} {'bridge CPU us/rt':>17s} "
-          f"{'flood msg/s':>12s} {'received':>14s} {'in order':>9s}")
+          f"{'flood msg/s':>12s} {'received':>14s} {'in order':>9s} {'bridge dropped':>15s}")
     figs = {}
     for name in ("websocket", "tcp"):
         p50, p99 = p50_p99(res["rtts"][name])
@@ -253,7 +267,7 @@ def report(res, args):
         tp = res["tp"][name]
         figs[name] = (p50, p99, cpu_us, tp["rate_msg_s"])
         print(f"{name:12s} {n:7d} {p50:8.3f} {p99:8.3f} {cpu_us:17.0f} {tp['rate_msg_s']:12.0f} "
-              f"{tp['received']:>7d}/{tp['sent']:<6d} {str(tp['in_order']):>9s}")
+              f"{tp['received']:>7d}/{tp['sent']:<6d} {str(tp['in_order']):>9s} {tp['bridge_dropped']:>15d}")
     w, t = figs["websocket"], figs["tcp"]
     print(f"tcp / websocket: p50 {t[0] / w[0]:.2f}x, p99 {t[1] / w[1]:.2f}x, CPU per round trip "
           f"{t[2] / w[2]:.2f}x, flood rate {t[3] / w[3]:.2f}x")

@@ -25,6 +25,7 @@ class TcpUnity:
         if nodelay:
             self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.buf = b""
+        self.pos = 0  # read position in buf
         self.seen = []
 
     def send_raw(self, data):
@@ -40,7 +41,8 @@ class TcpUnity:
         self.sock.sendall(b"\0" * 8)
 
     def _need(self, n, deadline):
-        while len(self.buf) < n:
+        """Until ``n`` bytes past the read position are buffered."""
+        while len(self.buf) - self.pos < n:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise TimeoutError("no complete frame in time")
@@ -51,19 +53,22 @@ class TcpUnity:
                 raise TimeoutError("no complete frame in time") from None
             if not chunk:
                 raise EOFError("the endpoint closed the connection")
-            self.buf += chunk
+            self.buf = self.buf[self.pos:] + chunk  # drop what was read only when more arrives
+            self.pos = 0
 
     def recv(self, timeout_s=5.0):
         """-> (destination, payload bytes); a system command's payload comes back parsed (dict)."""
         deadline = time.monotonic() + timeout_s
         self._need(4, deadline)
-        (dlen,) = struct.unpack_from("<I", self.buf)
+        (dlen,) = struct.unpack_from("<I", self.buf, self.pos)
         self._need(8 + dlen, deadline)
-        dest = self.buf[4:4 + dlen].decode()
-        (plen,) = struct.unpack_from("<I", self.buf, 4 + dlen)
+        p = self.pos
+        dest = self.buf[p + 4:p + 4 + dlen].decode()
+        (plen,) = struct.unpack_from("<I", self.buf, p + 4 + dlen)
         self._need(8 + dlen + plen, deadline)
-        payload = self.buf[8 + dlen:8 + dlen + plen]
-        self.buf = self.buf[8 + dlen + plen:]
+        p = self.pos
+        payload = self.buf[p + 8 + dlen:p + 8 + dlen + plen]
+        self.pos = p + 8 + dlen + plen
         if dest.startswith("__"):
             payload = json.loads(payload.decode())
         self.seen.append((dest, payload))
