@@ -15,23 +15,23 @@ Usage: python bench/bench_tcp_endpoint.py [--pings 5000] [--batches 10] [--flood
 (starts its own roscore, the echo node of bench_bridge.py and the bridge; stops them afterwards)
 """
 import argparse
-import contextlib
 import io
 import json
 import os
 import re
 import shlex
 import socket
+import tempfile
 import statistics
-import subprocess
 import sys
 import threading
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-sys.path.insert(0, os.path.join(ROOT, "tests", "bridge"))
+sys.path[:0] = [HERE, os.path.join(ROOT, "tests", "bridge")]
 
+from bench_bridge import Bench  # noqa: E402
 from tcp_unity import TcpUnity  # noqa: E402  (the protocol client the endpoint tests use)
 
 
@@ -192,64 +192,53 @@ def free_port():
         return s.getsockname()[1]
 
 
-def start(cmd, ready, env, procs, stderr=subprocess.DEVNULL):
-    p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=stderr, text=True,
-                         start_new_session=True)
-    procs.append(p)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        line = p.stdout.readline()
-        if not line:
-            raise RuntimeError(f"{cmd} exited")
-        if ready in line:
-            threading.Thread(target=lambda: [None for _ in p.stdout], daemon=True).start()
-            return p, line
-    raise RuntimeError(f"{cmd} not ready")
-
-
 def run(args):
-    from dandelion.testing.processes import stop_process_group
+    bench = Bench(args)  # bench_bridge's process handling: stopped at the end, the roscore last
+    try:
+        return _measure(bench, args)
+    finally:
+        bench.stop_all()
+
+
+def _measure(bench, args):
     from dandelion.testing.roscore import private_roscore
-    procs = []
-    with contextlib.ExitStack() as stack:
-        stack.enter_context(private_roscore())
-        stack.callback(lambda: [stop_process_group(p, timeout_s=10) for p in reversed(procs) if p.poll() is None])
-        env = dict(os.environ)
-        env.pop("ROS_HOSTNAME", None)
-        start([sys.executable, os.path.join(HERE, "bench_bridge.py"), "--echo-node"], "echo ready", env, procs)
-        tcp_port = free_port()
-        import tempfile
-        log = stack.enter_context(tempfile.TemporaryFile("w+"))
-        bridge, line = start([sys.executable, "-m", "unity_bridge", "--port", "0", "--tcp-endpoint-port",
-                              str(tcp_port), "--default-queue-length", str(QUEUE), *shlex.split(args.bridge_args)],
-                             "listening on ws://", env, procs, stderr=log)
-        ws_port = int(line.strip().rsplit(":", 1)[1])
-        load_before = os.getloadavg()
-        clients = {"websocket": WsClient(ws_port), "tcp": TcpClient(tcp_port)}
-        for name, c in clients.items():
-            c.sub("/bench/pong")
-            c.pub("/bench/ping")
-            warm(c, name)
-        rtts = {name: [] for name in clients}
-        cpu = {name: 0.0 for name in clients}
-        per_batch = max(1, args.pings // args.batches)
-        for b in range(args.batches):
-            order = list(clients) if b % 2 == 0 else list(reversed(list(clients)))
-            for name in order:
-                c0 = cpu_s(bridge.pid)
-                rtts[name] += ping(clients[name], f"{name}{b}:", per_batch)
-                cpu[name] += cpu_s(bridge.pid) - c0
-        for c in clients.values():
-            c.close()
-        tp = {}
-        for name, make, port in (("websocket", WsClient, ws_port), ("tcp", TcpClient, tcp_port)):
-            mark = log.tell()
-            tp[name] = flood(make, port, name, args.flood)
-            time.sleep(1.0)  # the bridge logs each connection's drop count when it has left
-            log.seek(mark)
-            tp[name]["bridge_dropped"] = sum(int(m) for m in re.findall(r"(\d+) frames dropped", log.read()))
-            log.seek(0, 2)
-        load_after = os.getloadavg()
+    stack = bench.stack
+    stack.enter_context(private_roscore())
+    env = dict(os.environ)
+    env.pop("ROS_HOSTNAME", None)
+    bench.start([sys.executable, os.path.join(HERE, "bench_bridge.py"), "--echo-node"], "echo ready", env)
+    tcp_port = free_port()
+    log = stack.enter_context(tempfile.TemporaryFile("w+"))
+    bridge, line = bench.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--tcp-endpoint-port",
+                                str(tcp_port), "--default-queue-length", str(QUEUE),
+                                *shlex.split(args.bridge_args)], "listening on ws://", env, stderr=log)
+    ws_port = int(line.strip().rsplit(":", 1)[1])
+    load_before = os.getloadavg()
+    clients = {"websocket": WsClient(ws_port), "tcp": TcpClient(tcp_port)}
+    for name, c in clients.items():
+        c.sub("/bench/pong")
+        c.pub("/bench/ping")
+        warm(c, name)
+    rtts = {name: [] for name in clients}
+    cpu = {name: 0.0 for name in clients}
+    per_batch = max(1, args.pings // args.batches)
+    for batch in range(args.batches):
+        order = list(clients) if batch % 2 == 0 else list(reversed(list(clients)))
+        for name in order:
+            c0 = cpu_s(bridge.pid)
+            rtts[name] += ping(clients[name], f"{name}{batch}:", per_batch)
+            cpu[name] += cpu_s(bridge.pid) - c0
+    for c in clients.values():
+        c.close()
+    tp = {}
+    for name, make, port in (("websocket", WsClient, ws_port), ("tcp", TcpClient, tcp_port)):
+        mark = log.tell()
+        tp[name] = flood(make, port, name, args.flood)
+        time.sleep(1.0)  # the bridge logs each connection's drop count when it has left
+        log.seek(mark)
+        tp[name]["bridge_dropped"] = sum(int(m) for m in re.findall(r"(\d+) frames dropped", log.read()))
+        log.seek(0, 2)
+    load_after = os.getloadavg()
     return {"rtts": rtts, "cpu": cpu, "tp": tp, "load": (load_before[0], load_after[0]), "per_batch": per_batch}
 
 

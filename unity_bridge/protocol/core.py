@@ -10,7 +10,6 @@ service_response, status, fragment) run inline on the caller's thread (the trans
 that may block on the master (advertise, subscribe, ...) and every frame behind them go to a per-session
 serial worker (``spawn``), so one client's slow registration never stalls another client.
 """
-import collections
 import hashlib
 import hmac
 import itertools
@@ -24,6 +23,7 @@ from .fields import OpError, require
 from .frames import FrameError
 from .names import GlobList
 from .outbox import Outbox
+from .serial import SerialQueue
 
 log = logging.getLogger("unity_bridge")
 
@@ -110,8 +110,7 @@ class Session:
         self.forwarded = {}       # call id -> services.ForwardedCall (ROS callers waiting for this client)
         self.calls_in_flight = 0  # this client's call_service to ROS in progress
         self.lock = threading.RLock()
-        self._queue = collections.deque()
-        self._busy = False
+        self._serial = SerialQueue(lambda fn: self.bridge.spawn(fn), self._run, lambda: self.closed, self.lock)
         self.frames_in = 0
         self.rejected = 0
 
@@ -132,7 +131,7 @@ class Session:
     # ----------------------------------------------------------------- input
     def backlog(self):
         """Frames waiting for this client's serial worker (the transport stops reading above a limit)."""
-        return len(self._queue)
+        return len(self._serial)
 
     def receive(self, data):
         """One websocket message (text or binary). Never raises for bad input."""
@@ -159,7 +158,7 @@ class Session:
         if op not in OPS:
             self.reject(f"unknown op {op!r} (supported: {', '.join(sorted(OPS))})", frame.get("id"))
             return
-        if not self._busy and (op in INLINE_OPS or (op == "publish" and topics.publish_is_inline(self, frame))
+        if not self._serial.busy and (op in INLINE_OPS or (op == "publish" and topics.publish_is_inline(self, frame))
                                or (op == "call_service")):
             self._run(frame)
         else:
@@ -188,22 +187,7 @@ class Session:
             self.reject(f"{op}: internal error: {type(e).__name__}: {e}", fid)
 
     def _enqueue(self, frame):
-        with self.lock:
-            self._queue.append(frame)
-            if self._busy:
-                return
-            self._busy = True
-        self.bridge.spawn(self._drain)
-
-    def _drain(self):
-        while True:
-            with self.lock:
-                if not self._queue or self.closed:
-                    self._queue.clear()
-                    self._busy = False
-                    return
-                frame = self._queue.popleft()
-            self._run(frame)
+        self._serial.push(frame)
 
     # ----------------------------------------------------------------- lifecycle
     def close(self):
@@ -213,7 +197,7 @@ class Session:
             if self.closed:
                 return
             self.closed = True
-            self._queue.clear()
+            self._serial.clear()
         self.outbox.shutdown()
         services.close_session(self)
         topics.close_session(self)

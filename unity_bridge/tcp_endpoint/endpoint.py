@@ -11,13 +11,13 @@ payload are handled inline (on the event loop); registrations, removals and the 
 master, so they and every frame behind them go to the connection's serial worker. A ROS service call Unity
 makes runs on its own worker, so a slow service never holds up the connection's other frames.
 """
-import collections
 import io
 import itertools
 import logging
 import threading
 
 from ..protocol.names import GlobList, resolve_name, ros1_type
+from ..protocol.serial import SerialQueue
 from . import frames
 
 log = logging.getLogger("unity_bridge")
@@ -178,8 +178,8 @@ class Connection:
         self._srv_ids = itertools.count(1)  # this connection's own ids for calls into Unity
         self.pending = None       # ("request" | "response", srv_id): the next frame is that payload
         self.calls_in_flight = 0
-        self._queue = collections.deque()
-        self._busy = False
+        self._serial = SerialQueue(lambda fn: self.endpoint.spawn(fn), lambda item: self._run(*item),
+                                   lambda: self.closed, self.lock)
         self.frames_in = 0
         self.errors = 0
 
@@ -203,7 +203,7 @@ class Connection:
     # ----------------------------------------------------------------- input
     def backlog(self):
         """Frames waiting for the serial worker (the server stops reading above a limit)."""
-        return len(self._queue)
+        return len(self._serial)
 
     def receive(self, dest, payload):
         """One frame from Unity (``dest`` None: not UTF-8). Never raises for bad input."""
@@ -215,11 +215,11 @@ class Connection:
         if dest is None:
             self.error(f"a frame's destination is not UTF-8 text; skipped its {len(payload)} bytes")
             return
-        if self._busy:
-            self._enqueue(dest, payload)
+        if self._serial.busy:
+            self._serial.push((dest, payload))
             return
         if self.pending is None and dest.startswith("__") and dest not in INLINE_COMMANDS:
-            self._enqueue(dest, payload)
+            self._serial.push((dest, payload))
             return
         self._run(dest, payload)
 
@@ -248,24 +248,6 @@ class Connection:
         except Exception as e:  # a bug or a ROS failure: tell Unity, keep serving
             log.exception("tcp endpoint: Unity %d: %s failed", self.id, dest)
             self.error(f"{dest}: internal error: {type(e).__name__}: {e}")
-
-    def _enqueue(self, dest, payload):
-        with self.lock:
-            self._queue.append((dest, payload))
-            if self._busy:
-                return
-            self._busy = True
-        self.endpoint.spawn(self._drain)
-
-    def _drain(self):
-        while True:
-            with self.lock:
-                if not self._queue or self.closed:
-                    self._queue.clear()
-                    self._busy = False
-                    return
-                dest, payload = self._queue.popleft()
-            self._run(dest, payload)
 
     # ----------------------------------------------------------------- messages Unity publishes
     def _publish(self, dest, payload):
@@ -374,7 +356,7 @@ class Connection:
             if self.closed:
                 return
             self.closed = True
-            self._queue.clear()
+            self._serial.clear()
         self.outbox.shutdown()
         self.fail_waiting(f"the Unity connection {self.peer} disconnected")
         for topic in list(self.subs):
