@@ -8,6 +8,7 @@ own bounded queues. Reading stops while the connection's serial backlog is over 
 the stream cannot be read on after it.
 """
 import asyncio
+import collections
 import logging
 import socket
 import time
@@ -19,6 +20,7 @@ log = logging.getLogger("unity_bridge")
 
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 _WRITE_BATCH = 64  # frames joined into one write
+_READ_BURST = 64   # frames handled per turn of the event loop; then the loop's other work (writes) runs
 
 
 class _UnityProtocol(asyncio.Protocol):
@@ -30,7 +32,9 @@ class _UnityProtocol(asyncio.Protocol):
         self.closed = False
         self._paused = False   # the transport's buffer is full (pause_writing)
         self._ack_sock = None
-        self._reading_paused = False
+        self._reading_paused = False  # for the serial backlog
+        self._burst_paused = False    # while frames of one read are still being handled
+        self._frames = collections.deque()  # frames read but not handled yet
 
     # ----------------------------------------------------------------- lifecycle
     def connection_made(self, transport):
@@ -70,18 +74,36 @@ class _UnityProtocol(asyncio.Protocol):
         if self.conn is None or self.closed:
             return
         try:
-            items = self.decoder.feed(data)
+            self._frames.extend(self.decoder.feed(data))
         except frames.FrameError as e:
             self._fatal(str(e))
             return
-        conn = self.conn
-        for dest, payload in items:
-            conn.receive(dest, payload)
+        if self._ack_sock is not None:
+            self._quickack()
+        self._handle_frames()
+
+    def _handle_frames(self):
+        """Up to _READ_BURST frames now; the rest on the next turns of the loop, with reading paused meanwhile,
+        so that one read of thousands of small frames does not hold up the writes to this and other clients
+        (a subscriber's lane would overflow while its writer waits for the loop)."""
+        if self.closed:
+            return
+        conn, pending = self.conn, self._frames
+        for _ in range(min(_READ_BURST, len(pending))):
+            conn.receive(*pending.popleft())
+        if pending:
+            if not self._burst_paused:
+                self._burst_paused = True
+                self.transport.pause_reading()
+            self.loop.call_soon(self._handle_frames)
+            return
         if self.decoder.failed:
             self._fatal(self.decoder.failed)
             return
-        if self._ack_sock is not None:
-            self._quickack()
+        if self._burst_paused:
+            self._burst_paused = False
+            if not self._reading_paused:
+                self.transport.resume_reading()
         if conn.backlog() > self.cfg.max_inbound_backlog and not self._reading_paused:
             self._reading_paused = True
             self.transport.pause_reading()
@@ -94,7 +116,8 @@ class _UnityProtocol(asyncio.Protocol):
             self.loop.call_later(0.002, self._check_backlog)
             return
         self._reading_paused = False
-        self.transport.resume_reading()
+        if not self._burst_paused:
+            self.transport.resume_reading()
 
     def _fatal(self, text):
         log.warning("tcp endpoint: Unity %d (%s): %s; closing the connection", self.conn.id, self.peer, text)
