@@ -351,3 +351,40 @@ def test_impossible_lengths_close_the_connection_with_an_error(tcp_bridge, unity
         u.recv(5)
     bystander.command("__topic_list", {})
     bystander.recv_until(is_cmd("__topic_list"), 10)  # the endpoint serves the others on
+
+
+def test_bind_address_and_max_clients(roscore):
+    port = free_port()
+    b = start_bridge("--address", "127.0.0.2", "--max-clients", "2", "--tcp-endpoint-port", str(port),
+                     "--client-count-topic", "", "--name", "unity_bridge_tcp_limits")
+    clients = []
+    try:
+        with pytest.raises(OSError):  # bound to 127.0.0.2 only, as the websocket
+            TcpUnity(port, host="127.0.0.1")
+        for _ in range(2):
+            clients.append(TcpUnity(port, host="127.0.0.2"))
+            assert clients[-1].recv()[0] == "__handshake"
+        extra = TcpUnity(port, host="127.0.0.2")
+        dest, err = extra.recv()
+        assert dest == "__error" and "max_clients (2)" in err["text"]
+        with pytest.raises(EOFError):
+            extra.recv()
+        clients[0].close()
+        for _ in range(100):  # a freed slot is usable again, once the bridge has seen the close
+            again = TcpUnity(port, host="127.0.0.2")
+            if again.recv()[0] == "__handshake":
+                clients[0] = again
+                break
+            again.close()
+            time.sleep(0.05)
+        else:
+            raise AssertionError("the freed slot was never given out")
+    finally:
+        for c in clients:
+            c.close()
+        b.stop()
+
+
+def test_token_with_the_tcp_endpoint_is_refused_at_start(roscore):
+    with pytest.raises(RuntimeError, match="no way to present a token"):
+        start_bridge("--token", "s3cret", "--tcp-endpoint-port", str(free_port()), "--name", "unity_bridge_tcp_tok")
