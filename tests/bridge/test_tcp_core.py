@@ -1,6 +1,7 @@
 """The ROS-TCP-Connector command layer (unity_bridge/tcp_endpoint/endpoint.py) on an in-process graph (no
 sockets, no master): a Unity service taken over by a newer connection, a caller failed when Unity removes
-its service, max_pending_calls, and a subscriber lane that keeps the newest messages when Unity stalls."""
+its service (and only that service's), max_pending_calls, and a subscriber lane that keeps the newest
+messages when Unity stalls."""
 import json
 import threading
 
@@ -83,13 +84,17 @@ def test_a_newer_connection_takes_over_a_unity_service():
     assert result["response"].message == "from b"
 
 
-def test_removing_a_unity_service_fails_its_waiting_caller():
+def test_removing_a_unity_service_fails_its_waiting_caller_only():
     graph, ep = make(client_service_timeout_s=5.0)
     u = Unity(ep)
     u.command("__unity_service", topic="/unity/s", message_name="std_srvs/Trigger")
+    u.command("__unity_service", topic="/unity/other", message_name="std_srvs/Trigger")
     u.frames()
     t, result = call_in_thread(graph, "/unity/s")
     wait_request(u)
+    t2, result2 = call_in_thread(graph, "/unity/other")
+    (_, head), (name, _) = wait_request(u)
+    assert head == {"srv_id": 2} and name == "/unity/other"
     u.command("__remove_unity_service", topic="/unity/s")
     t.join(5)
     assert "removed by Unity" in result["error"]
@@ -97,6 +102,11 @@ def test_removing_a_unity_service_fails_its_waiting_caller():
     u.command("__response", srv_id=1)  # a late answer: a warning, nothing else
     u.conn.receive("/unity/s", serialize(TriggerResponse(True, "late")))
     assert [d for d, _ in u.frames()] == ["__warn"]
+    assert t2.is_alive()  # the other service's caller still waits, and gets its answer
+    u.command("__response", srv_id=2)
+    u.conn.receive("/unity/other", serialize(TriggerResponse(True, "other")))
+    t2.join(5)
+    assert result2["response"].message == "other"
 
 
 def test_max_pending_calls_answers_the_extra_call_at_once():

@@ -89,9 +89,10 @@ class _UnityService:
 
 
 class _Waiter:
-    __slots__ = ("event", "payload", "error")
+    __slots__ = ("service", "event", "payload", "error")
 
-    def __init__(self):
+    def __init__(self, service):
+        self.service = service
         self.event = threading.Event()
         self.payload = None
         self.error = None
@@ -309,7 +310,7 @@ class Connection:
     def call_unity(self, svc, request):
         """A ROS caller's request (rospy's service thread): to Unity, wait for its __response."""
         cfg = self.endpoint.config
-        waiter = _Waiter()
+        waiter = _Waiter(svc.service)
         with self.lock:
             if self.closed:
                 raise RuntimeError(f"the Unity connection providing {svc.service} is gone")
@@ -342,10 +343,13 @@ class Connection:
         waiter.payload = payload
         waiter.event.set()
 
-    def fail_waiting(self, why):
+    def fail_waiting(self, why, service=None):
+        """ROS callers waiting for this connection (for ``service``, or all) fail with ``why``."""
         with self.lock:
-            waiters = list(self.waiting.values())
-            self.waiting.clear()
+            waiters = [(k, w) for k, w in self.waiting.items() if service is None or w.service == service]
+            for k, _ in waiters:
+                del self.waiting[k]
+            waiters = [w for _, w in waiters]
         for w in waiters:
             w.error = why
             w.event.set()
@@ -526,13 +530,15 @@ def cmd_unity_service(conn, params):
             with previous.lock:
                 previous.unity_services.pop(service, None)
             previous.warn(f"{service}: another Unity connection ({conn.peer}) now provides this service")
-            previous.fail_waiting(f"{service} was taken over by another Unity connection")
+            previous.fail_waiting(f"{service} was taken over by another Unity connection", service)
         return
     if svc is not None:  # another type: the old one goes
         if previous is not None:
+            previous.fail_waiting(f"{service} was registered again as {type_name}", service)
             _remove_unity_service(previous, service)
-            previous.warn(f"{service}: another Unity connection registered it as {type_name}")
-    elif type_name and ep.graph.service_type(service):
+            if previous is not conn:
+                previous.warn(f"{service}: another Unity connection registered it as {type_name}")
+    elif ep.graph.service_type(service):
         raise CommandError(f"__unity_service {raw}: {service} is already provided by a ROS node")
     svc = _UnityService(service, type_name, cls)
     svc.owner = conn
@@ -566,7 +572,7 @@ def cmd_remove_unity_service(conn, params):
     if service not in conn.unity_services:
         conn.warn(f"__remove_unity_service {raw}: not provided by this connection")
         return
-    conn.fail_waiting(f"{service} was removed by Unity")
+    conn.fail_waiting(f"{service} was removed by Unity", service)
     _remove_unity_service(conn, service)
 
 
