@@ -18,6 +18,11 @@ planned onset):
     host: the motor's on-edges repeat every 1/3.3 s and each lasts half of that (within TOL_S; gating
     at 8 Hz would give 62 ms halves, continuous drive no off edge), i.e. two on-pulses in the 0.6 s pulse;
   - END: every motor ends off.
+  - felt (the vibromotor model, /sim/felt): every drone's first felt onset comes in the planned finger order,
+    never before that drone's motor was first driven, and each motor is felt stopped after END;
+    /sim/vibromotor carries every drone's speed at every physics tick (samples 2 ms apart on the sim's grid).
+    Stock, gated 3.3 Hz: the deck's 4 kHz carrier at 50 % duty is half the drive, and a 151 ms burst takes the
+    default motor to ~0.44 of rated speed only: never felt (docs/haptics.md), which is asserted.
 The rendered errors are printed (figures belong to bench/bench_haptics.py, never asserted tightly)."""
 import os
 import subprocess
@@ -30,7 +35,7 @@ import rostest
 import yaml
 
 from dandelion.haptics import PATTERN_NAMES, Pattern
-from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationEdge
+from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationEdge, VibromotorSpeed
 from dandelion.ros import contract
 from dandelion.ros.haptics_node import contact_message
 from dandelion.ros.waits import Inbox, wait_for_connections, wait_for_param
@@ -49,6 +54,8 @@ class HapticsSimTest(unittest.TestCase):
         cls.firmware = rospy.get_param("~firmware", "dandelion")
         cls.patterns = rospy.get_param("~patterns", " ".join(PATTERN_NAMES)).split()
         cls.edges, cls.played, cls.health, cls.actuator = [], [], {}, {}
+        cls.felt, cls.speeds = [], []
+        on_felt = cls.inbox.callback(lambda msg: cls.felt.append((msg.header.stamp.to_sec(), msg.drone, msg.on)))
         on_edge = cls.inbox.callback(lambda msg: cls.edges.append((msg.header.stamp.to_sec(), msg.drone, msg.on,
                                                                     msg.freq_hz)))
 
@@ -58,7 +65,10 @@ class HapticsSimTest(unittest.TestCase):
         on_health = cls.inbox.callback(health)
         cls.subs = [rospy.Subscriber(contract.SIM_VIBRATION, VibrationEdge, on_edge, queue_size=1000),
                     rospy.Subscriber(contract.HAPTICS_PLAYED, HapticsPlayed, cls.inbox.callback(cls.played.append),
-                                     queue_size=50)]
+                                     queue_size=50),
+                    rospy.Subscriber(contract.SIM_FELT, VibrationEdge, on_felt, queue_size=1000),
+                    rospy.Subscriber(contract.SIM_VIBROMOTOR, VibromotorSpeed, cls.inbox.callback(cls.speeds.append),
+                                     queue_size=200)]
         cls.subs += [rospy.Subscriber(f"/{d}/health", DroneHealth, on_health, queue_size=10) for d in DRONES]
         cls.pub = rospy.Publisher(contract.CONTACT, Contact, queue_size=10)
         uris = wait_for_param("/sim_crazyflies/uris", 60)
@@ -94,7 +104,7 @@ class HapticsSimTest(unittest.TestCase):
         """BEGIN, wait for the first sweep to be played and rendered, END; (played, edges)."""
         p = Pattern.from_name(name)
         with self.cv:
-            n_played, n_edges = len(self.played), len(self.edges)
+            n_played, n_edges, n_felt = len(self.played), len(self.edges), len(self.felt)
         self.contact(Contact.BEGIN, p)
         with self.cv:
             self.assertTrue(self.cv.wait_for(lambda: len(self.played) > n_played, timeout=10), f"{name}: no HapticsPlayed")
@@ -104,6 +114,7 @@ class HapticsSimTest(unittest.TestCase):
         self.contact(Contact.END)
         rospy.sleep(0.3)
         with self.cv:
+            self.last_felt = self.felt[n_felt:]
             return played, self.edges[n_edges:]
 
     def test_patterns_rendered_as_planned(self):
@@ -156,9 +167,47 @@ class HapticsSimTest(unittest.TestCase):
             for d in DRONES:
                 ds = [on for _, dd, on, _ in edges if dd == d]
                 self.assertFalse(ds[-1], f"{name} {d}: motor left on after END")
+            self.check_felt(name, played, first_on)
         errors.sort()
         print(f"rendered onset error over {len(errors)} onsets: median {errors[len(errors) // 2] * 1e3:.1f} ms, "
               f"min {errors[0] * 1e3:.1f} ms, max {errors[-1] * 1e3:.1f} ms")
+
+        with self.cv:
+            speeds = list(self.speeds)
+        self.assertTrue(speeds, "nothing on /sim/vibromotor")
+        self.assertEqual(list(speeds[-1].drones), list(DRONES))
+        self.assertEqual(speeds[-1].motor_type, "pmd_305_000")
+        gaps = sorted(b - a for m in speeds for a, b in zip(m.sample_offset_s, m.sample_offset_s[1:]))
+        self.assertAlmostEqual(gaps[len(gaps) // 2], 0.002, delta=2e-5)      # one sample per 500 Hz tick
+        self.assertTrue(all(len(m.speed) == len(m.sample_offset_s) * 3 == len(m.amplitude_g) for m in speeds))
+        self.assertGreater(max(v for m in speeds for v in m.speed), 0.5)
+        print(f"felt onset - rendered onset per texture (ms): " + ", ".join(
+            f"{k} median {sorted(v)[len(v) // 2] * 1e3:.0f}" for k, v in sorted(self.felt_lag.items())))
+
+    felt_lag = {}
+
+    def check_felt(self, name, played, first_on):
+        felt = self.last_felt
+        if self.firmware != "dandelion" and name[0] == "S":
+            self.assertEqual([f for f in felt if f[2]], [], f"{name}: gated 3.3 Hz felt on stock firmware")
+            return
+        t0 = played.header.stamp.to_sec()
+        planned = dict(zip(played.drones, played.planned_onset_s))
+        first_felt = {}
+        for t, d, on in felt:
+            if on and d not in first_felt:
+                first_felt[d] = t
+        self.assertEqual(set(first_felt), set(DRONES), f"{name}: drones felt: {sorted(first_felt)} ({felt})")
+        for d in DRONES:
+            self.assertGreaterEqual(first_felt[d], first_on[d][0], f"{name} {d}: felt before the motor was driven")
+            self.felt_lag.setdefault(name[0], []).append(first_felt[d] - first_on[d][0])
+        by_time = sorted(DRONES, key=lambda d: first_felt[d])
+        by_plan = sorted(DRONES, key=lambda d: (planned[d], by_time.index(d)))
+        self.assertEqual(by_time, by_plan, f"{name}: felt order {by_time}, planned {by_plan}")
+        self.assertGreater(min(first_felt.values()), t0, f"{name}: felt before the contact")
+        for d in DRONES:
+            ons = [on for _, dd, on in felt if dd == d]
+            self.assertFalse(ons[-1], f"{name} {d}: still felt after END")
 
 
 if __name__ == "__main__":

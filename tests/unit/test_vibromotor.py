@@ -150,3 +150,28 @@ def test_config_errors_name_the_key(patch, key):
 def test_bad_threshold_refused():
     with pytest.raises(ValueError, match="threshold"):
         ErmMotor(M, threshold=0.0)
+
+
+@pytest.mark.parametrize("duty", [0.5, 0.8])
+def test_kilohertz_tone_jumps_whole_periods_exactly(duty):
+    """A 4 kHz tone (the stock deck's carrier) is jumped period by period in closed form; speed and felt onset
+    equal a phase-by-phase integration."""
+    f, T_end = 4000.0, 0.3
+    m = ErmMotor(M)
+    d = DriveSignal()
+    d.set(0.0, True, f, duty)
+    edges = m.run(T_end, d)
+    ref = ErmMotor(M)
+    ref_edges = []
+    for k in range(int(T_end * f)):
+        ref_edges += ref.advance((k + duty) / f, 1.0)
+        ref_edges += ref.advance((k + 1) / f, None)
+    assert m.speed == pytest.approx(ref.speed, rel=1e-9)
+    assert [e.on for e in edges] == [e.on for e in ref_edges]
+    for a, b in zip(edges, ref_edges):
+        assert a.time_s == pytest.approx(b.time_s, abs=1e-9)
+    if duty == 0.5:
+        # Half the drive on average: from rest the motor tends to tau_c/(tau_c + tau_d) only
+        assert m.speed == pytest.approx(M.tau_coast_s / (M.tau_drive_s + M.tau_coast_s), abs=0.01)
+    else:
+        assert edges and edges[0].on

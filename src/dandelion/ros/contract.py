@@ -46,7 +46,9 @@ def drone_cmd_topic(drone_id: int) -> str:
 
 
 # Simulator truth.
-SIM_VIBRATION = "/sim/vibration"          # dandelion/VibrationEdge
+SIM_VIBRATION = "/sim/vibration"          # dandelion/VibrationEdge: the motor pin's edges
+SIM_FELT = "/sim/felt"                    # dandelion/VibrationEdge: motor speed crossing the felt threshold (on = onset)
+SIM_VIBROMOTOR = "/sim/vibromotor"        # dandelion/VibromotorSpeed: every motor's speed, every physics tick
 
 
 # Haptics node -> crazyflie node, per drone (dandelion/VibrationCommand).

@@ -21,8 +21,16 @@ Params (private):
   ~physics_hz        default 500;  ~seed  default 0
   ~firmware          stock (default: Bitcraze's buzzer deck, sound.* on its 10 ms tick) | dandelion (the paper's
                      modified firmware: vibro.freq / vibro.duty applied at once); launch/sim.launch passes dandelion
+  ~vibromotors       motor types (default the package's config/vibromotors.yaml); ~motor_type a name in it
+                     (default its `default`); ~felt_threshold fraction of rated speed (default the file's, 0.5)
+  ~vibromotor_batch_s  how much of the 500 Hz speed signal one /sim/vibromotor message carries (default 0.02)
+
+The vibromotor model (dandelion.sim.vibromotor) follows each motor pin: /sim/felt (VibrationEdge, stamped with
+the ROS time of the crossing, on = felt onset, freq_hz = the motor's rotation rate then) and /sim/vibromotor
+(VibromotorSpeed: every drone's speed at every physics tick, in batches).
 """
 import math
+import os
 import queue
 import threading
 import time
@@ -33,9 +41,14 @@ import rospy
 from geometry_msgs.msg import TransformStamped
 from std_msgs.msg import String
 
-from dandelion.msg import VibrationEdge
+from dandelion.config import ConfigError
+from dandelion.msg import VibrationEdge, VibromotorSpeed
 from dandelion.ros import contract
 from dandelion.sim.server import DEFAULT_BASE_PORT, SimServer
+from dandelion.sim.vibromotor import FeltEdge, load_vibromotors
+
+DEFAULT_VIBROMOTORS = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                                    "..", "..", "..", "config", "vibromotors.yaml"))
 
 SIM_FAULT = "/sim/fault"      # std_msgs/String: "<drone> <action> [value]"
 
@@ -75,11 +88,20 @@ class SimNode:
         p = {k: rospy.get_param("~" + k) for k in ("config", "count", "ids", "base_port", "initial_positions")
              if rospy.has_param("~" + k)}
         ids, pos, ports, base_port = sim_layout(p)
+        vm = load_vibromotors(rospy.get_param("~vibromotors", DEFAULT_VIBROMOTORS))
+        self.motor_type = vm.motor(rospy.get_param("~motor_type", ""))
+        self.felt_threshold = float(rospy.get_param("~felt_threshold", vm.felt_threshold))
+        if not (math.isfinite(self.felt_threshold) and 0 < self.felt_threshold <= 1):
+            raise ValueError(f"~felt_threshold must be in (0, 1] (fraction of rated speed), got {self.felt_threshold}")
+        self.batch_s = float(rospy.get_param("~vibromotor_batch_s", 0.02))
+        if not (math.isfinite(self.batch_s) and 0 < self.batch_s <= 1):
+            raise ValueError(f"~vibromotor_batch_s must be in (0, 1] s, got {self.batch_s}")
         self.server = SimServer(ids=ids, base_port=base_port, ports=ports,
                                 host=rospy.get_param("~host", "127.0.0.1"), initial_positions=pos,
                                 physics_hz=float(rospy.get_param("~physics_hz", 500.0)),
                                 seed=int(rospy.get_param("~seed", 0)),
-                                firmware=str(rospy.get_param("~firmware", "stock")))
+                                firmware=str(rospy.get_param("~firmware", "stock")),
+                                motor_type=self.motor_type, felt_threshold=self.felt_threshold)
         self.rate_hz = float(rospy.get_param("~mocap_rate_hz", 100.0))
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
             raise ValueError(f"~mocap_rate_hz must be in (0, 1000], got {self.rate_hz}")
@@ -92,6 +114,11 @@ class SimNode:
         self.vib_pub = rospy.Publisher(contract.SIM_VIBRATION, VibrationEdge, queue_size=100)
         self.edges = queue.Queue()
         self.server.add_edge_listener(self.edges.put)
+        self.felt_pub = rospy.Publisher(contract.SIM_FELT, VibrationEdge, queue_size=100)
+        self.speed_pub = rospy.Publisher(contract.SIM_VIBROMOTOR, VibromotorSpeed, queue_size=50)
+        self.server.add_felt_listener(self.edges.put)
+        self.speeds = queue.Queue()
+        self.server.add_speed_listener(lambda t, sp: self.speeds.put((t, sp)))
         self.fault_sub = rospy.Subscriber(SIM_FAULT, String, self.on_fault, queue_size=10)
         self._stop = threading.Event()
         self.server.start()
@@ -101,8 +128,11 @@ class SimNode:
         # ~uris last: readers (tests, the crazyflie node's ~uris_from) take it as "the sim is up"
         rospy.set_param("~names", list(names))
         rospy.set_param("~uris", self.server.uris)
+        rospy.loginfo(f"sim_crazyflies: vibromotor {self.motor_type.name} ({self.motor_type.part}), felt at "
+                      f"{self.felt_threshold:g} of rated speed")
         self._threads = [threading.Thread(target=self._mocap_loop, name="sim-mocap", daemon=True),
-                         threading.Thread(target=self._edge_loop, name="sim-edges", daemon=True)]
+                         threading.Thread(target=self._edge_loop, name="sim-edges", daemon=True),
+                         threading.Thread(target=self._speed_loop, name="sim-vibromotor", daemon=True)]
         for t in self._threads:
             t.start()
 
@@ -152,12 +182,46 @@ class SimNode:
                 continue
             m = VibrationEdge()
             # The edge's monotonic time, moved onto the ROS clock.
-            m.header.stamp = rospy.Time.now() - rospy.Duration.from_sec(max(0.0, time.monotonic() - e.time_s))
+            m.header.stamp = self._ros_time(e.time_s)
             m.drone = e.drone
             m.on = e.on
-            m.freq_hz = e.freq_hz
+            felt = isinstance(e, FeltEdge)
+            m.freq_hz = abs(e.speed) * self.motor_type.rated_freq_hz if felt else e.freq_hz
             try:
-                self.vib_pub.publish(m)
+                (self.felt_pub if felt else self.vib_pub).publish(m)
+            except rospy.ROSException:
+                return
+
+    @staticmethod
+    def _ros_time(t_mono):
+        return rospy.Time.now() - rospy.Duration.from_sec(max(0.0, time.monotonic() - t_mono))
+
+    def _speed_loop(self):
+        """Batches of the per-tick speed samples on /sim/vibromotor."""
+        names = list(self.server.names)
+        mt = self.motor_type
+        while not self._stop.is_set():
+            self._stop.wait(self.batch_s)
+            batch = []
+            while True:
+                try:
+                    batch.append(self.speeds.get_nowait())
+                except queue.Empty:
+                    break
+            if not batch:
+                continue
+            m = VibromotorSpeed()
+            t0 = batch[0][0]
+            m.header.stamp = self._ros_time(t0)
+            m.drones = names
+            m.sample_offset_s = [t - t0 for t, _ in batch]
+            m.speed = [v for _, sp in batch for v in sp]
+            m.amplitude_g = [mt.amplitude_g(v) for v in m.speed]
+            m.rated_speed_rpm = mt.rated_speed_rpm
+            m.motor_type = mt.name
+            m.felt_threshold = self.felt_threshold
+            try:
+                self.speed_pub.publish(m)
             except rospy.ROSException:
                 return
 
@@ -172,7 +236,7 @@ def main():
     rospy.init_node("sim_crazyflies")
     try:
         node = SimNode()
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ConfigError) as exc:
         rospy.logfatal(f"sim_crazyflies: {exc}")
         raise SystemExit(2)
     rospy.on_shutdown(node.shutdown)

@@ -28,6 +28,7 @@ import struct
 import numpy as np
 
 from . import protocol as P
+from .vibromotor import DEFAULT_FELT_THRESHOLD, DriveSignal, ErmMotor, MotorType
 from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
 from .planner import Goal, Planner, PlannerState
 
@@ -111,7 +112,12 @@ PARAM_ENTRIES = [
 VIBRO_PARAM_ENTRIES = [
     (_e("vibro", "freq", P.P_FLOAT), 0.0),
     (_e("vibro", "duty", P.P_UINT8), VIBRO_DUTY_DEFAULT),
+    # Drive shaping (vibromotor.py): at onset the motor is driven continuously at its maximum operating
+    # voltage for vibro.kick ms (overdrive); at offset the bridge reverses it for vibro.brake ms. 0 = off.
+    (_e("vibro", "kick", P.P_UINT16), 0),
+    (_e("vibro", "brake", P.P_UINT16), 0),
 ]
+VIBRO_SHAPE_MAX_MS = 1000
 
 
 def check_firmware(firmware: str) -> str:
@@ -314,7 +320,8 @@ class DroneFirmware:
     ``Sensors`` snapshot of the body for log values and the HL commander's start point."""
 
     def __init__(self, name: str, boot_time_s: float, log_toc: P.Toc, param_toc: P.Toc, param_defaults,
-                 auto_arm: bool = True, sound_tick_s: float = 0.010, firmware: str = "stock"):
+                 auto_arm: bool = True, sound_tick_s: float = 0.010, firmware: str = "stock",
+                 motor_type: MotorType = None, felt_threshold: float = DEFAULT_FELT_THRESHOLD):
         self.name = name
         self.firmware = check_firmware(firmware)
         self.boot_time_s = float(boot_time_s)
@@ -325,6 +332,12 @@ class DroneFirmware:
         self.vibro = VibroDrive() if firmware == "dandelion" else None
         self.motor = MotorOutput(name)
         self.edges_out = []         # motor edges not yet collected by the server (take_edges)
+        # The vibromotor itself (vibromotor.py): its speed follows the pin; None = not modelled.
+        self.erm = ErmMotor(motor_type, felt_threshold, t0=boot_time_s, drone=name) if motor_type else None
+        self.drive = DriveSignal()
+        self.felt_out = []          # FeltEdges not yet collected (take_felt)
+        self.kick_ms = 0
+        self.brake_ms = 0
         self.battery = Battery()
         self.planner = Planner()
         self.log_blocks = {}
@@ -384,6 +397,17 @@ class DroneFirmware:
             self.buzzer.set_params(freq=value, now=now)
         elif name in ("vibro.freq", "vibro.duty") and self.vibro is not None:
             self._vibro_param(i, name, value, now)
+        elif name in ("vibro.kick", "vibro.brake") and self.vibro is not None:
+            c = min(max(int(value), 0), VIBRO_SHAPE_MAX_MS)
+            if c != value:
+                log.warning("%s: %s=%r outside 0..%d ms: clamped to %d ms", self.name, name, value,
+                            VIBRO_SHAPE_MAX_MS, c)
+                self.params[i] = c
+                self.pending_param_pushes.append(i)
+            if name == "vibro.kick":
+                self.kick_ms = c
+            else:
+                self.brake_ms = c
         elif name == "kalman.resetEstimation" and value:
             self.reset_estimation_requested = True
             self.params[i] = 0        # the estimator clears the flag once it has reset
@@ -417,6 +441,30 @@ class DroneFirmware:
             e = self.motor.show(t, b.on, b.freq_hz, 0.5, b.freq, b.effect, "sound")
         if e is not None:
             self.edges_out.append(e)
+            if self.erm is not None:
+                # The motor runs on the old drive up to the pin change. Kick and brake are the modified
+                # firmware's (vibro.kick / vibro.brake); the stock firmware only switches the tone.
+                self.vibromotor_run(e.time_s)
+                shaped = v is not None
+                self.drive.set(e.time_s, e.on, e.freq_hz, e.duty,
+                               kick_s=(self.kick_ms / 1000.0 if shaped else 0.0), kick_u=self.erm.type.overdrive_ratio,
+                               brake_s=(self.brake_ms / 1000.0 if shaped else 0.0), brake_u=1.0)
+
+    def vibromotor_run(self, t: float):
+        """Advance the motor's speed to t (no-op if not modelled or t is not later); felt edges queue up."""
+        erm = self.erm
+        if erm is not None and t > erm.t:
+            if erm.speed == 0.0 and self.drive.idle(erm.t):
+                erm.t = t           # at rest and undriven: nothing to integrate
+            else:
+                self.felt_out.extend(erm.run(t, self.drive))
+                if self.drive.idle(t) and abs(erm.speed) < 1e-4:
+                    erm.speed = 0.0     # stopped (the exponential's tail is below anything felt)
+
+    def take_felt(self):
+        """The felt onset/offset edges (vibromotor.FeltEdge) since the last call, in time order."""
+        out, self.felt_out = self.felt_out, []
+        return out
 
     def sound_tick(self, now: float):
         """The sound task's 10 ms timer (buzzer.py); its output reaches the motor unless vibro owns it."""

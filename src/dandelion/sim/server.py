@@ -28,6 +28,7 @@ import numpy as np
 
 from dandelion.core.dynamics import DroneDynamics, DroneModelParams, G
 from . import protocol as P
+from .vibromotor import DEFAULT_FELT_THRESHOLD
 from .firmware import DroneFirmware, MODE_ACC, MODE_VEL, PM_SHUTDOWN, build_tocs, check_firmware
 
 log = logging.getLogger(__name__)
@@ -123,7 +124,8 @@ class SimServer:
                  drift_m_per_sqrt_s: float = 0.005, estimate_noise_m: float = 0.001,
                  collision_distance_m: float = COLLISION_DISTANCE_M, crash_on_collision: bool = True,
                  auto_arm: bool = True, sound_tick_s: float = 0.010, extra_log=(), extra_params=(),
-                 firmware: str = "stock", clock=time.monotonic):
+                 firmware: str = "stock", clock=time.monotonic, motor_type=None,
+                 felt_threshold: float = DEFAULT_FELT_THRESHOLD):
         if ids is None:
             if count is None:
                 raise ValueError("SimServer: give count or ids")
@@ -158,6 +160,13 @@ class SimServer:
         self.firmware_kind = check_firmware(firmware)
         self.log_toc, self.param_toc, self._param_defaults = build_tocs(extra_log, extra_params, firmware)
         self._auto_arm, self._sound_tick = auto_arm, sound_tick_s
+        self.motor_type = motor_type
+        self.felt_threshold = float(felt_threshold)
+        self._felt = []
+        self._felt_listeners = []
+        self._speed_listeners = []
+        self._pending_felt = []       # made under the lock, handed to listeners outside it
+        self._pending_speed = []
         self._lock = threading.RLock()
         self._io_lock = threading.Lock()
         self._t = 0.0                 # sim time (s): the clock when running, stepped by hand otherwise
@@ -197,7 +206,8 @@ class SimServer:
     # ------------------------------------------------------------------ setup
     def _new_firmware(self, k, now):
         fw = DroneFirmware(self.names[k], now, self.log_toc, self.param_toc, self._param_defaults,
-                           auto_arm=self._auto_arm, sound_tick_s=self._sound_tick, firmware=self.firmware_kind)
+                           auto_arm=self._auto_arm, sound_tick_s=self._sound_tick, firmware=self.firmware_kind,
+                           motor_type=self.motor_type, felt_threshold=self.felt_threshold)
         fw.sensors = lambda k=k: self._sensors(k)
         fw.yaw_deg = 0.0
         return fw
@@ -415,9 +425,24 @@ class SimServer:
         if self._tick_count % (5 * self._control_every) == 0:
             self._slow_tick(now, 5 * self._control_every * dt)
         self._t = now + dt
+        if self.motor_type is not None:
+            self._vibromotor_tick(now + dt)
         if edges:
             self._edges.extend(edges)
         return edges
+
+    def _vibromotor_tick(self, t):
+        """Every physics tick: each motor's speed to t (the tick's end on the physics grid, so the samples are
+        500 Hz apart even when the thread catches up after a stall; a motor a vibro write already advanced
+        further keeps its speed), one sample per drone to the speed listeners, felt edges to the felt
+        listeners. Caller holds the lock."""
+        speeds = []
+        for fw in self.fw:
+            fw.vibromotor_run(t)
+            speeds.append(fw.erm.speed)
+            self._pending_felt.extend(fw.take_felt())
+        if self._speed_listeners:
+            self._pending_speed.append((t, tuple(speeds)))
 
     def _resting(self) -> bool:
         """Every drone on the floor, still, motors off: a model step would change nothing (skip it, so an
@@ -578,14 +603,33 @@ class SimServer:
             self._send(k, r, addr, after_latency=False)
         self._notify(edges)
 
+    @staticmethod
+    def _call(cb, *args):
+        try:
+            cb(*args)
+        except Exception:  # noqa: BLE001 - a listener's bug must not stop the sim
+            log.exception("vibromotor listener failed")
+
     def _collect_edges(self, k):
         """Motor edges a param write made at once (the dandelion firmware's vibro.*). Caller holds the lock."""
+        self._pending_felt.extend(self.fw[k].take_felt())
         edges = self.fw[k].take_edges()
         if edges:
             self._edges.extend(edges)
         return edges
 
     def _notify(self, edges):
+        if self._pending_felt or self._pending_speed:
+            with self._lock:
+                felt, self._pending_felt = self._pending_felt, []
+                speed, self._pending_speed = self._pending_speed, []
+                self._felt.extend(felt)
+            for cb in list(self._felt_listeners):
+                for e in felt:
+                    self._call(cb, e)
+            for cb in list(self._speed_listeners):
+                for t, sp in speed:
+                    self._call(cb, t, sp)
         for e in edges:
             for cb in list(self._edge_listeners):
                 try:
@@ -710,6 +754,30 @@ class SimServer:
         if since_s is not None:
             edges = [e for e in edges if e.time_s > since_s]
         return edges
+
+    def felt_edges(self, drone=None, since_s: float = None):
+        """Every felt onset/offset so far (vibromotor.FeltEdge, monotonic time), optionally one drone's."""
+        with self._lock:
+            edges = list(self._felt)
+        if drone is not None:
+            name = self.names[self.index(drone)]
+            edges = [e for e in edges if e.drone == name]
+        if since_s is not None:
+            edges = [e for e in edges if e.time_s > since_s]
+        return edges
+
+    def speed(self, drone) -> float:
+        """A drone's vibromotor speed now, as a fraction of rated (0.0 without a motor model)."""
+        fw = self.fw[self.index(drone)]
+        return fw.erm.speed if fw.erm is not None else 0.0
+
+    def add_felt_listener(self, cb):
+        """cb(FeltEdge) on every felt onset/offset (motor speed crossing felt_threshold of rated)."""
+        self._felt_listeners.append(cb)
+
+    def add_speed_listener(self, cb):
+        """cb(time_s, speeds) once per physics tick: every drone's motor speed (fraction of rated), in names order."""
+        self._speed_listeners.append(cb)
 
     def add_edge_listener(self, cb):
         """cb(VibrationEdge) is called on every motor edge, from the physics thread (sound-tick edges) or

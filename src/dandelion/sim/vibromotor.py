@@ -201,11 +201,39 @@ class ErmMotor:
         """Advance to t1 through the drive signal's changes (square-wave edges, overdrive, brake)."""
         edges = []
         while self.t < t1:
+            if self._jump_periods(t1, drive):
+                continue
             tn = min(drive.next_change(self.t), t1)
             if tn <= self.t:
                 tn = min(self.t + 1e-6, t1)
             edges += self.advance(tn, drive.level(0.5 * (self.t + tn)))
         return edges
+
+
+    def _jump_periods(self, t1, drive) -> bool:
+        """A fast square wave (a kHz tone) would cost two segments per period: over whole periods the speed map
+        is affine (s -> a s + b, exact), so jump as many periods as stay clear of the threshold."""
+        w = drive.plain_square(self.t, t1)
+        if w is None:
+            return False
+        period, n_max = w
+        if n_max < 4:
+            return False
+        on_s, off_s = drive.duty * period, (1 - drive.duty) * period
+        ed, ec = math.exp(-on_s / self.type.tau_drive_s), math.exp(-off_s / self.type.tau_coast_s)
+        a, b = ed * ec, (1 - ed) * ec                 # s after one period from its start (on phase first)
+        ripple = max(1 - ed, 1 - ec) * (1 + abs(self.speed))   # bound of the swing inside one period
+        th = self.threshold
+        n = n_max
+        while n >= 4:
+            an = a ** n
+            s_n = an * self.speed + b * (1 - an) / (1 - a)
+            lo, hi = min(self.speed, s_n) - ripple, max(self.speed, s_n) + ripple
+            if not (lo <= th <= hi or lo <= -th <= hi):
+                self.speed, self.t = s_n, self.t + n * period
+                return True
+            n //= 2
+        return False
 
 
 class DriveSignal:
@@ -254,6 +282,23 @@ class DriveSignal:
         if self.freq_hz <= 0:
             return 1.0
         return 1.0 if ((t - self.since_s) * self.freq_hz) % 1.0 < self.duty else None
+
+    def plain_square(self, t: float, t1: float):
+        """(period, whole periods until t1 or the next window) if t sits on a period start of a plain square wave
+        (no kick or brake ahead before then), else None."""
+        if not (self.on and self.freq_hz > 0 and 0 < self.duty < 1):
+            return None
+        period = 1.0 / self.freq_hz
+        k = (t - self.since_s) / period
+        if abs(k - round(k)) > 1e-6:
+            return None
+        end = t1
+        for w in (self.kick, self.brake):
+            if w is not None and w[1] > t:
+                if w[0] <= t:
+                    return None
+                end = min(end, w[0])
+        return period, int((end - t) / period + 1e-9)
 
     def next_change(self, t: float) -> float:
         """The first time after t at which level() may change."""
