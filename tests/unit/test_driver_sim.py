@@ -14,6 +14,7 @@ import pytest
 
 from dandelion.drivers.base import BatteryState, EventKind, FlightMode, LinkState
 from dandelion.drivers.cflib_driver import CflibSwarm
+from dandelion.config import ConfigError
 from dandelion.drivers.config import DriverSettings, load_crazyflies
 from dandelion.sim.server import SimServer
 
@@ -292,6 +293,9 @@ def test_modified_firmware_is_detected_and_renders_every_frequency_directly(flig
     assert all(f.connected.values())
     assert d.health().vibration_actuator == "modified"
     assert "modified firmware" in f.first("cf1", EventKind.CONNECTED).message
+    # The drive shaping is written (and confirmed) at connect: the settings' defaults, 40 ms each.
+    assert "vibro.kick=40 ms, vibro.brake=40 ms" in f.first("cf1", EventKind.CONNECTED).message
+    assert (f.sim.param("cf1", "vibro.kick"), f.sim.param("cf1", "vibro.brake")) == (40, 40)
     for freq in (3.3, 8.0, 100.0):
         t0 = time.monotonic()
         assert d.set_vibration(True, freq, 0.4) == "modified" and d.health().vibration_mode == "modified"
@@ -324,6 +328,21 @@ def test_modified_firmware_refuses_frequencies_outside_its_range(flight_modified
     assert any("0.2 Hz outside" in m and "0.5..500" in m for m in failed), failed
     time.sleep(0.2)
     assert edges_after(f.sim, "cf2", t0 + 0.02) == [] and f.sim.param("cf2", "vibro.freq") == 0.0
+
+
+def test_vibration_kick_and_brake_settings_reach_the_firmware():
+    f = Flight(1, firmware="dandelion", vibration_kick_ms=0, vibration_brake_ms=25)
+    try:
+        assert (f.sim.param("cf1", "vibro.kick"), f.sim.param("cf1", "vibro.brake")) == (0, 25)
+    finally:
+        f.close()
+    with pytest.raises(ConfigError, match="vibration_kick_ms"):
+        DriverSettings.from_dict("t", {"vibration_kick_ms": 1500})
+    f = Flight(1, firmware="stock")
+    try:                                   # stock firmware: nothing to shape, nothing written
+        assert "vibro.kick" not in f.first("cf1", EventKind.CONNECTED).message
+    finally:
+        f.close()
 
 
 def test_vibration_actuator_setting_forces_stock_or_requires_modified():

@@ -47,6 +47,8 @@ def init_cflib():
 
 POSE_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z")
 VIBRO_FREQ_PARAM = "vibro.freq"     # the dandelion firmware's vibromotor frequency (float32 Hz, 0 = off)
+VIBRO_KICK_PARAM = "vibro.kick"     # its overdrive at onset (uint16 ms, 0 = off)
+VIBRO_BRAKE_PARAM = "vibro.brake"   # its reverse-drive brake at offset (uint16 ms, 0 = off)
 QUAT_VARS = ("stateEstimate.qx", "stateEstimate.qy", "stateEstimate.qz", "stateEstimate.qw")
 STATUS_VARS = ("pm.vbat", "pm.state", "supervisor.info")
 HL_HOLD_GOTO_S = 1.0        # go_to duration used to hold at the last setpoint (HOLD)
@@ -238,7 +240,7 @@ class CflibDrone(DroneLink):
             self.set_param_confirmed(name, value, s.param_set_timeout_s)
         self._start_logs()
         self.connect_time_s = self.clock() - t0
-        why = self._pick_actuator()
+        why = self._pick_actuator() + self._shape_vibration()
         self._emit(EventKind.CONNECTED, f"{self.uri} in {self.connect_time_s * 1e3:.0f} ms; vibromotor: {why}")
         return True
 
@@ -261,6 +263,20 @@ class CflibDrone(DroneLink):
         forced = " (forced by vibration_actuator=stock)" if has_vibro else ""
         return (f"stock buzzer deck{forced}: sound.effect {self.settings.vibration_effect} from "
                 f"{self.settings.vibration_min_firmware_hz:g} Hz, host gating below")
+
+    def _shape_vibration(self) -> str:
+        """On the modified firmware, its onset overdrive and offset brake (vibro.kick / vibro.brake, ms) from the
+        settings, confirmed; the stock firmware cannot shape the drive. Returns what was set, for the log."""
+        if self.vibration_actuator != "modified":
+            return ""
+        s = self.settings
+        done = []
+        for name, ms in ((VIBRO_KICK_PARAM, s.vibration_kick_ms), (VIBRO_BRAKE_PARAM, s.vibration_brake_ms)):
+            if not self.has_param(name):
+                done.append(f"{name} not in the TOC")
+            elif self.set_param_confirmed(name, int(ms), s.param_set_timeout_s):
+                done.append(f"{name}={int(ms)} ms")
+        return "; " + ", ".join(done)
 
     def _safe_close_link(self):
         try:

@@ -199,6 +199,12 @@ class DriverSettings:
     vibration_actuator: str = "auto"
     vibration_modified_min_hz: float = 0.5  # vibro.freq range of the dandelion firmware (docs/sim.md)
     vibration_modified_max_hz: float = 500.0
+    # The modified firmware's drive shaping, written at connect (docs/haptics.md "The vibromotor"): overdrive for
+    # this long at each onset, reverse drive for this long at each offset; 0 = off. 40 ms each suit the default
+    # motor (PMD 305-000): the kick takes it from rest to the 100 Hz texture's steady speed (felt at 38 ms), the
+    # brake from rated speed to ~0.2 of it without spinning it backwards.
+    vibration_kick_ms: int = 40
+    vibration_brake_ms: int = 40
     toc_cache_dir: str = ""                 # empty: no TOC cache
     estimator: int = 2                      # stabilizer.estimator: 2 = Kalman, needed for extpos
     watchdog_period_s: float = 0.05
@@ -236,6 +242,10 @@ class DriverSettings:
             raise ConfigError(source, f"{section}.vibration_modified_min_hz",
                               f"must be below vibration_modified_max_hz ({s.vibration_modified_max_hz}), "
                               f"got {s.vibration_modified_min_hz}")
+        for name in ("vibration_kick_ms", "vibration_brake_ms"):
+            if getattr(s, name) > 1000:
+                raise ConfigError(source, f"{section}.{name}", f"must be 0..1000 ms (the firmware's range), "
+                                                               f"got {getattr(s, name)}")
         for name in ("pose_log_period_s", "status_log_period_s"):
             v = getattr(s, name)
             if not 0.01 <= v <= 2.54:  # crtp.md "Log blocks": periods 10 ms .. 2.54 s
