@@ -23,6 +23,9 @@ planned onset):
     /sim/vibromotor carries every drone's speed at every physics tick (samples 2 ms apart on the sim's grid).
     Stock, gated 3.3 Hz: the deck's 4 kHz carrier at 50 % duty is half the drive, and a 151 ms burst takes the
     default motor to ~0.44 of rated speed only: never felt (docs/haptics.md), which is asserted.
+Predicted contacts (modified firmware): a BEGIN with time_to_contact_s 0.2 s, the real BEGIN 0.2 s later: every
+drone's first felt onset comes in the planned finger order and never before the prediction window opens (contact
+time - 15 ms); felt - contact figures are printed.
 The rendered errors are printed (figures belong to bench/bench_haptics.py, never asserted tightly)."""
 import os
 import subprocess
@@ -186,6 +189,59 @@ class HapticsSimTest(unittest.TestCase):
 
     felt_lag = {}
 
+    def test_predicted_contacts_felt_in_order_never_before_the_window(self):
+        if self.firmware != "dandelion":
+            self.skipTest("predictions are timed for the modified firmware's kick")
+        ahead_s = 0.2
+        errs = []
+        for name in ("RR", "EL", "SF"):
+            p = Pattern.from_name(name)
+            with self.cv:
+                n_played, n_felt = len(self.played), len(self.felt)
+            m = contact_message(Contact.BEGIN, p)
+            m.time_to_contact_s = ahead_s
+            self.pub.publish(m)
+            rospy.sleep(ahead_s)
+            self.pub.publish(contact_message(Contact.BEGIN, p))         # the real contact
+            with self.cv:
+                self.assertTrue(self.cv.wait_for(lambda: len(self.played) > n_played, timeout=10))
+                played = self.played[n_played]
+            rospy.sleep(1.2)
+            self.contact(Contact.END)
+            rospy.sleep(0.3)
+            with self.cv:
+                felt = self.felt[n_felt:]
+            t_contact = played.header.stamp.to_sec() + ahead_s
+            first = {}
+            for t, d, on in felt:
+                if on and d not in first:
+                    first[d] = t
+            self.assertEqual(set(first), set(DRONES), f"{name}: felt {felt}")
+            design = {"R": 0.15, "E": 0.20, "S": 0.30}[name[0]]
+            ranks = {d: round(o / design) for d, o in zip(DRONES, self.plan_onsets(name))}
+            for d in DRONES:
+                self.assertGreaterEqual(first[d] - t_contact - ranks[d] * design, -0.015,
+                                        f"{name} {d}: felt before the prediction window")
+                errs.append(first[d] - t_contact - ranks[d] * design)
+            by_time = sorted(DRONES, key=lambda d: first[d])
+            by_plan = sorted(DRONES, key=lambda d: (ranks[d], by_time.index(d)))
+            self.assertEqual(by_time, by_plan, f"{name}: felt order {by_time}")
+        errs.sort()
+        print(f"predicted {ahead_s:.1f} s ahead: felt onset - (contact + planned onset) over {len(errs)}: "
+              f"min {errs[0] * 1e3:+.1f} ms, median {errs[len(errs) // 2] * 1e3:+.1f} ms, max {errs[-1] * 1e3:+.1f} ms")
+
+    @staticmethod
+    def plan_onsets(name):
+        """The planned onsets of the pattern (s) in drone order, from the shipped config."""
+        from dandelion.haptics import load_config
+        from dandelion.haptics.model import plan_pattern
+        cfg = load_config(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "config",
+                                       "haptics.yaml"))
+        p = Pattern.from_name(name)
+        plan = plan_pattern(cfg, p.texture, p.direction)
+        by_drone = {o.drone: o.onset_s for o in plan.onsets}
+        return [by_drone[d] for d in DRONES]
+
     def check_felt(self, name, played, first_on):
         felt = self.last_felt
         if self.firmware != "dandelion" and name[0] == "S":
@@ -201,8 +257,9 @@ class HapticsSimTest(unittest.TestCase):
         for d in DRONES:
             self.assertGreaterEqual(first_felt[d], first_on[d][0], f"{name} {d}: felt before the motor was driven")
             self.felt_lag.setdefault(name[0], []).append(first_felt[d] - first_on[d][0])
+        design = dict(zip(DRONES, self.plan_onsets(name)))    # HapticsPlayed's onsets include the latency lead
         by_time = sorted(DRONES, key=lambda d: first_felt[d])
-        by_plan = sorted(DRONES, key=lambda d: (planned[d], by_time.index(d)))
+        by_plan = sorted(DRONES, key=lambda d: (round(design[d], 3), by_time.index(d)))
         self.assertEqual(by_time, by_plan, f"{name}: felt order {by_time}, planned {by_plan}")
         self.assertGreater(min(first_felt.values()), t0, f"{name}: felt before the contact")
         for d in DRONES:

@@ -23,7 +23,7 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Dict, List, Optional, Sequence
 
 from dandelion.haptics.model import FingerOnset, PatternPlan
@@ -128,6 +128,7 @@ class _Job:
     onset: FingerOnset
     start_s: float
     on: bool = False
+    first_sent: bool = False
 
 
 @dataclass
@@ -220,6 +221,33 @@ class Player:
         self._dispatch(reports)
         return nxt
 
+    def now(self) -> float:
+        return self._clock()
+
+    def retime(self, finger: str, onset_s: float, contact_id: Optional[int] = None) -> bool:
+        """Move a finger's first onset (and so its repetitions) to onset_s after its contact's start, if it has
+        not gone out yet (and the job belongs to contact_id, when given); returns whether it was moved."""
+        with self._cv:
+            job = self._jobs.get(finger)
+            if job is None or job.first_sent or (contact_id is not None and job.contact_id != contact_id):
+                return False
+            job.gen = next(self._gen)
+            job.onset = replace(job.onset, onset_s=max(0.0, float(onset_s)))
+            self._push(job.start_s + job.onset.onset_s, _ON, finger, job.gen, 0)
+            self._cv.notify_all()
+        return True
+
+    def first_onset_sent(self, finger: str) -> bool:
+        with self._cv:
+            job = self._jobs.get(finger)
+            return job is not None and job.first_sent
+
+    def contact_start(self, finger: str) -> Optional[float]:
+        """The start time of the contact the finger's job belongs to (None: no job)."""
+        with self._cv:
+            job = self._jobs.get(finger)
+            return None if job is None else job.start_s
+
     def next_due(self) -> Optional[float]:
         with self._cv:
             return self._heap[0][0] if self._heap else None
@@ -307,6 +335,7 @@ class Player:
                 self._send(self._actuator.vibrate, job.onset.drone, p.freq_hz, p.pulse_s)
                 sent = self._clock()
                 job.on = True
+                job.first_sent = True
                 self.onset_log.append(OnsetRecord(job.contact_id, job.plan.name, finger, job.onset.drone,
                                                   cycle, due, sent))
                 if cycle == 0:

@@ -18,6 +18,10 @@ finger -> cf<id>), ~crazyflies_yaml (path; drones with a `finger` key serve that
 ~firmware_min_freq_hz (overrides the config's actuator.firmware_min_freq_hz), ~vibration_actuator (auto:
 from /cf<i>/health, the stock rule until a drone reported; stock | modified: assume it), ~mocap_timeout_s,
 ~realtime (default true: the player's scheduler thread asks for SCHED_FIFO, else nice -10).
+Predicted contacts (Contact.time_to_contact_s > 0, dandelion.haptics.prediction): ~felt_latency_s (prior of each
+drone's command -> felt onset latency, default 0.040 s: the modified firmware's 40 ms kick on the default motor
+plus the pipeline), ~felt_aim_s (felt onsets aimed this long after the contact, default 0.010 s), ~latency_gain
+(0.3), ~felt_topic (felt onsets that update the latency model, VibrationEdge; default /sim/felt, "" = none).
 """
 import math
 import os
@@ -32,7 +36,8 @@ from dandelion.drivers.config import VIBRATION_ACTUATORS
 from dandelion.haptics import (Actuator, HapticRenderer, Player, PlayedReport, drones_from_crazyflies,
                                load_config)
 from dandelion.haptics.direction import IDENTITY, quaternion_is_valid, velocity_from_poses
-from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationCommand
+from dandelion.haptics.prediction import LatencyModel
+from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationCommand, VibrationEdge
 from dandelion.ros import contract
 
 DEFAULT_CONFIG = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
@@ -64,11 +69,12 @@ class RosVibrationActuator(Actuator):
     and, for stock, the driver's threshold (gated below firmware_min_freq_hz). Before a drone reported
     (or without a crazyflie node) the stock rule is assumed, unless `actuator` forces stock/modified."""
 
-    def __init__(self, drones, firmware_min_freq_hz: float, actuator: str = "auto"):
+    def __init__(self, drones, firmware_min_freq_hz: float, actuator: str = "auto", latency: LatencyModel = None):
         if actuator not in VIBRATION_ACTUATORS:
             raise ValueError(f"~vibration_actuator must be one of {', '.join(VIBRATION_ACTUATORS)}, "
                              f"got {actuator!r}")
         self.firmware_min_freq_hz = firmware_min_freq_hz
+        self.latency = latency          # told of every switch-on (ROS time), to pair it with its felt onset
         self.forced = "" if actuator == "auto" else actuator
         self.actuators = {}          # drone -> the driver's vibration_actuator, from /cf<i>/health
         self.pubs = {d: rospy.Publisher(vibration_topic(d), VibrationCommand, queue_size=20) for d in drones}
@@ -86,6 +92,8 @@ class RosVibrationActuator(Actuator):
         msg.header.frame_id = drone
         msg.on, msg.freq_hz, msg.duration_s = on, freq_hz, duration_s
         self.pubs[drone].publish(msg)
+        if on and self.latency is not None:
+            self.latency.command_sent(drone, msg.header.stamp.to_sec())
 
     def vibrate(self, drone, freq_hz, duration_s):
         self._publish(drone, True, freq_hz, duration_s)
@@ -160,12 +168,19 @@ class HapticsNode:
         fw_min = float(rospy.get_param("~firmware_min_freq_hz", cfg.firmware_min_freq_hz))
         self.hand = HandTracker(float(rospy.get_param("~mocap_timeout_s", 0.5)))
         self.played_pub = rospy.Publisher(contract.HAPTICS_PLAYED, HapticsPlayed, queue_size=50)
+        self.latency = LatencyModel(prior_s=float(rospy.get_param("~felt_latency_s", 0.040)),
+                                    gain=float(rospy.get_param("~latency_gain", 0.3)))
+        aim_s = float(rospy.get_param("~felt_aim_s", 0.010))
+        if not (math.isfinite(aim_s) and 0 <= aim_s <= 0.1):
+            raise ValueError(f"~felt_aim_s must be in [0, 0.1] s, got {aim_s}")
         self.actuator = RosVibrationActuator([f.drone for f in cfg.fingers], fw_min,
-                                             str(rospy.get_param("~vibration_actuator", "auto")))
+                                             str(rospy.get_param("~vibration_actuator", "auto")), self.latency)
         self.player = Player(self.actuator, time.monotonic, on_played=self.on_played,
                              max_contact_s=cfg.max_contact_s,
                              elevate=bool(rospy.get_param("~realtime", True))).start()
-        self.renderer = HapticRenderer(cfg, self.player)
+        self.renderer = HapticRenderer(cfg, self.player, latency=self.latency, aim_s=aim_s)
+        felt_topic = rospy.get_param("~felt_topic", contract.SIM_FELT)
+        self.felt_sub = rospy.Subscriber(felt_topic, VibrationEdge, self.on_felt, queue_size=100) if felt_topic else None
         subject = rospy.get_param("~hand_subject", contract.HAND_SUBJECT)
         self.hand_sub = rospy.Subscriber(contract.vicon_topic(subject), TransformStamped, self.hand.update,
                                          queue_size=10)
@@ -173,6 +188,13 @@ class HapticsNode:
         rospy.on_shutdown(self.player.close)
         rospy.loginfo("haptics: %s; fingers %s; scheduler priority %s", path,
                       ", ".join(f"{f.name}->{f.drone}" for f in cfg.fingers), self.player.priority)
+
+    def on_felt(self, msg: VibrationEdge):
+        """A felt onset closes the drone's open latency sample (command -> felt); an offset drops it."""
+        if msg.on:
+            self.latency.felt_onset(msg.drone, msg.header.stamp.to_sec())
+        else:
+            self.latency.felt_offset(msg.drone)
 
     def on_contact(self, msg: Contact):
         received = rospy.Time.now()
@@ -186,7 +208,10 @@ class HapticsNode:
             return
         v = msg.hand_velocity
         out = self.renderer.begin(msg.surface, msg.direction, (v.x, v.y, v.z), self.hand.orientation(),
-                                  list(msg.fingers), self.hand.fallback_velocity(), tag=received)
+                                  list(msg.fingers), self.hand.fallback_velocity(), tag=received,
+                                  time_to_contact_s=float(msg.time_to_contact_s))
+        if out.corrected:
+            rospy.logdebug(f"haptics: real contact corrected the prediction for {', '.join(out.corrected)}")
         if out.refused:
             rospy.logwarn(f"haptics: refused contact, nothing vibrates: {out.refused}")
             m = HapticsPlayed()

@@ -15,6 +15,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
         public string direction { get; set; }             // forward | backward | right | left | "" (from velocity)
         public Geometry.Vector3 hand_velocity { get; set; } // m/s, world (ROS) frame; used when direction is ""
         public string[] fingers { get; set; }             // empty = all fingers
+        public float time_to_contact_s { get; set; }      // BEGIN: > 0 predicts the contact this many s ahead; 0 = now
 
         public Contact()
         {

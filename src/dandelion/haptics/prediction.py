@@ -1,0 +1,83 @@
+"""Predicted contacts: put each finger's felt onset on the contact the eye will see (docs/haptics.md "Predicted").
+
+A Contact BEGIN with ``time_to_contact_s`` T > 0 says the hand will touch the surface T seconds after it is
+received. What the finger feels lags the command by the drone's felt latency L (the pipeline to the drone plus the
+motor's spin-up to the felt threshold), so each finger's command goes out at
+    t_contact + aim_s + D + onset_f - L_drone
+where D >= 0 is the smallest common delay that keeps every command at or after now, onset_f is the pattern's own direction delay for that finger and aim_s a small deliberate lag (touch that
+lags the seen contact is tolerated far more than touch that leads it).
+
+``LatencyModel`` keeps L per drone: a prior, updated from measurement. Each command sent to a drone opens a sample;
+the first felt onset reported for that drone closes it (felt time - send time); an exponential average takes it
+in. Samples outside (0, max_sample_s) are dropped (no felt onset belongs to that command).
+
+Pure (no rospy); times are seconds on one clock the caller provides.
+"""
+from dataclasses import replace
+import math
+import threading
+from typing import Dict, Optional
+
+from dandelion.haptics.model import PatternPlan
+
+
+class LatencyModel:
+    """Per-drone felt latency (s): prior_s until measured; then prior updated by gain per sample."""
+
+    def __init__(self, prior_s: float = 0.040, gain: float = 0.3, max_sample_s: float = 0.5):
+        for name, v, ok in (("prior_s", prior_s, prior_s >= 0), ("gain", gain, 0 < gain <= 1),
+                            ("max_sample_s", max_sample_s, max_sample_s > 0)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and ok):
+                raise ValueError(f"LatencyModel: bad {name} {v!r}")
+        self.prior_s = float(prior_s)
+        self.gain = float(gain)
+        self.max_sample_s = float(max_sample_s)
+        self._est: Dict[str, float] = {}
+        self._open: Dict[str, float] = {}      # drone -> send time of the command awaiting its felt onset
+        self.samples: Dict[str, int] = {}
+        self._lock = threading.Lock()          # commands come from the player's thread, felt edges from another
+
+    def latency(self, drone: str) -> float:
+        with self._lock:
+            return self._est.get(drone, self.prior_s)
+
+    def command_sent(self, drone: str, t_s: float):
+        """A switch-on went out to the drone at t_s; a motor already spinning keeps the sample it has open."""
+        with self._lock:
+            if drone not in self._open:
+                self._open[drone] = float(t_s)
+
+    def felt_onset(self, drone: str, t_s: float) -> Optional[float]:
+        """The drone's motor was felt starting at t_s; returns the sample taken, or None."""
+        with self._lock:
+            t0 = self._open.pop(drone, None)
+            if t0 is None:
+                return None
+            sample = float(t_s) - t0
+            if not (0.0 < sample < self.max_sample_s):
+                return None
+            old = self._est.get(drone, self.prior_s)
+            self._est[drone] = old + self.gain * (sample - old)
+            self.samples[drone] = self.samples.get(drone, 0) + 1
+            return sample
+
+    def felt_offset(self, drone: str):
+        """The motor was felt stopping: a command still open belongs to no onset (it was refused or cut)."""
+        with self._lock:
+            self._open.pop(drone, None)
+
+
+def lead_onsets(plan: PatternPlan, time_to_contact_s: float, latency: LatencyModel, aim_s: float = 0.0) -> dict:
+    """finger -> command time (s after the message) so that its felt onset lands on T + aim + D + its onset.
+    D >= 0 is the one common delay that keeps every command at or after 0 (a command cannot go out before the
+    message came): with a prediction too short for the latency, every finger is felt D late together, so the
+    pattern's direction delays survive in the felt onsets."""
+    base = time_to_contact_s + aim_s
+    late = max([0.0] + [latency.latency(o.drone) - base - o.onset_s for o in plan.onsets])
+    return {o.finger: max(0.0, base + late + o.onset_s - latency.latency(o.drone)) for o in plan.onsets}
+
+
+def lead_plan(plan: PatternPlan, time_to_contact_s: float, latency: LatencyModel, aim_s: float = 0.0) -> PatternPlan:
+    """The plan with each finger's onset replaced by its command time from ``lead_onsets``."""
+    t = lead_onsets(plan, time_to_contact_s, latency, aim_s)
+    return replace(plan, onsets=tuple(replace(o, onset_s=t[o.finger]) for o in plan.onsets))
