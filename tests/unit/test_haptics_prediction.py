@@ -59,6 +59,9 @@ def test_latency_model_prior_update_and_outliers():
     assert m.felt_onset("cf1", 2.0) is None            # no command open
     m.command_sent("cf1", 3.0)
     assert m.felt_onset("cf1", 4.0) is None and m.latency("cf1") == pytest.approx(0.05)   # 1 s: not this one
+    m.command_sent("cf1", 5.0, 100.0)
+    m.felt_onset("cf1", 5.2)
+    assert m.latency("cf1", 100.0) == pytest.approx(0.12) and m.latency("cf1") == pytest.approx(0.05)
     m.command_sent("cf2", 5.0)
     m.felt_offset("cf2")                   # cut before it was felt: the sample is dropped
     assert m.felt_onset("cf2", 5.05) is None and m.latency("cf2") == 0.04
@@ -85,13 +88,16 @@ def test_prediction_puts_each_felt_onset_on_contact_plus_the_pattern_onset():
 def test_per_drone_latency_moves_each_command_by_its_own_latency():
     lat = LatencyModel(prior_s=0.04, gain=1.0)
     for d, L in (("cf1", 0.03), ("cf2", 0.09)):
-        lat.command_sent(d, 0.0)
+        lat.command_sent(d, 0.0, 100.0)
         lat.felt_onset(d, L)
+    lat.command_sent("cf3", 0.0, 8.0)          # another texture's latency does not count for rigid
+    lat.felt_onset("cf3", 0.2)
     clock, act, player, r = rig(lat)
     r.begin("rigid", "right", time_to_contact_s=0.3)
     run_until(clock, player, 1.0)
     sent = first_on(act)
-    felt = {d: sent[d] + lat.latency(d) for d in sent}
+    felt = {d: sent[d] + lat.latency(d, 100.0) for d in sent}
+    assert lat.latency("cf3", 100.0) == 0.04 and lat.latency("cf3", 8.0) == pytest.approx(0.2)
     assert felt["cf1"] == pytest.approx(0.31) and felt["cf2"] == pytest.approx(0.46) and felt["cf3"] == pytest.approx(0.61)
 
 

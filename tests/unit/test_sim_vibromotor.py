@@ -20,6 +20,17 @@ def write(s, drone, name, value):
     return s.inject(drone, T.param_write(s.param_toc, name, value))
 
 
+def pulse(s, on_s, off_s, freq_hz=50.0):
+    """vibro.freq on for on_s, then off for off_s (stepped); returns (t_on, t_off)."""
+    t_on = s.now()
+    write(s, 1, "vibro.freq", freq_hz)
+    s.step(on_s)
+    t_off = s.now()
+    write(s, 1, "vibro.freq", 0.0)
+    s.step(off_s)
+    return t_on, t_off
+
+
 def test_no_motor_model_no_felt_edges():
     s = SimServer(ids=[1], base_port=0, firmware="dandelion")
     write(s, 1, "vibro.freq", 100.0)
@@ -33,12 +44,7 @@ def test_felt_onset_and_offset_of_a_continuous_drive_at_the_closed_form():
     s.add_speed_listener(lambda t, sp: speeds.append((t, sp)))
     s.step(0.013)
     write(s, 1, "vibro.duty", 100)                 # continuous drive: one step up
-    t_on = s.now()
-    write(s, 1, "vibro.freq", 50.0)
-    s.step(0.5)
-    t_off = s.now()
-    write(s, 1, "vibro.freq", 0.0)
-    s.step(0.5)
+    t_on, t_off = pulse(s, 0.5, 0.5)
     on, off = s.felt_edges(1)
     assert on.on and on.time_s == pytest.approx(t_on + M.rise_time_to(0.5), abs=1e-9)
     s_end = 1 - math.exp(-(t_off - t_on) / M.tau_drive_s)
@@ -56,12 +62,7 @@ def test_kick_and_brake_params_shape_the_drive():
     write(s, 1, "vibro.kick", 40)
     write(s, 1, "vibro.brake", 30)
     assert s.param(1, "vibro.kick") == 40 and s.param(1, "vibro.brake") == 30
-    t_on = s.now()
-    write(s, 1, "vibro.freq", 50.0)
-    s.step(1.0)
-    t_off = s.now()
-    write(s, 1, "vibro.freq", 0.0)
-    s.step(1.0)
+    t_on, t_off = pulse(s, 1.0, 1.0)
     on, off = s.felt_edges(1)
     u = M.overdrive_ratio
     assert on.time_s - t_on == pytest.approx(M.rise_time_to(0.5, u), abs=1e-9)   # within the 40 ms kick

@@ -7,7 +7,9 @@ motor's spin-up to the felt threshold), so each finger's command goes out at
 where D >= 0 is the smallest common delay that keeps every command at or after now, onset_f is the pattern's own direction delay for that finger and aim_s a small deliberate lag (touch that
 lags the seen contact is tolerated far more than touch that leads it).
 
-``LatencyModel`` keeps L per drone: a prior, updated from measurement. Each command sent to a drone opens a sample;
+``LatencyModel`` keeps L per drone and vibration frequency (without overdrive the motor's spin-up depends on the
+texture's switching: 54 ms at 3.3 and 8 Hz, 214 ms at 100 Hz on the default motor): a prior, updated from
+measurement. Each command sent to a drone opens a sample;
 the first felt onset reported for that drone closes it (felt time - send time); an exponential average takes it
 in. Samples outside (0, max_sample_s) are dropped (no felt onset belongs to that command).
 
@@ -32,33 +34,34 @@ class LatencyModel:
         self.prior_s = float(prior_s)
         self.gain = float(gain)
         self.max_sample_s = float(max_sample_s)
-        self._est: Dict[str, float] = {}
-        self._open: Dict[str, float] = {}      # drone -> send time of the command awaiting its felt onset
-        self.samples: Dict[str, int] = {}
+        self._est: Dict[tuple, float] = {}     # (drone, freq_hz) -> estimate
+        self._open: Dict[str, tuple] = {}      # drone -> (send time, freq_hz) of the command awaiting its onset
+        self.samples: Dict[tuple, int] = {}
         self._lock = threading.Lock()          # commands come from the player's thread, felt edges from another
 
-    def latency(self, drone: str) -> float:
+    def latency(self, drone: str, freq_hz: float = None) -> float:
         with self._lock:
-            return self._est.get(drone, self.prior_s)
+            return self._est.get((drone, freq_hz), self.prior_s)
 
-    def command_sent(self, drone: str, t_s: float):
-        """A switch-on went out to the drone at t_s; a motor already spinning keeps the sample it has open."""
+    def command_sent(self, drone: str, t_s: float, freq_hz: float = None):
+        """A switch-on at freq_hz went out to the drone at t_s; a motor already spinning keeps its open sample."""
         with self._lock:
             if drone not in self._open:
-                self._open[drone] = float(t_s)
+                self._open[drone] = (float(t_s), freq_hz)
 
     def felt_onset(self, drone: str, t_s: float) -> Optional[float]:
         """The drone's motor was felt starting at t_s; returns the sample taken, or None."""
         with self._lock:
-            t0 = self._open.pop(drone, None)
-            if t0 is None:
+            opened = self._open.pop(drone, None)
+            if opened is None:
                 return None
+            t0, key = opened
             sample = float(t_s) - t0
             if not (0.0 < sample < self.max_sample_s):
                 return None
-            old = self._est.get(drone, self.prior_s)
-            self._est[drone] = old + self.gain * (sample - old)
-            self.samples[drone] = self.samples.get(drone, 0) + 1
+            old = self._est.get((drone, key), self.prior_s)
+            self._est[(drone, key)] = old + self.gain * (sample - old)
+            self.samples[(drone, key)] = self.samples.get((drone, key), 0) + 1
             return sample
 
     def felt_offset(self, drone: str):
@@ -73,8 +76,9 @@ def lead_onsets(plan: PatternPlan, time_to_contact_s: float, latency: LatencyMod
     message came): with a prediction too short for the latency, every finger is felt D late together, so the
     pattern's direction delays survive in the felt onsets."""
     base = time_to_contact_s + aim_s
-    late = max([0.0] + [latency.latency(o.drone) - base - o.onset_s for o in plan.onsets])
-    return {o.finger: max(0.0, base + late + o.onset_s - latency.latency(o.drone)) for o in plan.onsets}
+    lat = {o.drone: latency.latency(o.drone, plan.freq_hz) for o in plan.onsets}
+    late = max([0.0] + [lat[o.drone] - base - o.onset_s for o in plan.onsets])
+    return {o.finger: max(0.0, base + late + o.onset_s - lat[o.drone]) for o in plan.onsets}
 
 
 def lead_plan(plan: PatternPlan, time_to_contact_s: float, latency: LatencyModel, aim_s: float = 0.0) -> PatternPlan:

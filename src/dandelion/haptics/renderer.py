@@ -99,7 +99,7 @@ class HapticRenderer:
         for o in plan.onsets:
             # The contact is now: felt at now + aim + onset, i.e. sent L earlier, or at once if that has passed
             # (no common delay here: the fingers that started already set the pattern's time).
-            due = max(now, now + self.aim_s + o.onset_s - self.latency.latency(o.drone))
+            due = max(now, now + self.aim_s + o.onset_s - self.latency.latency(o.drone, plan.freq_hz))
             start = self.player.contact_start(o.finger)
             if start is not None and self.player.retime(o.finger, due - start, contact_id=cid):
                 moved.append(o.finger)

@@ -93,7 +93,7 @@ class RosVibrationActuator(Actuator):
         msg.on, msg.freq_hz, msg.duration_s = on, freq_hz, duration_s
         self.pubs[drone].publish(msg)
         if on and self.latency is not None:
-            self.latency.command_sent(drone, msg.header.stamp.to_sec())
+            self.latency.command_sent(drone, msg.header.stamp.to_sec(), freq_hz)
 
     def vibrate(self, drone, freq_hz, duration_s):
         self._publish(drone, True, freq_hz, duration_s)

@@ -746,19 +746,15 @@ class SimServer:
 
     def vibration_edges(self, drone=None, since_s: float = None):
         """Every motor edge so far (VibrationEdge, monotonic time), optionally one drone's, after since_s."""
-        with self._lock:
-            edges = list(self._edges)
-        if drone is not None:
-            name = self.names[self.index(drone)]
-            edges = [e for e in edges if e.drone == name]
-        if since_s is not None:
-            edges = [e for e in edges if e.time_s > since_s]
-        return edges
+        return self._select(self._edges, drone, since_s)
 
     def felt_edges(self, drone=None, since_s: float = None):
         """Every felt onset/offset so far (vibromotor.FeltEdge, monotonic time), optionally one drone's."""
+        return self._select(self._felt, drone, since_s)
+
+    def _select(self, log_, drone, since_s):
         with self._lock:
-            edges = list(self._felt)
+            edges = list(log_)
         if drone is not None:
             name = self.names[self.index(drone)]
             edges = [e for e in edges if e.drone == name]
