@@ -50,23 +50,30 @@ def first_on(act):
 
 
 def test_latency_model_prior_update_and_outliers():
-    m = LatencyModel(prior_s=0.04, gain=0.5, max_sample_s=0.5)
+    m = LatencyModel(prior_s=0.04, window=3, max_sample_s=0.5)
     assert m.latency("cf1") == 0.04
     m.command_sent("cf1", 1.0)
     m.command_sent("cf1", 1.2)             # the motor is already on: the open sample keeps its send time
     assert m.felt_onset("cf1", 1.06) == pytest.approx(0.06)
-    assert m.latency("cf1") == pytest.approx(0.05)
+    assert m.latency("cf1") == pytest.approx(0.06)
+    m.command_sent("cf1", 1.5)
+    m.felt_onset("cf1", 1.54)
+    assert m.latency("cf1") == pytest.approx(0.05)         # median of 60, 40 ms
     assert m.felt_onset("cf1", 2.0) is None            # no command open
     m.command_sent("cf1", 3.0)
     assert m.felt_onset("cf1", 4.0) is None and m.latency("cf1") == pytest.approx(0.05)   # 1 s: not this one
-    m.command_sent("cf1", 5.0, 100.0)
-    m.felt_onset("cf1", 5.2)
-    assert m.latency("cf1", 100.0) == pytest.approx(0.12) and m.latency("cf1") == pytest.approx(0.05)
+    for t0, lag in ((5.0, 0.04), (6.0, 0.30), (7.0, 0.05), (8.0, 0.045)):   # one stall among them
+        m.command_sent("cf1", t0)
+        m.felt_onset("cf1", t0 + lag)
+    assert m.latency("cf1") == pytest.approx(0.05)         # median of the last 3: 300, 50, 45 ms
+    m.command_sent("cf1", 9.0, 100.0)
+    m.felt_onset("cf1", 9.2)
+    assert m.latency("cf1", 100.0) == pytest.approx(0.2) and m.latency("cf1") == pytest.approx(0.05)
     m.command_sent("cf2", 5.0)
     m.felt_offset("cf2")                   # cut before it was felt: the sample is dropped
     assert m.felt_onset("cf2", 5.05) is None and m.latency("cf2") == 0.04
     with pytest.raises(ValueError):
-        LatencyModel(gain=0.0)
+        LatencyModel(window=0)
 
 
 def test_prediction_puts_each_felt_onset_on_contact_plus_the_pattern_onset():
@@ -86,7 +93,7 @@ def test_prediction_puts_each_felt_onset_on_contact_plus_the_pattern_onset():
 
 
 def test_per_drone_latency_moves_each_command_by_its_own_latency():
-    lat = LatencyModel(prior_s=0.04, gain=1.0)
+    lat = LatencyModel(prior_s=0.04, window=1)
     for d, L in (("cf1", 0.03), ("cf2", 0.09)):
         lat.command_sent(d, 0.0, 100.0)
         lat.felt_onset(d, L)

@@ -10,8 +10,8 @@ lags the seen contact is tolerated far more than touch that leads it).
 ``LatencyModel`` keeps L per drone and vibration frequency (without overdrive the motor's spin-up depends on the
 texture's switching: 54 ms at 3.3 and 8 Hz, 214 ms at 100 Hz on the default motor): a prior, updated from
 measurement. Each command sent to a drone opens a sample;
-the first felt onset reported for that drone closes it (felt time - send time); an exponential average takes it
-in. Samples outside (0, max_sample_s) are dropped (no felt onset belongs to that command).
+the first felt onset reported for that drone closes it (felt time - send time); the estimate is the median of the
+last few samples. Samples outside (0, max_sample_s) are dropped (no felt onset belongs to that command).
 
 Pure (no rospy); times are seconds on one clock the caller provides.
 """
@@ -24,19 +24,21 @@ from dandelion.haptics.model import PatternPlan
 
 
 class LatencyModel:
-    """Per-drone felt latency (s): prior_s until measured; then prior updated by gain per sample."""
+    """Felt latency (s) per drone and frequency: prior_s until measured, then the median of the last ``window``
+    samples (one stall of the machine or the link must not move every later schedule)."""
 
-    def __init__(self, prior_s: float = 0.040, gain: float = 0.3, max_sample_s: float = 0.5):
-        for name, v, ok in (("prior_s", prior_s, prior_s >= 0), ("gain", gain, 0 < gain <= 1),
+    def __init__(self, prior_s: float = 0.040, window: int = 7, max_sample_s: float = 0.5):
+        for name, v, ok in (("prior_s", prior_s, prior_s >= 0), ("window", window, window >= 1),
                             ("max_sample_s", max_sample_s, max_sample_s > 0)):
             if not (isinstance(v, (int, float)) and math.isfinite(v) and ok):
                 raise ValueError(f"LatencyModel: bad {name} {v!r}")
         self.prior_s = float(prior_s)
-        self.gain = float(gain)
+        self.window = int(window)
         self.max_sample_s = float(max_sample_s)
         self._est: Dict[tuple, float] = {}     # (drone, freq_hz) -> estimate
         self._open: Dict[str, tuple] = {}      # drone -> (send time, freq_hz) of the command awaiting its onset
         self.samples: Dict[tuple, int] = {}
+        self._recent: Dict[tuple, list] = {}
         self._lock = threading.Lock()          # commands come from the player's thread, felt edges from another
 
     def latency(self, drone: str, freq_hz: float = None) -> float:
@@ -59,8 +61,12 @@ class LatencyModel:
             sample = float(t_s) - t0
             if not (0.0 < sample < self.max_sample_s):
                 return None
-            old = self._est.get((drone, key), self.prior_s)
-            self._est[(drone, key)] = old + self.gain * (sample - old)
+            recent = self._recent.setdefault((drone, key), [])
+            recent.append(sample)
+            del recent[:-self.window]
+            ordered = sorted(recent)
+            m = len(ordered)
+            self._est[(drone, key)] = ordered[m // 2] if m % 2 else 0.5 * (ordered[m // 2 - 1] + ordered[m // 2])
             self.samples[(drone, key)] = self.samples.get((drone, key), 0) + 1
             return sample
 

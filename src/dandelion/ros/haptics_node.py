@@ -20,8 +20,8 @@ from /cf<i>/health, the stock rule until a drone reported; stock | modified: ass
 ~realtime (default true: the player's scheduler thread asks for SCHED_FIFO, else nice -10).
 Predicted contacts (Contact.time_to_contact_s > 0, dandelion.haptics.prediction): ~felt_latency_s (prior of each
 drone's command -> felt onset latency, default 0.040 s: the modified firmware's 40 ms kick on the default motor
-plus the pipeline), ~felt_aim_s (felt onsets aimed this long after the contact, default 0.010 s), ~latency_gain
-(0.3), ~felt_topic (felt onsets that update the latency model, VibrationEdge; default /sim/felt, "" = none).
+plus the pipeline), ~felt_aim_s (felt onsets aimed this long after the contact, default 0.010 s), ~latency_window
+(7: the estimate is the median of that many latest samples), ~felt_topic (felt onsets that update the latency model, VibrationEdge; default /sim/felt, "" = none).
 """
 import math
 import os
@@ -169,7 +169,7 @@ class HapticsNode:
         self.hand = HandTracker(float(rospy.get_param("~mocap_timeout_s", 0.5)))
         self.played_pub = rospy.Publisher(contract.HAPTICS_PLAYED, HapticsPlayed, queue_size=50)
         self.latency = LatencyModel(prior_s=float(rospy.get_param("~felt_latency_s", 0.040)),
-                                    gain=float(rospy.get_param("~latency_gain", 0.3)))
+                                    window=int(rospy.get_param("~latency_window", 7)))
         aim_s = float(rospy.get_param("~felt_aim_s", 0.010))
         if not (math.isfinite(aim_s) and 0 <= aim_s <= 0.1):
             raise ValueError(f"~felt_aim_s must be in [0, 0.1] s, got {aim_s}")
