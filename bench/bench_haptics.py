@@ -160,20 +160,34 @@ def scaled_config(path, scale):
         yaml.safe_dump(data, f)
 
 
-def run_sim(n, firmware, scale=0.2):
-    """The whole chain with the software Crazyflies on `firmware`; prints sent and rendered figures."""
-    import tempfile
-    import yaml
-    tmp = tempfile.mkdtemp(prefix="bench-haptics-")
-    procs = []
-    core = start_roscore()
-    logs = open(os.path.join(tmp, "nodes.log"), "w")
-
+def node_starter(procs, logs):
+    """node(script, *args): start nodes/<script> in its own process group, output to logs, kept in procs."""
     def node(script, *args):
         p = subprocess.Popen([sys.executable, os.path.join(ROOT, "nodes", script), *args], stdout=logs,
                              stderr=subprocess.STDOUT, start_new_session=True)
         procs.append(p)
         return p
+    return node
+
+
+def write_crazyflies_yaml(path, uris, fingers=("index", "middle", "ring")):
+    """A crazyflies.yaml for the crazyflie node: the sim's URIs, drone k serving fingers[k]; returns path."""
+    import yaml
+    with open(path, "w") as f:
+        yaml.safe_dump({"crazyflies": [{"id": i + 1, "channel": 80, "initialPosition": [0.3 * i, 0.0, 0.0],
+                                        "type": "default", "finger": fingers[i], "uri": uri}
+                                       for i, uri in enumerate(uris)]}, f)
+    return path
+
+
+def run_sim(n, firmware, scale=0.2):
+    """The whole chain with the software Crazyflies on `firmware`; prints sent and rendered figures."""
+    import tempfile
+    tmp = tempfile.mkdtemp(prefix="bench-haptics-")
+    procs = []
+    core = start_roscore()
+    logs = open(os.path.join(tmp, "nodes.log"), "w")
+    node = node_starter(procs, logs)
     try:
         import rospy
         from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationEdge
@@ -188,12 +202,7 @@ def run_sim(n, firmware, scale=0.2):
                 raise RuntimeError(f"sim_crazyflies did not start (log {logs.name})")
             time.sleep(0.1)
         uris = rospy.get_param("/sim_crazyflies/uris")
-        fingers = ("index", "middle", "ring")
-        cf_yaml = os.path.join(tmp, "crazyflies.yaml")
-        with open(cf_yaml, "w") as f:
-            yaml.safe_dump({"crazyflies": [{"id": i + 1, "channel": 80, "initialPosition": [0.3 * i, 0.0, 0.0],
-                                            "type": "default", "finger": fingers[i], "uri": uris[i]}
-                                           for i in range(3)]}, f)
+        cf_yaml = write_crazyflies_yaml(os.path.join(tmp, "crazyflies.yaml"), uris)
         health, actuator, edges, played = {}, {}, [], []
         lock = threading.Lock()
 
