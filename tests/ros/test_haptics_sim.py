@@ -138,9 +138,11 @@ class HapticsSimTest(unittest.TestCase):
                 err = first_on[d][0] - (t0 + planned[d])
                 errors.append(err)
                 self.assertLess(abs(err), TOL_S, f"{name} {d}: rendered onset {err * 1e3:+.1f} ms off the plan")
-            # onset order: a later rank renders later, by about the delay
+            # onset order: a later rank renders later, by about the delay. Ranks from the design: the planned
+            # (command) times of equal ranks differ by the drones' felt-latency lead (a few ms)
+            design = dict(zip(DRONES, self.plan_onsets(name)))
             by_time = sorted(DRONES, key=lambda d: first_on[d][0])
-            by_plan = sorted(DRONES, key=lambda d: (planned[d], by_time.index(d)))
+            by_plan = sorted(DRONES, key=lambda d: (round(design[d], 3), by_time.index(d)))
             self.assertEqual(by_time, by_plan, f"{name}: rendered order {by_time}, planned {by_plan}")
             if self.firmware == "dandelion":
                 want = {"S": 3.3, "E": 8.0, "R": 100.0}[name[0]]
