@@ -32,11 +32,11 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, HERE)
-from bench_haptics import (cpu_line, cpu_times, load_line, node_starter, start_roscore,  # noqa: E402
-                           write_crazyflies_yaml)
+from bench_haptics import (cpu_line, cpu_times, leave_ros, load_line, node_starter, start_roscore,  # noqa: E402
+                           stop_stack, write_crazyflies_yaml)
 from dandelion.haptics import PATTERN_NAMES, Pattern, load_config, plan_pattern  # noqa: E402
 from dandelion.sim.vibromotor import load_vibromotors  # noqa: E402
-from dandelion.testing.processes import exit_on_sigterm, stop_process_group  # noqa: E402
+from dandelion.testing.processes import exit_on_sigterm  # noqa: E402
 
 RUNS = {"plain": (0, 0, False), "kick": (40, 40, False), "predicted": (40, 40, True), "pred-nokick": (0, 0, True)}
 DRONES = ("cf1", "cf2", "cf3")
@@ -126,14 +126,9 @@ def run(label, kick_ms, brake_ms, predict, n, ahead_s):
                 contacts.append(play(ws, cfg, PATTERN_NAMES[k % 12], predict, ahead_s))
             time.sleep(0.5)
             cpu, load1 = cpu_line(t_cpu, cpu_times()), load_line()
-        for s in subs:
-            s.unregister()
-        rospy.signal_shutdown("bench done")
+        leave_ros(subs)
     finally:
-        for p in reversed(procs):
-            stop_process_group(p)
-        core.close()
-        logs.close()
+        stop_stack(procs, core, logs)
     felt.sort()
     onset = {t: [] for t in "SER"}
     direction, offset = [], []

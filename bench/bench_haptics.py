@@ -170,6 +170,22 @@ def node_starter(procs, logs):
     return node
 
 
+def leave_ros(subs):
+    """Unsubscribe and shut this process's rospy node down (the end of a sim run)."""
+    import rospy
+    for s in subs:
+        s.unregister()
+    rospy.signal_shutdown("bench done")
+
+
+def stop_stack(procs, core, logs):
+    """Stop the nodes (newest first, each by its process group), the private roscore, close the log."""
+    for p in reversed(procs):
+        stop_process_group(p)
+    core.close()
+    logs.close()
+
+
 def write_crazyflies_yaml(path, uris, fingers=("index", "middle", "ring")):
     """A crazyflies.yaml for the crazyflie node: the sim's URIs, drone k serving fingers[k]; returns path."""
     import yaml
@@ -243,14 +259,9 @@ def run_sim(n, firmware, scale=0.2):
         time.sleep(0.5)
         cpu = cpu_line(t_cpu, cpu_times())
         load1 = load_line()
-        for s_ in subs:
-            s_.unregister()
-        rospy.signal_shutdown("bench done")
+        leave_ros(subs)
     finally:
-        for p in reversed(procs):
-            stop_process_group(p)
-        core.close()
-        logs.close()
+        stop_stack(procs, core, logs)
     sent = sorted(s_ - p_ for m in played for s_, p_ in zip(m.sent_onset_s, m.planned_onset_s))
     rendered, downstream = [], []
     starts = [m.header.stamp.to_sec() for m in played] + [float("inf")]
