@@ -1,7 +1,7 @@
 """Control benchmarks (never pass/fail on time): controller step per tick for N = 3, 10, 50, 100 drones,
 and the square experiment's real-time factor.
 
-Targets (issue 3): controller step p99 < 1 ms at N = 3 and < 5 ms at N = 100; experiment ≥ 100× real time
+Targets: controller step p99 < 1 ms at N = 3 and < 5 ms at N = 100; experiment ≥ 100× real time
 for one controller run. Prints the measured figures and the ratio against each target."""
 import os
 import sys

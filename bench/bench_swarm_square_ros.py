@@ -1,4 +1,5 @@
-"""Full-stack vs headless square experiment (spec control §4; issue 7 "must show": mean errors within 2 cm).
+"""Full-stack vs headless square experiment (docs/control.md "Square experiment"; the two should
+agree on mean errors within 2 cm).
 
 Runs `python -m dandelion.experiment square` twice with the same options, --stack headless and --stack ros
 (software Crazyflies, cflib, the crazyflie and swarm nodes, in real time), and prints per controller the

@@ -1,6 +1,6 @@
 """The square experiment through the whole ROS stack (--stack ros: software Crazyflies, real cflib, the
-crazyflie and swarm nodes, in real time) agrees with the headless one: mean errors within 2 cm per controller
-(issue 7). One lap per controller to keep it short (~1 min); bench/bench_swarm_square_ros.py runs 3 laps."""
+crazyflie and swarm nodes, in real time) agrees with the headless one: mean errors within 2 cm per controller.
+One lap per controller to keep it short (~1 min); bench/bench_swarm_square_ros.py runs 3 laps."""
 import json
 import os
 import subprocess

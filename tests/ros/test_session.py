@@ -14,11 +14,11 @@ from swarm_watch import SwarmWatch, min_valid
 
 
 def tracking_bound_m():
-    """Star topology, full-state setpoints: in steady motion a link lags the hand by K_v/K s (spec control §1:
-    0.6 s), so the error is at most v_hand·K_v/K, and never more than one move of the script (the hand rests
-    after each); the drone's own tracking of a full-state setpoint adds little. Plus: the approach tolerance
-    the follow starts from, ~3σ of hover jitter and mocap noise (3 cm), and the pipeline (mocap → cflib →
-    drone, ≲ 100 ms on this host) at the hand's peak speed."""
+    """Star topology, full-state setpoints: in steady motion a link lags the hand by K_v/K s (docs/control.md "Impedance
+    link": 0.6 s), so the error is at most v_hand·K_v/K, and never more than one move of the script (the hand rests
+    after each); the drone's own tracking of a full-state setpoint adds little. Plus: the approach tolerance the follow
+    starts from, ~3σ of hover jitter and mocap noise (3 cm), and the pipeline (mocap → cflib → drone, ≲ 100 ms on this
+    host) at the hand's peak speed."""
     kv = rospy.get_param("/swarm/impedance/velocity_gain_ns_m")
     k = rospy.get_param("/swarm/impedance/stiffness_n_m")
     tol = rospy.get_param("/swarm/approach/arrive_tol_m")
@@ -59,7 +59,7 @@ class SessionTest(unittest.TestCase):
         self.assertEqual(len(w.logged("swarm", "malformed")), 0)
         for h in w.health.values():
             self.assertTrue(h.link_up, h)
-        # The haptics node played one pattern per touch (texture letter + direction letter, specs/haptics.md),
+        # The haptics node played one pattern per touch (texture letter + direction letter),
         # and the swarm state showed the motors vibrating while following.
         w.wait(lambda: len(w.played) >= 4, 10, "4 haptic patterns")
         self.assertEqual([m.pattern for m in w.played], ["SF", "RB", "ER", "SL"])

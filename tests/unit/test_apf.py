@@ -1,4 +1,4 @@
-"""Artificial potential field (spec control §3)."""
+"""Artificial potential field (docs/control.md "Potential field")."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""Follow controllers (spec control §2): the cascade rule, APF following, rigid formation."""
+"""Follow controllers (docs/control.md "Cascade rule"): the cascade rule, APF following, rigid formation."""
 import numpy as np
 import pytest
 

@@ -48,7 +48,8 @@ def test_hover_jitter_is_about_one_centimetre_and_seeded():
 
 
 def test_full_state_feed_forward_removes_lag():
-    """Following a ramp, position-only lags by about 2ζ/ω_n; full state does not (spec control §4)."""
+    """Following a ramp, position-only lags by about 2ζ/ω_n; full state does not
+    (docs/control.md "Square experiment")."""
     lags = {}
     for mode in SetpointMode:
         d = DroneDynamics([[0, 0, 1.0]], QUIET)

@@ -1,4 +1,5 @@
-"""The square-following experiment (spec control §4): leader, metrics from logged arrays, runner and CLI."""
+"""The square-following experiment (docs/control.md "Square experiment"): leader, metrics from logged
+arrays, runner and CLI."""
 import json
 import os
 
@@ -16,13 +17,13 @@ from dandelion.experiment.trajectory import SquareTrajectory
 ONE_LAP = SquareConfig(trajectory=SquareTrajectory(laps=1), drone=DroneModelParams(max_substep_s=0.01))
 
 
-def test_leader_square_matches_the_spec():
+def test_leader_square_matches_the_papers_leader():
     tr = SquareTrajectory()
     t = np.arange(0, tr.duration_s, 0.001)
     pos, vel = tr.sample(t)
     speed = np.linalg.norm(vel, axis=1)
     assert np.isclose(speed.max(), 0.61)
-    assert 0.16 < speed.mean() < 0.18                 # the spec's ground truth mean ≈ 0.18 with mocap noise
+    assert 0.16 < speed.mean() < 0.18                 # the paper's ground truth mean ≈ 0.18 with mocap noise
     assert np.isclose(tr.move_s, 2 * 0.61 / 1.2 + (0.4 - 0.61 ** 2 / 1.2) / 0.61)
     # Corners of the square, visited in order, back at the start after each lap.
     assert np.allclose(pos.min(axis=0)[:2], [0, 0], atol=1e-9) and np.allclose(pos.max(axis=0)[:2], [0.4, 0.4])

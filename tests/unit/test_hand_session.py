@@ -1,5 +1,5 @@
-"""Scripted hand trajectories and sessions: shapes, continuity, the square's figures (spec control §4),
-the Unity events on the script clock and the barrier that waits for the swarm."""
+"""Scripted hand trajectories and sessions: shapes, continuity, the square's figures
+(docs/control.md "Square experiment"), the Unity events on the script clock and the barrier that waits for the swarm."""
 import numpy as np
 import pytest
 
@@ -27,7 +27,8 @@ def test_square_matches_the_spec_figures():
     assert p[:, 0].max() == pytest.approx(0.2) and p[:, 1].min() == pytest.approx(-0.2)
     assert np.allclose(p[:, 2], 1.0)
     assert speed.max() == pytest.approx(0.61, abs=1e-9)
-    # Spec: ground-truth mean speed about 0.18 m/s over the run (rest-to-rest with 1.17 s pauses).
+    # docs/control.md "Square experiment": ground-truth mean speed about 0.18 m/s over the run
+    # (rest-to-rest with 1.17 s pauses).
     assert 0.15 < speed.mean() < 0.21
     assert sq.duration_s == pytest.approx(12 * (0.4 / 0.61 + 0.61 / 1.2 + 1.17))
     # The analytic velocity is the derivative of the position, and position is continuous.

@@ -1,4 +1,5 @@
-"""The impedance link (spec control §1): exact ZOH vs scipy, vs the corrected closed form, vs physics."""
+"""The impedance link (docs/control.md "Impedance link"): exact ZOH vs scipy, vs the corrected closed
+form, vs physics."""
 import math
 
 import numpy as np
@@ -39,7 +40,8 @@ def test_matches_the_corrected_critically_damped_closed_form(period_s):
 
 
 def test_the_paper_eq5_as_printed_is_unstable_and_ours_is_not():
-    # Spec §1: eq. 5 with a = −D/M, b = −K/M and its signs gives spectral radius ≈ 1.08 at 10 ms.
+    # docs/control.md "Impedance link": eq. 5 with a = −D/M, b = −K/M and its signs gives spectral
+    # radius ≈ 1.08 at 10 ms.
     ad, _ = zoh_discretize(M, D, K, 0.01)
     assert max(abs(np.linalg.eigvals(ad))) < 1.0
 

@@ -1,11 +1,11 @@
-"""Topologies as data (spec control §2)."""
+"""Topologies as data (docs/control.md "Cascade rule")."""
 import numpy as np
 import pytest
 
 from dandelion.core.topology import HAND, Topology, TopologyError
 
 
-def test_builtin_depths_match_the_spec():
+def test_builtin_depths_match_the_documented_graphs():
     assert Topology.named("star", 3).depth.tolist() == [1, 1, 1]
     assert Topology.named("ring", 3).depth.tolist() == [1, 2, 1]    # H–D1–D2–D3–H
     assert Topology.named("tree", 3).depth.tolist() == [2, 1, 2]    # H–D2, D2–D1, D2–D3

@@ -1,4 +1,5 @@
-"""Artificial potential field (spec control §3): the approach phase, and a follow controller for comparison.
+"""Artificial potential field (docs/control.md "Potential field"): the approach phase, and a follow controller
+for comparison.
 
 Velocity command per drone at point p,
     v = k_att (goal − p) + Σ_obstacles k_rep (1/d² − 1/R²) (p − p_obs)/d      for obstacles with d < R,

@@ -1,6 +1,7 @@
 """Follow controllers: what the swarm node and the square experiment both call (one implementation).
 
-- ImpedanceCascade (star, ring, tree, any graph from config): spec control §2's cascade rule. Each oriented
+- ImpedanceCascade (star, ring, tree, any graph from config): the cascade rule of docs/control.md
+  "Cascade rule". Each oriented
   link p→i has its own impedance state (dandelion.core.impedance) driven by F = force_sign·K_v·v_p and
   proposes x_p + (o_i − o_p) + Δx for drone i; x_p, v_p are the hand's measured pose and velocity or the
   parent drone's virtual reference. Several incoming links → the mean of the proposals; a link between two
@@ -8,7 +9,7 @@
   follow.tracking = feedforward adds back to every proposal what the hand's motion alone does to a link (a
   shadow link driven by the hand's velocity), so the drones follow without the links' lag while the links
   still answer a push (``push``, ``displace``) as the paper's do; steady adds back only its steady state.
-- ApfFollow: the potential field of spec §3 with the goal at hand + offset.
+- ApfFollow: the potential field (docs/control.md "Potential field") with the goal at hand + offset.
 - RigidFollow: no impedance, the formation rigidly attached to the hand (the paper's reference).
 
 Every controller returns Setpoints in the configured mode (position only, or full state with velocity and
@@ -153,7 +154,7 @@ class RigidFollow(FollowController):
 
 
 class ImpedanceCascade(FollowController):
-    """Impedance links over a topology (spec §2 cascade rule); see the module docstring.
+    """Impedance links over a topology (the cascade rule); see the module docstring.
 
     Vectorized by depth level. One buffer holds, per row, a node's reference position, velocity and
     acceleration (9 columns): rows 0..N−1 the drones' references of this step, row N the hand, rows
@@ -249,7 +250,7 @@ class ImpedanceCascade(FollowController):
     def _link_maps(self, ad, bd):
         """(T_state (6, 9), T_parent (9, 9)) with [Δx', Δẋ', Δẍ'] = [Δx, Δẋ] T_state + [x_p, v_p, a_p] T_parent
         per link (rows: the 3 axes of each quantity), for the ZOH matrices ad (2, 2), bd (2,) and
-        F = sign·K_v·v_p (spec §1); Δẍ' = (F − D Δẋ' − K Δx') / M."""
+        F = sign·K_v·v_p; Δẍ' = (F − D Δẋ' − K Δx') / M."""
         imp = self.links.params
         m, d, k = imp.mass_kg, imp.damping_ns_m, imp.stiffness_n_m
         k_f = imp.force_sign * imp.velocity_gain_ns_m
@@ -337,7 +338,7 @@ class ImpedanceCascade(FollowController):
 
 
 class ApfFollow(FollowController):
-    """The potential field of spec §3 as a follow controller: goal = hand + offset, obstacles = the other
+    """The potential field as a follow controller: goal = hand + offset, obstacles = the other
     drones' setpoints and the hand, the velocity integrated into the setpoint."""
     name = "apf"
 

@@ -1,4 +1,4 @@
-"""Closed-loop dynamics of a Crazyflie 2.1 under its onboard position controller (spec control §5).
+"""Closed-loop dynamics of a Crazyflie 2.1 under its onboard position controller (docs/control.md "Drone model").
 
 One implementation, shared by the headless experiment and the software Crazyflie (dandelion.sim).
 Per axis the closed loop is a second-order system around the reference,

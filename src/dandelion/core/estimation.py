@@ -1,4 +1,4 @@
-"""Velocity from mocap poses (spec control §4: the hand velocity over a ~0.1 s window).
+"""Velocity from mocap poses (docs/control.md "Square experiment": the hand velocity over a ~0.1 s window).
 
 A least-squares slope over the samples of the last window_s seconds. Robust to what mocap streams do: a
 repeated stamp replaces the previous sample, an out-of-order (older) stamp is ignored, a non-finite position

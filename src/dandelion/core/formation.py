@@ -1,4 +1,4 @@
-"""Formation offsets from the hand (spec control §4): by default three points over three fingertips,
+"""Formation offsets from the hand (docs/control.md "Square experiment"): by default three points over three fingertips,
 (x forward, y left) (0.10, 0.30), (0.20, 0.00), (0.10, −0.30) m, 0.3 m above the hand. World-aligned hand
 frame (the hand's yaw is not applied: the paper's hand moved without turning)."""
 import numpy as np

@@ -1,10 +1,10 @@
-"""The impedance link (spec control §1; paper eqs. 1–7 as corrected by the spec).
+"""The impedance link (docs/control.md "Impedance link": paper eqs. 1–7 with their errors corrected).
 
 Per axis, M Δẍ + D Δẋ + K Δx = F with Δx = x_c − x_d (the drone's reference minus its desired position),
 state s = [Δx, Δẋ], ṡ = A s + B F, A = [[0, 1], [−K/M, −D/M]], B = [0, 1/M]. Discretized exactly by
 zero-order hold through one matrix exponential of the augmented matrix [[A, B], [0, 0]]·T (equal to
 scipy.signal.cont2discrete(..., 'zoh')). The paper's closed forms (eqs. 5–6) are not used: as printed they
-are unstable (spec §1). The hand enters only through F = force_sign · K_v · v (not through the state's
+are unstable. The hand enters only through F = force_sign · K_v · v (not through the state's
 velocity slot as in the paper's eq. 4).
 """
 import math
@@ -37,7 +37,7 @@ def zoh_discretize(mass_kg: float, damping_ns_m: float, stiffness_n_m: float, pe
 
 
 def critically_damped_closed_form(mass_kg: float, stiffness_n_m: float, period_s: float):
-    """The spec's corrected closed form for D = 2√(MK) (λ = −ω_n; (A − λI)² = 0). A test oracle only."""
+    """The corrected closed form for D = 2√(MK) (λ = −ω_n; (A − λI)² = 0). A test oracle only."""
     wn = math.sqrt(stiffness_n_m / mass_kg)
     lam = -wn
     t = period_s
@@ -78,7 +78,7 @@ class ImpedanceLinks:
         return self._ad, self._bd
 
     def force(self, parent_velocity):
-        """F = force_sign · K_v · v_parent (N per axis), spec §1 (default sign −1: the drone lags)."""
+        """F = force_sign · K_v · v_parent (N per axis)(default sign −1: the drone lags)."""
         return self.params.force_sign * self.params.velocity_gain_ns_m * np.asarray(parent_velocity, float)
 
     def reset(self, dx=None, dv=None):

@@ -1,6 +1,7 @@
 """Typed control parameters (impedance, APF, safety, formation, topologies), validated once.
 
-``ControlParams.from_dict({})`` gives the defaults of /work/shared/specs/control.md (the spec's §1–§4).
+``ControlParams.from_dict({})`` gives the defaults of docs/control.md "The model" (the paper's values
+where it gives them).
 YAML sections accepted (docs/control.md lists every key): ``impedance``, ``apf``, ``safety``, ``formation``,
 ``graphs``, ``follow``. Errors are dandelion.config.ConfigError naming the file and the key; unknown keys are
 refused (a typo is an error, not a silent default).
@@ -76,10 +77,10 @@ def _offsets(source, key, offs):
 
 @dataclass(frozen=True)
 class ImpedanceParams:
-    """One impedance link per axis, M Δẍ + D Δẋ + K Δx = F (spec §1). SI units.
+    """One impedance link per axis, M Δẍ + D Δẋ + K Δx = F (docs/control.md "Impedance link"). SI units.
 
     force_sign: F = force_sign · velocity_gain · v_parent. −1 (default) makes the drone lag the hand by
-    velocity_gain / stiffness seconds in steady motion (spec §1; the paper's eq. 2 prints +).
+    velocity_gain / stiffness seconds in steady motion (the paper's eq. 2 prints +).
     period_tolerance: relative change of the measured period that triggers recomputing the ZOH matrices."""
     mass_kg: float = _param(1.9, positive=True)
     damping_ns_m: float = _param(12.6, nonneg=True)
@@ -98,7 +99,7 @@ class ImpedanceParams:
 
 @dataclass(frozen=True)
 class ApfParams:
-    """Artificial potential field (spec §3): v = k_att (goal − p) + Σ k_rep (1/d² − 1/R²)(p − p_obs)/d, |v| ≤ v_max.
+    """Artificial potential field: v = k_att (goal − p) + Σ k_rep (1/d² − 1/R²)(p − p_obs)/d, |v| ≤ v_max.
 
     leash_m: the integrated setpoint is kept within this distance of the drone's measured position, so a
     drone that cannot follow (blocked, wind) does not leave its setpoint running away."""
@@ -135,7 +136,7 @@ class SafetyParams:
 
 @dataclass(frozen=True)
 class FormationParams:
-    """Formation offsets from the hand (hand frame ≈ world: x forward, y left), spec §4.
+    """Formation offsets from the hand (hand frame ≈ world: x forward, y left).
 
     offsets_m: one (x, y) or (x, y, z) per drone; a 2-vector gets z = height_m."""
     offsets_m: tuple = _param(((0.10, 0.30), (0.20, 0.00), (0.10, -0.30)), _offsets)
@@ -148,8 +149,8 @@ class FormationParams:
 
 @dataclass(frozen=True)
 class FollowParams:
-    """How the follow controllers run. setpoint_mode: position | full_state (spec §4 'beyond the paper').
-    velocity_window_s: hand velocity from the mocap poses over this window (spec §4).
+    """How the follow controllers run. setpoint_mode: position | full_state (full state goes beyond the paper).
+    velocity_window_s: hand velocity from the mocap poses over this window (about 0.1 s in the paper's setup).
     hand_accel_tau_s: low-pass time constant of the hand acceleration estimate used as feed-forward.
     loop_rate_hz: nominal control rate (the impedance links use the measured period).
     tracking: paper (the links alone: each lags K_v/K), steady (the links' steady lag added back to the

@@ -9,7 +9,7 @@ import numpy as np
 
 
 class SetpointMode(str, Enum):
-    """POSITION: only the position is sent (the drone's own loop brings v_ref = 0, spec control §5).
+    """POSITION: only the position is sent (the drone's own loop brings v_ref = 0, docs/control.md "Drone model").
     FULL_STATE: position plus velocity and acceleration feed-forward (cflib send_full_state_setpoint)."""
     POSITION = "position"
     FULL_STATE = "full_state"

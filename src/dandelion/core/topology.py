@@ -1,4 +1,4 @@
-"""Topologies as data (spec control §2): graphs over the hand H and drones D1..DN, oriented away from the
+"""Topologies as data (docs/control.md "Cascade rule"): graphs over the hand H and drones D1..DN, oriented away from the
 hand by breadth-first depth.
 
 Built-in (three drones, paper Fig. 5): star H–D1, H–D2, H–D3; ring H–D1–D2–D3–H; tree H–D2, D2–D1, D2–D3.

@@ -8,7 +8,7 @@ import numpy as np
 
 from dandelion.experiment.metrics import METRIC_KEYS, planar_speed
 
-# Paper Tables I–II (hardware; spec control §4). Keys as in results.json.
+# Paper Tables I–II (hardware; docs/control.md "Square experiment"). Keys as in results.json.
 PAPER = {
     "ring": dict(mean_err_x=0.13, mean_err_y=0.14, max_err_x=0.35, max_err_y=0.36, max_speed=0.69, mean_speed=0.24),
     "tree": dict(mean_err_x=0.14, mean_err_y=0.16, max_err_x=0.35, max_err_y=0.37, max_speed=0.70, mean_speed=0.24),

@@ -1,5 +1,5 @@
-"""The square-following experiment (spec control §4): run controllers × setpoint modes × runs on a stack,
-average the metrics, write results.json, results.md and the figures."""
+"""The square-following experiment (docs/control.md "Square experiment"): run controllers × setpoint modes × runs on
+a stack, average the metrics, write results.json, results.md and the figures."""
 import os
 import sys
 import time

@@ -1,4 +1,4 @@
-"""The leader of the square-following experiment (spec control §4; paper §IV.A).
+"""The leader of the square-following experiment (docs/control.md "Square experiment"; paper §IV.A).
 
 A UR3 end effector on a square of side 0.4 m in the horizontal plane: each side a rest-to-rest move with the
 UR default tool acceleration (1.2 m/s²) up to a plateau of ~0.61 m/s, then a pause of ~1.17 s at the corner;

@@ -5,7 +5,7 @@ velocity (3,) (m/s); before 0 it rests at its start, after ``duration_s`` at its
 (`nodes/hand_source`) publishes one as the vicon_bridge subject /vicon/hand/hand.
 
 - ``Path``: rest-to-rest moves through waypoints with a trapezoidal speed profile (acceleration a, plateau v)
-  and a pause at each waypoint, like a UR arm's moveL (spec control §4).
+  and a pause at each waypoint, like a UR arm's moveL (docs/control.md "Square experiment").
 - ``square``: the experiment's leader trajectory (side 0.4 m, 1.2 m/s², 0.61 m/s plateau, 1.17 s corner
   pauses, 3 laps), built on ``Path``.
 - ``Circle``: constant speed on a horizontal circle, for an always-moving target.
@@ -85,8 +85,8 @@ class Path:
 
 def square(center=(0.0, 0.0, 0.8), side_m: float = 0.4, laps: int = 3, accel_mps2: float = 1.2,
            v_max_mps: float = 0.61, pause_s: float = 1.17, start_pause_s: float = 1.0) -> Path:
-    """The square-following experiment's leader (spec control §4): starts at the square's (−x, −y) corner
-    and goes +x, +y, −x, −y, ``laps`` times, rest-to-rest with a pause at every corner."""
+    """The square-following experiment's leader (docs/control.md "Square experiment"): starts at the square's
+    (−x, −y) corner and goes +x, +y, −x, −y, ``laps`` times, rest-to-rest with a pause at every corner."""
     c = np.asarray(center, float)
     h = side_m / 2.0
     corners = [c + [-h, -h, 0], c + [h, -h, 0], c + [h, h, 0], c + [-h, h, 0]]

@@ -10,7 +10,7 @@ only make sense once the drones follow, and how long takeoff and approach take d
 on the script. ``ScriptClock.advance`` stops the clock at a barrier until the swarm state matches or the
 barrier's timeout passes (then it goes on and says so).
 
-Frames: world, metres; forward is +x, left +y, right −y (specs/haptics.md).
+Frames: world, metres; forward is +x, left +y, right −y (docs/haptics.md "The pattern model").
 """
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -190,7 +190,7 @@ class _Shifted:
 
 
 def _interaction(b: SessionBuilder, distance_m: float) -> SessionBuilder:
-    """Touch three surfaces while moving in the four directions (specs/haptics.md: 3 textures × 4 directions)."""
+    """Touch three surfaces while moving in the four directions (3 textures × 4 directions, the 12 patterns)."""
     return (b.touch("soft", "forward", distance_m).rest(1.0)
              .touch("rigid", "backward", distance_m).rest(1.0)
              .touch("elastic", "right", distance_m).rest(1.0)
@@ -213,8 +213,8 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
     """A named script. ``short``: the rostests' session (~20 s of script after the swarm follows);
     ``demo``: the same, with longer moves; ``patterns``: all 12 (3 surfaces x 4 directions, the Unity-session
     rostest); ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
-    ``square``: the experiment's square (spec control §4) with the session around it; ``circle``; ``hold``: the
-    hand stays at the object for ~50 s (the fault-injection tests)."""
+    ``square``: the experiment's square (docs/control.md "Square experiment") with the session around it;
+    ``circle``; ``hold``: the hand stays at the object for ~50 s (the fault-injection tests)."""
     start = np.asarray(start, float)
     approach = np.array([0.3, 0.0, 0.0])
     b = SessionBuilder(name, start - approach)
@@ -263,7 +263,8 @@ class _SquareAdapter:
 
 
 def experiment_square(start=DEFAULT_OBJECT_M, **kw) -> _SquareAdapter:
-    """The experiment's square (spec control §4) starting at ``start``; kw: SquareTrajectory fields."""
+    """The experiment's square (docs/control.md "Square experiment") starting at ``start``;
+    kw: SquareTrajectory fields."""
     from dandelion.experiment.trajectory import SquareTrajectory
     return _SquareAdapter(SquareTrajectory(start_m=tuple(map(float, start)), lead_in_s=0.0, **kw))
 
