@@ -1,4 +1,4 @@
-"""unity_bridge benchmark (specs/rosbridge.md "Where rosbridge_suite falls short": reference figures measured
+"""unity_bridge benchmark (docs/rosbridge-protocol.md "rosbridge_suite for comparison": reference figures measured
 on this machine with rosbridge_suite + roslibpy). Prints measured figures and ratios; never fails on time.
 
   1. ping-pong round trip roslibpy -> bridge -> rospy echo node -> bridge -> roslibpy, p50/p99, idle, with
@@ -395,7 +395,7 @@ class Bench:
         res["p50_load_ms"], res["p99_load_ms"] = _p50_p99(rtts)
         time.sleep(0.5)
 
-        # Throughput: a ladder of paced rates, then an unpaced flood (specs/rosbridge.md: 2x rosbridge's
+        # Throughput: a ladder of paced rates, then an unpaced flood (the target is 2x rosbridge_suite's
         # 3,000 msg/s). Every message is tagged "<step>:<i>"; the publisher reports what its reactor actually
         # wrote (and when), the echo node what reached ROS, this client what came back.
         steps = {}  # step -> [received, first_s, last_s, out_of_order, last_i]

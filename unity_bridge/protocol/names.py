@@ -1,4 +1,4 @@
-"""Names as clients send them (specs/rosbridge.md "Names"): both type forms, relative names, allow-lists."""
+"""Names as clients send them (docs/rosbridge-protocol.md "Names"): both type forms, relative names, allow-lists."""
 import fnmatch
 
 

@@ -1,6 +1,6 @@
-"""A client's bounded send queue (specs/rosbridge.md: every queue bounded, queue_length keeps the newest N,
-a slow client never slows another). No I/O: producers (the protocol core on the event loop, rospy
-callback threads) push frames; the transport pops them and writes them to the socket.
+"""A client's bounded send queue (docs/rosbridge-protocol.md "Queues": every queue bounded,
+queue_length keeps the newest N, a slow client never slows another). No I/O: producers (the protocol core
+on the event loop, rospy callback threads) push frames; the transport pops them and writes them to the socket.
 
 Layout: one *control* lane (status, service requests/responses; FIFO, bounded, drop oldest) served first,
 and one *lane* per subscription (deque of the newest ``queue_length`` messages, optional throttle). Lanes

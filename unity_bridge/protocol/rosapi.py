@@ -1,4 +1,4 @@
-"""The /rosapi services clients call (specs/rosbridge.md "/rosapi"), answered by the bridge itself:
+"""The /rosapi services clients call (docs/rosbridge-protocol.md "/rosapi"), answered by the bridge itself:
 rosapi is not packaged here, and a call_service frame carries no type. Request and response fields are
 rosapi's (rosapi/srv/*.srv); parameter values are JSON text as rosapi encodes them, a missing parameter is
 "null". Lists are filtered by the bridge's allow-lists, as rosapi filters by its globs."""

@@ -1,7 +1,7 @@
 """Per-drone health bookkeeping, pure and time-injected: the link watchdog and the battery/supervisor state.
 
 cflib reports a lost radio link (connection_lost) but over UDP a hung or black-holed drone is never
-detected (specs/crtp.md "Link loss"): the watchdog here declares the link dead when no packet (log data,
+detected (docs/crtp.md "Link loss"): the watchdog here declares the link dead when no packet (log data,
 ping echoes) arrived for link_timeout_s. Every method takes `now_s` so tests drive time directly.
 """
 from typing import List, Optional, Tuple

@@ -1,7 +1,7 @@
 """A monotonic-clock scheduler (one thread for all drones) and the host-side vibration gate plan.
 
 Jobs run at absolute times, never after chained sleeps, so periodic work and gate edges do not drift
-(specs/haptics.md "Timing"). The heap logic (Scheduler) is pure and takes `now`; SchedulerThread runs it.
+(docs/haptics.md "The player"). The heap logic (Scheduler) is pure and takes `now`; SchedulerThread runs it.
 """
 import heapq
 import itertools
@@ -143,7 +143,7 @@ class Periodic:
 
 
 class GatePlan:
-    """Host-side gating of the vibromotor for frequencies the firmware cannot render (specs/haptics.md):
+    """Host-side gating of the vibromotor for frequencies the firmware cannot render (docs/crtp.md "The buzzer deck"):
     a 50 % duty square wave, edge k at t0 + k / (2 f): even k switch on, odd k switch off. With duration_s > 0
     the last edge is an off at t0 + duration_s (times in s, monotonic clock)."""
 

@@ -1,4 +1,4 @@
-"""The buzzer deck driving a vibromotor (firmware sound_cf2.c, buzzdeck.c, piezo.c; spec haptics.md).
+"""The buzzer deck driving a vibromotor (firmware sound_cf2.c, buzzdeck.c, piezo.c; docs/crtp.md "The buzzer deck").
 
 ``sound.effect`` 0 is off; effect 12 is a constant 50 % square wave at ``sound.freq`` Hz. The deck makes
 it with a 16-bit timer prescaler of ``329500 // freq``: the value is truncated to 16 bits exactly as the
@@ -10,7 +10,7 @@ off, with a warning once).
 Edges: every change of (on, rendered frequency) is recorded with the monotonic time at which the sim
 rendered it. Time is injected (``update(now)``).
 
-The *dandelion* firmware (the paper's modification, specs/haptics.md "The actuator") adds a param group
+The *dandelion* firmware (the paper's modification, docs/sim.md "Firmware: stock or dandelion") adds a param group
 ``vibro``: ``vibro.freq`` (float32 Hz, 0 = off, VIBRO_MIN_HZ..VIBRO_MAX_HZ) and ``vibro.duty`` (uint8 %,
 1..100). Their param callbacks (PARAM_ADD_WITH_CALLBACK) program the deck's PWM timer directly, so a write
 shows on the motor at once, when the write is handled: no 10 ms sound tick (``VibroDrive``). While
