@@ -1,6 +1,6 @@
 # dandelion's drones, in Crazyswarm's crazyflies.yaml format (id, channel, initialPosition, type),
 # plus two dandelion keys per drone:
-#   finger  the fingertip this drone serves (specs/haptics.md; matches config/haptics.yaml's fingers)
+#   finger  the fingertip this drone serves (docs/haptics.md; matches config/haptics.yaml's fingers)
 #   uri     optional cflib URI; without it the URI is built from uri_template below.
 # Top-level optional keys:
 #   uri_template  default Crazyswarm's "radio://0/{channel}/2M/E7E7E7E7{id:02X}".

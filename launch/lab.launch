@@ -1,5 +1,5 @@
 <launch>
-  <!-- The lab (DESIGN.md "Who uses it"): real Crazyflies over Crazyradio (radio:// URIs from
+  <!-- The lab (docs/design.md "Who runs what"): real Crazyflies over Crazyradio (radio:// URIs from
        config/crazyflies.yaml), Vicon through vicon_bridge (/vicon/<subject>/<subject>; run vicon_bridge
        yourself with subjects hand, cf1, cf2, ...), Unity on another machine over the bridge.
        The crazyflie node (the radio side) can run on another host: machine_address, machine_user and

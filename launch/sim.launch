@@ -1,5 +1,5 @@
 <launch>
-  <!-- The whole system with simulated drones (DESIGN.md "Who uses it"): software Crazyflies that the real
+  <!-- The whole system with simulated drones (docs/design.md "Who runs what"): software Crazyflies that the real
        cflib flies over udp://, their truth as vicon_bridge mocap, the crazyflie node, the swarm node, the
        haptics node, the Unity bridge, a scripted hand (and the scripted Unity side of the session), a
        rosbag of the session and RViz. docs/swarm.md lists the args. -->

@@ -1,4 +1,4 @@
-"""YAML configuration: loaded once, validated once, errors that name the file and the key (STYLE.md 5)."""
+"""YAML configuration: loaded once, validated once, errors that name the file and the key."""
 import math
 import os
 

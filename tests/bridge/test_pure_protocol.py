@@ -1,5 +1,5 @@
-"""The bridge's protocol core does no I/O and imports no rospy (STYLE.md rule 1; DESIGN.md: "protocol core
-without I/O"). genpy (ROS's pure-Python message runtime) is allowed: the converters use its Time/Duration."""
+"""The bridge's protocol core does no I/O and imports no rospy (docs/design.md "Layering").
+genpy (ROS's pure-Python message runtime) is allowed: the converters use its Time/Duration."""
 import ast
 import os
 import subprocess

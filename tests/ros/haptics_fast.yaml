@@ -1,5 +1,5 @@
 # Test copy of config/haptics.yaml with short delays and pulses, so a 36-presentation study runs in seconds.
-# Haptic patterns of DandelionTouch (docs/haptics.md, specs/haptics.md). Data, not code: loaded and
+# Haptic patterns of DandelionTouch (docs/haptics.md "The pattern model"). Data, not code: loaded and
 # validated once by dandelion.haptics.load_config; an unknown key or texture is an error naming it.
 #
 # A pattern = texture (vibration frequency) x direction (finger order). Each finger's onset is its rank

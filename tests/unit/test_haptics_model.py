@@ -1,5 +1,5 @@
 """The pattern model: config validation, the 12 schedules, other finger counts, the velocity rule,
-refusals (specs/haptics.md "The pattern model")."""
+refusals (docs/haptics.md "The pattern model")."""
 import copy
 import math
 import os

@@ -1,4 +1,4 @@
-"""The pure core and the pattern model must not import rospy (STYLE.md rule 1)."""
+"""The pure core and the pattern model must not import rospy (docs/design.md "Layering")."""
 import ast
 import os
 import subprocess

@@ -1,6 +1,6 @@
-"""Direction of hand motion from its velocity (specs/haptics.md: "A contact without a direction gets one
-from the hand velocity (the dominant horizontal axis in the hand frame); a velocity below a threshold
-means no direction").
+"""Direction of hand motion from its velocity (docs/haptics.md "The pattern model"): a contact without a
+direction gets one from the hand velocity, the dominant horizontal axis in the hand frame; a velocity below
+a threshold means no direction.
 
 Quaternions are (x, y, z, w) as in geometry_msgs, rotating hand-frame vectors into the world frame.
 """

@@ -1,4 +1,4 @@
-"""The pattern model (specs/haptics.md "The pattern model"): textures, directions, fingers, surfaces.
+"""The pattern model (docs/haptics.md "The pattern model"): textures, directions, fingers, surfaces.
 
 Everything here is data loaded from config/haptics.yaml and validated once; `plan_pattern` turns a
 (texture, direction, fingers) triple into a per-finger onset schedule. Pure: no ROS, no clock.
@@ -205,7 +205,7 @@ class PatternPlan:
 
 
 # ---------------------------------------------------------------------------------------------
-# Planning (specs/haptics.md: onset = rank of the projection on d x the texture's delay)
+# Planning (onset = rank of the projection on d x the texture's delay)
 
 def _dot(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
@@ -252,7 +252,7 @@ def plan_pattern(cfg: HapticsConfig, texture, direction, fingers: Optional[Itera
 
 
 # ---------------------------------------------------------------------------------------------
-# Loading and validation (STYLE.md 5: validated once, errors naming file and key)
+# Loading and validation: validated once, errors naming file and key
 
 _DRONE_RE = re.compile(r"^cf[0-9]+$")
 

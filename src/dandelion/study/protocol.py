@@ -1,4 +1,4 @@
-"""The pattern-recognition study protocol (paper §V; specs/haptics.md "The user study").
+"""The pattern-recognition study protocol (paper §V; docs/study.md).
 
 A session: the experimenter demonstrates the 12 patterns, then the participant receives every pattern
 twice, blindly, in a seeded random order (24 trials), and names each one. Every event is appended to
