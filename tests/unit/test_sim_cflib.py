@@ -88,7 +88,7 @@ def test_params_read_write_and_pushed_update(sim):
         scf.wait_for_params()
         p = scf.cf.param
         assert p.get_value("sound.neffect") == "14"
-        assert p.get_value("commander.enHighLevel") == "1"
+        assert p.get_value("commander.enHighLevel") == "0"      # stock: deprecated, no effect
         p.set_value("sound.freq", 123)
         p.set_value("stabilizer.estimator", 2)
         # set_value returns before the echo; the sim has applied it once cflib's value shows it.

@@ -45,7 +45,8 @@ def test_link_source_version_and_toc_info():
     cmd, count, crc = struct.unpack_from("<BHI", info, 1)
     assert (cmd, count, crc) == (3, len(s.log_toc), s.log_toc.crc)
     (item,) = s.inject(1, P.packet(5, 0, struct.pack("<BH", 2, 0)))
-    assert item[5:].split(b"\0")[:2] == [b"stateEstimate", b"x"] and item.endswith(b"\0")
+    first = s.log_toc.entries[0]
+    assert item[5:].split(b"\0")[:2] == [first.group.encode(), first.name.encode()] and item.endswith(b"\0")
     (echo,) = s.inject(1, P.packet(15, 0, struct.pack("<Bd", 0, 123.5)))
     assert echo == P.packet(15, 0, struct.pack("<Bd", 0, 123.5))
     assert s.inject(1, b"\xff") == [b"\xff"]
@@ -82,8 +83,9 @@ def test_param_read_write_echo_and_errors():
     assert s.param(1, "deck.bcBuzzer") == 1
     (bad,) = s.inject(1, P.packet(2, 2, struct.pack("<HB", 999, 1)))
     assert bad[3] == P.ENOENT
-    assert s.inject(1, P.packet(2, 2, struct.pack("<H", toc.index["sound.freq"]) + b"\x01")) == [], \
-        "wrong value size: ignored, not crashed"
+    short = P.packet(2, 2, struct.pack("<H", toc.index["sound.freq"]) + b"\x01")
+    assert s.inject(1, short) == [short], "a short value is taken as the param's type and echoed (param_logic.c)"
+    assert s.param(1, "sound.freq") == 1
     # kalman.resetEstimation is cleared by the firmware itself and pushed as 2:3.
     out = s.inject(1, T.param_write(toc, "kalman.resetEstimation", 1))
     push = [o for o in out if o[0] == P.header(2, 3)]

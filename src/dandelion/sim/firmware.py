@@ -29,7 +29,9 @@ import numpy as np
 
 from . import protocol as P
 from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
+from .params import ParamPort, PersistentStore, stock_entries
 from .planner import Goal, Planner, PlannerState
+from . import stock_toc
 
 log = logging.getLogger(__name__)
 
@@ -61,50 +63,11 @@ def _e(group, name, t, ro=False):
     return P.TocEntry(group, name, t, ro)
 
 
-LOG_ENTRIES = [
-    _e("stateEstimate", n, P.LOG_FLOAT) for n in ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az",
-                                                   "roll", "pitch", "yaw", "qx", "qy", "qz", "qw")
-] + [
-    _e("stabilizer", n, P.LOG_FLOAT) for n in ("roll", "pitch", "yaw", "thrust")
-] + [
-    _e("pm", "vbat", P.LOG_FLOAT), _e("pm", "state", P.LOG_INT8), _e("pm", "batteryLevel", P.LOG_UINT8),
-    _e("supervisor", "info", P.LOG_UINT16),
-    _e("sys", "canfly", P.LOG_UINT8), _e("sys", "isFlying", P.LOG_UINT8), _e("sys", "isTumbled", P.LOG_UINT8),
-    _e("kalman", "varPX", P.LOG_FLOAT), _e("kalman", "varPY", P.LOG_FLOAT), _e("kalman", "varPZ", P.LOG_FLOAT),
-    _e("kalman", "stateX", P.LOG_FLOAT), _e("kalman", "stateY", P.LOG_FLOAT), _e("kalman", "stateZ", P.LOG_FLOAT),
-    _e("locSrv", "x", P.LOG_FLOAT), _e("locSrv", "y", P.LOG_FLOAT), _e("locSrv", "z", P.LOG_FLOAT),
-] + [
-    _e("ctrltarget", n, P.LOG_FLOAT) for n in ("x", "y", "z", "vx", "vy", "vz", "yaw")
-] + [
-    _e("motor", n, P.LOG_UINT16) for n in ("m1", "m2", "m3", "m4")
-] + [
-    _e("sound", "on", P.LOG_UINT8),
-]
+# The stock Crazyflie 2.1 TOCs (stock_toc.py, generated from crazyflie-firmware; params.py).
+LOG_ENTRIES = [_e(g, n, t) for g, n, t, _by_function in stock_toc.LOGS]
 
-# (entry, default value)
-PARAM_ENTRIES = [
-    (_e("sound", "effect", P.P_UINT8), 0),
-    (_e("sound", "freq", P.P_UINT16), 4000),
-    (_e("sound", "neffect", P.P_UINT32, ro=True), N_EFFECTS),
-    (_e("deck", "bcBuzzer", P.P_UINT8, ro=True), 1),
-    (_e("stabilizer", "estimator", P.P_UINT8), 1),
-    (_e("stabilizer", "controller", P.P_UINT8), 1),
-    (_e("stabilizer", "stop", P.P_UINT8), 0),
-    (_e("commander", "enHighLevel", P.P_UINT8), 1),
-    (_e("kalman", "resetEstimation", P.P_UINT8), 0),
-    (_e("kalman", "initialX", P.P_FLOAT), 0.0),
-    (_e("kalman", "initialY", P.P_FLOAT), 0.0),
-    (_e("kalman", "initialZ", P.P_FLOAT), 0.0),
-    (_e("kalman", "initialYaw", P.P_FLOAT), 0.0),
-    (_e("locSrv", "extPosStdDev", P.P_FLOAT), 0.01),
-    (_e("locSrv", "extQuatStdDev", P.P_FLOAT), 4.5e-3),
-    (_e("hlCommander", "vtoff", P.P_FLOAT), 0.5),
-    (_e("hlCommander", "vland", P.P_FLOAT), 0.2),
-    (_e("supervisor", "tmblChckEn", P.P_UINT8), 1),
-    (_e("firmware", "revision0", P.P_UINT32, ro=True), 0x64616E64),   # "dand"
-    (_e("firmware", "revision1", P.P_UINT16, ro=True), 0),
-    (_e("firmware", "modified", P.P_UINT8, ro=True), 1),
-]
+# (entry, value after boot); STOCK_DEFAULTS: the static defaults the firmware answers for them.
+PARAM_ENTRIES, STOCK_DEFAULTS = stock_entries(N_EFFECTS)
 
 
 # The dandelion firmware's vibromotor params (PARAM_ADD_WITH_CALLBACK: applied at once, buzzer.py).
@@ -205,7 +168,6 @@ _LOG_GETTERS.update({
     "sys.canfly": lambda fw, s: int(fw.can_fly),
     "sys.isFlying": lambda fw, s: int(fw.motors_on),
     "sys.isTumbled": _zero,
-    "sound.on": lambda fw, s: int(fw.buzzer.on),
 })
 for _m in ("m1", "m2", "m3", "m4"):
     _LOG_GETTERS[f"motor.{_m}"] = lambda fw, s: fw._thrust(s)
@@ -314,7 +276,8 @@ class DroneFirmware:
     ``Sensors`` snapshot of the body for log values and the HL commander's start point."""
 
     def __init__(self, name: str, boot_time_s: float, log_toc: P.Toc, param_toc: P.Toc, param_defaults,
-                 auto_arm: bool = True, sound_tick_s: float = 0.010, firmware: str = "stock"):
+                 auto_arm: bool = True, sound_tick_s: float = 0.010, firmware: str = "stock",
+                 persistent: PersistentStore = None):
         self.name = name
         self.firmware = check_firmware(firmware)
         self.boot_time_s = float(boot_time_s)
@@ -354,6 +317,11 @@ class DroneFirmware:
         self._fused_count = 0
         self._getters = None
         self.toc_item_requests = 0   # how many TOC items a client fetched (a cached connect fetches none)
+        self.led_bitmask = 0         # led.bitmask: bits 0-6 force the LEDs off/on from the host, bit 7 enables
+        self.param_port = ParamPort(self, STOCK_DEFAULTS, persistent if persistent is not None
+                                    else PersistentStore(name))
+        self.param_port.load_stored()
+        self.pending_param_pushes = []
 
     # ---- params
     def param(self, full_name: str):
@@ -390,6 +358,8 @@ class DroneFirmware:
             self.pending_param_pushes.append(i)
         elif name == "stabilizer.stop" and value:
             self._kill_motors("stabilizer.stop set")
+        elif name == "led.bitmask":
+            self.led_bitmask = value & 0xFF
         elif name == "stabilizer.estimator" and value not in (0, 1, 2, 3, 4, 5):
             log.warning("%s: stabilizer.estimator=%d is not an estimator; keeping the complementary one",
                         self.name, value)
@@ -506,58 +476,9 @@ class DroneFirmware:
         self._warn(("toccmd", port, cmd), "unsupported TOC command %d on port %d (protocol v1?)", cmd, port)
         return []
 
-    # ---- params
+    # ---- params (params.py)
     def _param(self, ch, p, now):
-        if ch == 0:
-            return self._toc(self.param_toc, P.PORT_PARAM, p)
-        if ch == 1:          # read: [u16 id] -> [u16 id, 0, value]
-            (i,) = struct.unpack_from("<H", p, 0)
-            if i >= len(self.param_toc):
-                return [P.packet(P.PORT_PARAM, 1, struct.pack("<HB", i, P.ENOENT))]
-            return [P.packet(P.PORT_PARAM, 1, struct.pack("<HB", i, 0) + self._param_bytes(i))]
-        if ch == 2:          # write: [u16 id, value] -> echo unchanged
-            (i,) = struct.unpack_from("<H", p, 0)
-            if i >= len(self.param_toc):
-                return [P.packet(P.PORT_PARAM, 2, struct.pack("<HB", i, P.ENOENT))]
-            e = self.param_toc.entries[i]
-            if e.read_only:
-                self._warn(("ro", i), "write to read-only param %s ignored", e.full_name)
-                return []
-            fmt = self.param_toc.fmt(i)
-            if len(p) - 2 != struct.calcsize(fmt):
-                self._warn(("plen", i), "write to %s with %d value bytes, expected %d; ignored",
-                           e.full_name, len(p) - 2, struct.calcsize(fmt))
-                return []
-            (v,) = struct.unpack_from(fmt, p, 2)
-            if isinstance(v, float) and not math.isfinite(v) and not (e.group == "vibro" and self.vibro):
-                self._warn(("nan", i), "non-finite value written to %s; ignored", e.full_name)
-                return [P.packet(P.PORT_PARAM, 2, p)]
-            self._apply_param(i, v, now)
-            return [P.packet(P.PORT_PARAM, 2, p)]
-        if ch == 3:
-            return self._param_misc(p, now)
-        return []
-
-    def _param_misc(self, p, now=None):
-        cmd = p[0]
-        if cmd == 0:         # set by name: [0, group\0name\0, type, value]; no reply (cflib set_value_raw)
-            parts = p[1:].split(b"\0", 2)
-            if len(parts) < 3:
-                raise ValueError("set-by-name packet without group and name")
-            full = parts[0].decode(errors="replace") + "." + parts[1].decode(errors="replace")
-            rest = parts[2]
-            if full not in self.param_toc.index:
-                self._warn(("misc", full), "set-by-name of unknown param %s", full)
-                return []
-            fmt = P.PARAM_TYPES.get(rest[0] & 0x0F)
-            if fmt is None or self.param_toc.entries[self.param_toc.index[full]].read_only:
-                return []
-            (v,) = struct.unpack_from(fmt, rest, 1)
-            self.set_param(full, v, push=True, now=now)
-            return []
-        if len(p) >= 3:      # persistent storage / default value: not supported -> ENOENT
-            return [P.packet(P.PORT_PARAM, 3, bytes(p[:3]) + bytes([P.ENOENT]))]
-        return []
+        return self.param_port.handle(ch, p, now)
 
     # ---- logging
     def _logging(self, ch, p, now):
@@ -788,9 +709,6 @@ class DroneFirmware:
         if cmd not in (1, 2, 3, 4, 7, 8, 12):
             self._warn(("hl", cmd), "unsupported high-level command %d (trajectories/spiral)", cmd)
             return 8  # ENOEXEC, as the firmware answers unknown commands
-        if not self.param("commander.enHighLevel"):
-            self._warn("hloff", "high-level command %d ignored: commander.enHighLevel is 0", cmd)
-            return 1
         if not self._in_group(p[1]):
             return 0
         if cmd == 3:

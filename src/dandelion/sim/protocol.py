@@ -38,10 +38,16 @@ EEXIST = 17
 LOG_TYPES = {1: "<B", 2: "<H", 3: "<I", 4: "<b", 5: "<h", 6: "<i", 7: "<f", 8: "<e"}
 LOG_UINT8, LOG_UINT16, LOG_UINT32, LOG_INT8, LOG_INT16, LOG_INT32, LOG_FLOAT, LOG_FP16 = range(1, 9)
 
-# Param types (cflib ParamTocElement.types), | PARAM_RO for read-only. Never 0x10 (extended).
+# Param types (cflib ParamTocElement.types); the TOC byte adds PARAM_RO (read-only), PARAM_CORE and
+# PARAM_EXTENDED (the extended type, fetched with MISC_GET_EXTENDED_TYPE, says "persistent").
 PARAM_TYPES = {0x08: "<B", 0x09: "<H", 0x0A: "<I", 0x00: "<b", 0x01: "<h", 0x02: "<i", 0x06: "<f"}
 P_UINT8, P_UINT16, P_UINT32, P_INT8, P_INT16, P_INT32, P_FLOAT = 0x08, 0x09, 0x0A, 0x00, 0x01, 0x02, 0x06
+PARAM_EXTENDED = 0x10
+PARAM_CORE = 0x20
 PARAM_RO = 0x40
+EXTENDED_PERSISTENT = 0x01
+EINVAL = 22
+EACCES = 13
 
 LINK_SOURCE = b"Bitcraze Crazyflie"
 SCAN_PROBE = b"\xff"
@@ -64,11 +70,14 @@ def packet(port: int, channel: int, payload: bytes = b"") -> bytes:
 
 @dataclass(frozen=True)
 class TocEntry:
-    """One log variable or parameter: ``group.name``, its type code and (params) whether read-only."""
+    """One log variable or parameter: ``group.name``, its type code and (params) whether read-only,
+    core (PARAM_CORE) and persistent (extended type PERSISTENT)."""
     group: str
     name: str
     type_code: int
     read_only: bool = False
+    core: bool = False
+    persistent: bool = False
 
     @property
     def full_name(self) -> str:
@@ -101,7 +110,10 @@ class Toc:
         self.crc = zlib.crc32(kind.encode() + b"".join(self._items)) & 0xFFFFFFFF
 
     def _item_payload(self, i: int, e: TocEntry) -> bytes:
-        t = e.type_code | (PARAM_RO if (self.kind == "param" and e.read_only) else 0)
+        t = e.type_code
+        if self.kind == "param":
+            t |= (PARAM_RO if e.read_only else 0) | (PARAM_CORE if e.core else 0) | \
+                (PARAM_EXTENDED if e.persistent else 0)
         return struct.pack("<BHB", TOC_CMD_ITEM_V2, i, t) + e.group.encode() + b"\0" + e.name.encode() + b"\0"
 
     def __len__(self):

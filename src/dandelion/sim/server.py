@@ -29,6 +29,7 @@ import numpy as np
 from dandelion.core.dynamics import DroneDynamics, DroneModelParams, G
 from . import protocol as P
 from .firmware import DroneFirmware, MODE_ACC, MODE_VEL, PM_SHUTDOWN, build_tocs, check_firmware
+from .params import PersistentStore
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +124,7 @@ class SimServer:
                  drift_m_per_sqrt_s: float = 0.005, estimate_noise_m: float = 0.001,
                  collision_distance_m: float = COLLISION_DISTANCE_M, crash_on_collision: bool = True,
                  auto_arm: bool = True, sound_tick_s: float = 0.010, extra_log=(), extra_params=(),
-                 firmware: str = "stock", clock=time.monotonic):
+                 firmware: str = "stock", persistent_params_path: str = None, clock=time.monotonic):
         if ids is None:
             if count is None:
                 raise ValueError("SimServer: give count or ids")
@@ -163,6 +164,9 @@ class SimServer:
         self._t = 0.0                 # sim time (s): the clock when running, stepped by hand otherwise
         self.est_off = np.zeros((n, 3))
         self.var_p = np.full(n, 1e-4)
+        # Persistent params (cflib persistent_store) outlive a reboot: one store per drone for the life of
+        # the server, also kept in a JSON file when persistent_params_path is given.
+        self.persistent = [PersistentStore(name, persistent_params_path) for name in self.names]
         self.fw = [self._new_firmware(k, 0.0) for k in range(n)]
         if ports is not None:
             ports = [int(p) for p in ports]
@@ -197,7 +201,8 @@ class SimServer:
     # ------------------------------------------------------------------ setup
     def _new_firmware(self, k, now):
         fw = DroneFirmware(self.names[k], now, self.log_toc, self.param_toc, self._param_defaults,
-                           auto_arm=self._auto_arm, sound_tick_s=self._sound_tick, firmware=self.firmware_kind)
+                           auto_arm=self._auto_arm, sound_tick_s=self._sound_tick, firmware=self.firmware_kind,
+                           persistent=self.persistent[k])
         fw.sensors = lambda k=k: self._sensors(k)
         fw.yaw_deg = 0.0
         return fw
@@ -772,7 +777,8 @@ class SimServer:
             self._in_io(lambda: self._close_socket(k))
 
     def reboot(self, drone):
-        """Power-cycle: fresh firmware (unlocked, params at defaults, no log blocks), port open again."""
+        """Power-cycle: fresh firmware (unlocked, params at their boot values and the stored persistent ones,
+        no log blocks), port open again."""
         k = self.index(drone)
         with self._lock:
             self.fw[k] = self._new_firmware(k, self.now())
