@@ -29,6 +29,7 @@ import numpy as np
 
 from . import protocol as P
 from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
+from .memory import MemoryPort
 from .params import ParamPort, PersistentStore, stock_entries
 from .planner import Goal, Planner, PlannerState
 from . import stock_toc
@@ -321,6 +322,7 @@ class DroneFirmware:
         self.param_port = ParamPort(self, STOCK_DEFAULTS, persistent if persistent is not None
                                     else PersistentStore(name))
         self.param_port.load_stored()
+        self.memory = MemoryPort(self)
         self.pending_param_pushes = []
 
     # ---- params
@@ -456,10 +458,8 @@ class DroneFirmware:
                 self._recover()
         return []
 
-    def _mem(self, ch, p, now):
-        if ch == 0 and p and p[0] == 1:
-            return [P.packet(P.PORT_MEM, 0, bytes([1, 0]))]     # no memories
-        return []
+    def _mem(self, ch, p, now):          # port 4 (memory.py)
+        return self.memory.handle(ch, p, now)
 
     # ---- TOCs
     def _toc(self, toc: P.Toc, port: int, p):
