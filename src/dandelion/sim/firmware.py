@@ -29,9 +29,10 @@ import numpy as np
 
 from . import protocol as P
 from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
+from .hl_commander import HighLevelCommander
 from .memory import MemoryPort
 from .params import ParamPort, PersistentStore, stock_entries
-from .planner import Goal, Planner, PlannerState
+from .planner import Planner, PlannerState
 from . import stock_toc
 
 log = logging.getLogger(__name__)
@@ -296,7 +297,6 @@ class DroneFirmware:
         self.stream = None
         self.stream_t = -math.inf
         self.stream_relaxed = False
-        self.group_mask = 0
         self.auto_arm = bool(auto_arm)
         self.armed = bool(auto_arm)
         self.locked = False
@@ -323,6 +323,7 @@ class DroneFirmware:
                                     else PersistentStore(name))
         self.param_port.load_stored()
         self.memory = MemoryPort(self)
+        self.hl = HighLevelCommander(self)
         self.pending_param_pushes = []
 
     # ---- params
@@ -688,58 +689,25 @@ class DroneFirmware:
         self.extpos_t = now
         self.extpos_count += 1
 
-    # ---- high-level commander
+    # ---- high-level commander (hl_commander.py)
     def _hl(self, ch, p, now):
-        cmd = p[0]
-        ret = self._hl_command(cmd, p, now)
-        head = bytes(p[:3]).ljust(3, b"\0")
-        return [P.packet(P.PORT_SETPOINT_HL, ch, head + bytes([ret & 0xFF]))]
+        return self.hl.handle(ch, p, now)
 
-    def _in_group(self, mask):
-        return mask == 0 or (mask & self.group_mask) != 0
+    @property
+    def group_mask(self) -> int:
+        return self.hl.group_mask
 
-    def _estimate_goal(self):
-        s = self.sensors()
-        return Goal(np.array(s.est_pos, float), np.zeros(3), np.zeros(3), math.radians(self.yaw_deg))
+    def hl_stop(self):
+        """HL stop: the planner idles; if it was steering, the motors stop."""
+        self.planner.stop()
+        if self.priority == PRIO_HIGHLEVEL:
+            self._kill_motors("high-level stop")
 
-    def _hl_command(self, cmd, p, now) -> int:
-        if cmd == 0:
-            self.group_mask = p[1]
-            return 0
-        if cmd not in (1, 2, 3, 4, 7, 8, 12):
-            self._warn(("hl", cmd), "unsupported high-level command %d (trajectories/spiral)", cmd)
-            return 8  # ENOEXEC, as the firmware answers unknown commands
-        if not self._in_group(p[1]):
-            return 0
-        if cmd == 3:
-            self.planner.stop()
-            if self.priority == PRIO_HIGHLEVEL:
-                self._kill_motors("high-level stop")
-            return 0
-        if self.locked:
-            return 1
-        est = self._estimate_goal()
-        if cmd in (7, 8):
-            _, height, yaw, use_current, duration = struct.unpack_from("<Bff?f", p, 1)
-            yaw = None if use_current else yaw
-        elif cmd in (1, 2):
-            _, height, duration = struct.unpack_from("<Bff", p, 1)
-            yaw = None
-        if cmd in (1, 2, 7, 8):
-            if cmd in (1, 7):
-                self.planner.takeoff(now, est, height, yaw, duration)
-            else:
-                self.planner.land(now, est, height, yaw, duration)
-        elif cmd == 4:
-            _, rel, x, y, z, yaw, duration = struct.unpack_from("<BBfffff", p, 1)
-            self.planner.go_to(now, est, (x, y, z), yaw, duration, relative=bool(rel))
-        elif cmd == 12:
-            _, rel, lin, x, y, z, yaw, duration = struct.unpack_from("<BBBfffff", p, 1)
-            self.planner.go_to(now, est, (x, y, z), yaw, duration, relative=bool(rel), linear=bool(lin))
+    def hl_started(self):
+        """A plan was started: the HL commander steers unless a streamed setpoint holds priority."""
         self._hl_finished = False
         if self.priority != PRIO_CRTP:
             self.priority = PRIO_HIGHLEVEL
-        return 0
 
     # ---- supervisor
     @property

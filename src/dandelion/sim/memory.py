@@ -67,7 +67,12 @@ class ByteMemory(Memory):
         super().__init__(mem_type, size)
         self.data = bytearray([fill]) * size
         self.data[:len(init)] = init
+        self.written = bytearray(size)      # 1 where a client (or the factory config block) wrote
+        self.written[:len(init)] = b"\1" * len(init)
         self.writes = 0
+
+    def was_written(self, start, end) -> bool:
+        return all(self.written[max(0, start):min(end, self.size)])
 
     def read(self, addr, n):
         return bytes(self.data[addr:addr + n]) if self.fits(addr, n) else None
@@ -76,6 +81,7 @@ class ByteMemory(Memory):
         if not self.fits(addr, len(data)):
             return False
         self.data[addr:addr + len(data)] = data
+        self.written[addr:addr + len(data)] = b"\1" * len(data)
         self.writes += 1
         return True
 

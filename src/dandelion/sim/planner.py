@@ -98,6 +98,7 @@ class Planner:
         self._T = 0.0
         self._c = None          # (8, 4): x, y, z, yaw
         self._linear = None     # (start (4,), end (4,)) for linear go_to
+        self._is_trajectory = False
 
     def stop(self):
         self.state = PlannerState.IDLE
@@ -113,7 +114,9 @@ class Planner:
     def evaluate(self, now: float):
         if self.state is PlannerState.IDLE:
             return None
-        t = min(max(now - self._t0, 0.0), self._T)
+        t = max(now - self._t0, 0.0)
+        if not self._is_trajectory:       # a trajectory itself holds its end at rest; a piece stops at T
+            t = min(t, self._T)
         if self._linear is not None:
             start, end = self._linear
             f = t / self._T if self._T > 0 else 1.0
@@ -134,6 +137,7 @@ class Planner:
         p0 = np.append(start.pos, start.yaw)
         p1 = np.append(end_pos, start.yaw + dyaw)
         self._t0, self._T, self.state = float(now), float(duration_s), state
+        self._is_trajectory = False
         if linear:
             self._c, self._linear = None, (p0, p1)
         else:
@@ -160,6 +164,13 @@ class Planner:
         s = Goal(s.pos, np.zeros(3), np.zeros(3), s.yaw)
         self._plan(now, s, [s.pos[0], s.pos[1], height_m], s.yaw if yaw_rad is None else yaw_rad,
                    duration_s, PlannerState.LANDING)
+
+    def start_trajectory(self, now, trajectory):
+        """Fly a trajectory (trajectory.Piecewise, already shifted/rotated), starting now."""
+        self._t0, self._T, self.state = float(now), float(trajectory.duration), PlannerState.FLYING
+        self._c, self._linear = trajectory, None
+        self._fast = trajectory
+        self._is_trajectory = True
 
     def go_to(self, now, estimate: Goal, pos, yaw_rad, duration_s, relative=False, linear=False):
         s = self._start(now, estimate)
