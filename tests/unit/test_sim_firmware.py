@@ -40,7 +40,7 @@ def test_link_source_version_and_toc_info():
     (src,) = s.inject(1, P.packet(15, 1, b"\0"))
     assert src[1:19] == b"Bitcraze Crazyflie" and len(src) == 31
     (ver,) = s.inject(1, P.packet(13, 1, b"\0"))
-    assert ver[1:] == bytes([0, 12])
+    assert ver[1:] == bytes([0, 12, 0, 0, 0]), "int32 protocol version, as platformservice.c"
     (info,) = s.inject(1, P.packet(5, 0, b"\x03"))
     cmd, count, crc = struct.unpack_from("<BHI", info, 1)
     assert (cmd, count, crc) == (3, len(s.log_toc), s.log_toc.crc)
@@ -422,7 +422,10 @@ def test_latency_fault_delays_every_reply():
             for _ in range(3):
                 t0 = time.monotonic()
                 c.send(P.packet(15, 0, struct.pack("<Bd", 0, 1.0)))
-                assert c.recv(64)[0] == P.header(15, 0)
+                r = c.recv(64)
+                while r[0] == P.header(0, 0):        # the boot text, queued for the first client
+                    r = c.recv(64)
+                assert r[0] == P.header(15, 0)
                 # 50 ms each way: the round trip can be late on a loaded machine, never early.
                 assert time.monotonic() - t0 >= 0.1
     finally:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import logging
 import math
 import struct
+import zlib
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DE
 from .hl_commander import HighLevelCommander
 from .memory import MemoryPort
 from .params import ParamPort, PersistentStore, stock_entries
+from .platform import PlatformPort, boot_text, console_packets
 from .planner import Planner, PlannerState
 from . import stock_toc
 
@@ -324,6 +326,13 @@ class DroneFirmware:
         self.param_port.load_stored()
         self.memory = MemoryPort(self)
         self.hl = HighLevelCommander(self)
+        self.platform = PlatformPort(self)
+        cpu = [zlib.crc32(name.encode()) & 0xFFFFFFFF, 0x33385103, 0x00320042]     # the MCU's unique id
+        for k in range(3):
+            if f"cpu.id{k}" in param_toc.index:
+                self.params[param_toc.index[f"cpu.id{k}"]] = cpu[k]
+        # The boot text waits in the console queue until a client talks to the drone.
+        self.console_out = console_packets(boot_text(name, (cpu[2] << 64) | (cpu[1] << 32) | cpu[0]))
         self.pending_param_pushes = []
 
     # ---- params
@@ -429,6 +438,11 @@ class DroneFirmware:
             out = []
         return (out or []) + self.pushes()
 
+    def take_console(self):
+        """Console packets waiting for a connected client (the boot text), once."""
+        out, self.console_out = self.console_out, []
+        return out
+
     def _warn(self, key, msg, *args):
         if key not in self._warned:
             self._warned.add(key)
@@ -445,19 +459,8 @@ class DroneFirmware:
             return [P.packet(P.PORT_LINKCTRL, 1, P.LINK_SOURCE.ljust(P.MAX_PAYLOAD, b"\0"))]
         return []         # 2: sink
 
-    def _platform(self, ch, p, now):
-        if ch == 1:
-            if p[0] == 0:
-                return [P.packet(P.PORT_PLATFORM, 1, bytes([0, P.PROTOCOL_VERSION]))]
-            if p[0] == 1:
-                return [P.packet(P.PORT_PLATFORM, 1, b"\x01dandelion-sim")]
-            return []
-        if ch == 0 and p:
-            if p[0] == 1 and len(p) > 1:            # legacy arming request
-                self._arm(bool(p[1]))
-            elif p[0] == 2:                          # legacy crash recovery
-                self._recover()
-        return []
+    def _platform(self, ch, p, now):     # port 13 (platform.py)
+        return self.platform.handle(ch, p, now)
 
     def _mem(self, ch, p, now):          # port 4 (memory.py)
         return self.memory.handle(ch, p, now)
@@ -476,6 +479,15 @@ class DroneFirmware:
             return []
         self._warn(("toccmd", port, cmd), "unsupported TOC command %d on port %d (protocol v1?)", cmd, port)
         return []
+
+    LED_NAMES = ("blue_l", "green_l", "red_l", "green_r", "red_r", "blue_r")
+
+    @property
+    def leds(self):
+        """{led: on} while led.bitmask overrides the LED sequencer (bit 7 set), else None (led.c)."""
+        if not self.led_bitmask & 0x80:
+            return None
+        return {n: bool(self.led_bitmask & (1 << i)) for i, n in enumerate(self.LED_NAMES)}
 
     # ---- params (params.py)
     def _param(self, ch, p, now):

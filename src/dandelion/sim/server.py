@@ -578,6 +578,8 @@ class SimServer:
             if data != P.SCAN_PROBE:
                 lk.client = addr
             replies = self.fw[k].handle(data, self.now())
+            if data != P.SCAN_PROBE:
+                replies += self.fw[k].take_console()     # a client is connected: the queued boot text
             edges = self._collect_edges(k)
         for r in replies:
             self._send(k, r, addr, after_latency=False)
