@@ -116,3 +116,22 @@ def test_enhighlevel_is_deprecated_and_does_not_gate_the_hl_commander():
     for _ in range(150):
         s.step(0.01)
     assert s.truth().position[0][2] > 0.3
+
+
+def test_motor_power_set_drives_the_motors_open_loop():
+    from dandelion.sim import testing as T
+    s = new()
+    toc = s.param_toc
+    s.inject(1, T.param_write(toc, "motorPowerSet.m1", 20000))
+    s.step(0.5)
+    assert not s.truth().motors_on[0], "m1 alone does nothing until motorPowerSet.enable"
+    s.inject(1, T.param_write(toc, "motorPowerSet.enable", 2))      # all motors at m1
+    s.step(0.5)
+    t = s.truth()
+    assert t.motors_on[0] and t.position[0][2] == 0.0, "below hover thrust: spinning on the ground"
+    s.inject(1, T.param_write(toc, "motorPowerSet.m1", 45000))
+    s.step(0.5)
+    assert s.truth().position[0][2] > 0.05, "above hover thrust: it lifts off"
+    s.inject(1, T.param_write(toc, "motorPowerSet.enable", 0))
+    s.step(0.2)
+    assert not s.truth().motors_on[0]

@@ -174,7 +174,9 @@ _LOG_GETTERS.update({
     "sys.isTumbled": _zero,
 })
 for _m in ("m1", "m2", "m3", "m4"):
-    _LOG_GETTERS[f"motor.{_m}"] = lambda fw, s: fw._thrust(s)
+    _LOG_GETTERS[f"motor.{_m}"] = (lambda m: lambda fw, s: (
+        fw.param(f"motorPowerSet.{m}") if fw.param("motorPowerSet.enable") == 1 else
+        fw.param("motorPowerSet.m1") if fw.param("motorPowerSet.enable") in (2, 3) else fw._thrust(s)))(_m)
 
 
 # ---------------------------------------------------------------------------------------- battery
@@ -815,7 +817,24 @@ class DroneFirmware:
             self._update_yaw(dt)
         return out
 
+    def motor_power_override(self):
+        """The mean PWM (0..65535) forced by motorPowerSet.enable 1 (m1..m4) or 2 (all m1), else None
+        (motors.c). The model has one thrust: the mean of the four drives it, no torque."""
+        if "motorPowerSet.enable" not in self.param_toc.index:
+            return None
+        mode = self.param("motorPowerSet.enable")
+        if mode == 1:
+            return sum(self.param(f"motorPowerSet.m{i}") for i in range(1, 5)) / 4.0
+        if mode in (2, 3):
+            return float(self.param("motorPowerSet.m1"))
+        return None
+
     def _select(self, now) -> ControlOut:
+        pwm = self.motor_power_override()
+        if pwm is not None:          # open loop: the thrust of the forced PWM, no attitude (level)
+            if pwm <= 0:
+                return ControlOut(False)
+            return ControlOut(True, (MODE_ACC,) * 3, None, None, np.array([0.0, 0.0, G * pwm / HOVER_THRUST - G]))
         sp = self.stream
         # The HL commander steers once the stream is relaxed (or gone) and it has a plan.
         if self.priority != PRIO_CRTP and not self.planner.is_idle():
