@@ -122,8 +122,9 @@ def test_die_hang_and_battery_critical_the_others_keep_flying(flight4):
 
 
 def test_five_percent_packet_loss_with_resending(monkeypatch):
-    """5 % loss each way on every drone; cflib's 0.2 s resend (off by default over UDP) carries the
-    connect and the param writes; the watchdog does not cry wolf; the drones fly and vibrate."""
+    """5 % loss each way on every drone from the end of cflib's handshake; cflib's 0.2 s resend (off by
+    default over UDP) carries the connect and the param writes; the watchdog does not cry wolf; the drones
+    fly and vibrate."""
     from cflib.crtp.udpdriver import UdpDriver
     orig = UdpDriver.__init__
 
@@ -131,16 +132,21 @@ def test_five_percent_packet_loss_with_resending(monkeypatch):
         orig(self)
         self.needs_resending = True
     monkeypatch.setattr(UdpDriver, "__init__", init)
-    # The sim applies the fault from its start, before cflib connects.
+    # The loss starts with the first request after cflib's handshake: cflib sends the link-source and
+    # protocol-version requests without an expected reply, so losing either hangs its connect for good,
+    # resending or not (a property of cflib over UDP, not of the driver).
     from dandelion.sim import server as sim_server
-    orig_start = sim_server.SimServer.start
+    from dandelion.sim import protocol as P
+    orig_process = sim_server.SimServer._process
 
-    def start_lossy(self):
-        orig_start(self)
-        for nm in self.names:
-            self.set_fault(nm, drop=0.05)
-    monkeypatch.setattr(sim_server.SimServer, "start", start_lossy)
-    f = Flight(3, land_duration_s=1.0)
+    def process(self, k, data, addr):
+        orig_process(self, k, data, addr)
+        if data[:2] == bytes([P.header(P.PORT_PLATFORM, 1), 0]) and self.links[k].drop == 0:
+            self.set_fault(self.names[k], drop=0.05)       # the protocol version was asked: handshake done
+    monkeypatch.setattr(sim_server.SimServer, "_process", process)
+    # The stock TOCs are ~1150 round trips uncached; every lost one waits cflib's 0.2 s resend, so an
+    # uncached connect through 5 % loss takes ~30 s per drone: allow two minutes.
+    f = Flight(3, land_duration_s=1.0, connect_timeout_s=120.0, params_timeout_s=120.0)
     try:
         assert all(f.connected.values()), f.events
         assert f.sim.param("cf1", "stabilizer.estimator") == 2
