@@ -19,37 +19,11 @@ from cflib.crazyflie.swarm import CachedCfFactory, Swarm
 from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
 from cflib.positioning.position_hl_commander import PositionHlCommander
 
-from dandelion.sim.server import SimServer
-from dandelion.sim.testing import LogCollector
+from dandelion.sim.testing import LogCollector, wait_until
 
 cflib.crtp.init_drivers()
 
 POS_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z")
-
-
-@pytest.fixture
-def sim():
-    servers = []
-
-    def make(count=1, **kw):
-        kw.setdefault("base_port", 0)
-        s = SimServer(count, **kw).start()
-        servers.append(s)
-        return s
-    try:
-        yield make
-    finally:
-        for s in servers:
-            s.stop()
-
-
-def wait_until(pred, timeout_s=10.0, step_s=0.02):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step_s)
-    return pred()
 
 
 def start_log(scf, names, period_ms, name="pos"):
@@ -229,19 +203,31 @@ def test_hung_drone_goes_silent_without_connection_lost(sim):
         assert wait_until(lambda: col.count() > n_log, 3), "log data resumes once the hang is lifted"
 
 
-def test_connect_through_packet_loss_with_resending(sim, monkeypatch):
+def test_connect_through_packet_loss_with_resending(sim, monkeypatch, tmp_path):
     """cflib's UDP driver never resends (needs_resending False, set in __init__); with it switched on,
-    its 0.2 s resend carries a connect through 20 % loss each way."""
+    its 0.2 s resend carries a cached connect (param values and extended types: ~420 round trips)
+    through 10 % loss each way. The loss starts after cflib's handshake, whose two requests cflib sends
+    without an expected reply (losing one hangs cflib for good, resending or not)."""
     from cflib.crtp.udpdriver import UdpDriver
+    from dandelion.sim import protocol as P
+    s = sim(1, seed=3)
+    cache = str(tmp_path)
+    with SyncCrazyflie(s.uris[0], cf=Crazyflie(rw_cache=cache)) as scf:
+        scf.wait_for_params()                        # warms the TOC cache, as a lab's first connect
     orig = UdpDriver.__init__
 
     def init(self):
         orig(self)
         self.needs_resending = True
     monkeypatch.setattr(UdpDriver, "__init__", init)
-    s = sim(1, seed=3)
-    s.set_fault(1, drop=0.2)
-    with SyncCrazyflie(s.uris[0]) as scf:
+    orig_process = s._process
+
+    def process(k, data, addr):
+        orig_process(k, data, addr)
+        if data[:2] == bytes([P.header(P.PORT_PLATFORM, 1), 0]):
+            s.set_fault(1, drop=0.1)
+    monkeypatch.setattr(s, "_process", process)
+    with SyncCrazyflie(s.uris[0], cf=Crazyflie(rw_cache=cache)) as scf:
         scf.wait_for_params()
         assert scf.cf.param.get_value("sound.freq") == "4000"
     st = s.link_stats(1)

@@ -3,7 +3,6 @@ of a bare Crazyflie 2.1, the EEPROM config block, trajectory memory upload and r
 tester, and EIO for reads and writes past a memory's end (crtp_mem.c). No assertion on wall-clock speed."""
 import threading
 
-import pytest
 
 import cflib.crtp
 from cflib.crazyflie.mem import MemoryElement
@@ -13,25 +12,9 @@ Poly = Poly4D.Poly
 from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
 
 from dandelion.sim import memory as M
-from dandelion.sim.server import SimServer
+from dandelion.sim.testing import wait_until
 
 cflib.crtp.init_drivers()
-
-
-@pytest.fixture
-def sim():
-    servers = []
-
-    def make(count=1, **kw):
-        kw.setdefault("base_port", 0)
-        s = SimServer(count, **kw).start()
-        servers.append(s)
-        return s
-    try:
-        yield make
-    finally:
-        for s in servers:
-            s.stop()
 
 
 class Waiter:
@@ -49,57 +32,41 @@ class Waiter:
         return self.args
 
 
-def read_mem(cf, mem, addr, n, timeout_s=10.0):
-    """(ok, data) of a raw read through cflib's memory handler."""
+def answer(cf, ok_caller, fail_caller, mem, addr, request, timeout_s=10.0):
+    """Send a memory request and wait for cflib's OK or failed callback for (mem, addr):
+    ("ok", args) or ("failed", None); asserts an answer came."""
     ok, bad = Waiter(), Waiter()
 
-    def on_data(m, a, data):
+    def on_ok(m, a, *args):
         if m.id == mem.id and a == addr:
-            ok(bytes(data))
+            ok(*args)
 
     def on_fail(m, a, *_):
         if m.id == mem.id and a == addr:
             bad()
-    cf.mem.mem_read_cb.add_callback(on_data)
-    cf.mem.mem_read_failed_cb.add_callback(on_fail)
+    ok_caller.add_callback(on_ok)
+    fail_caller.add_callback(on_fail)
     try:
-        cf.mem.read(mem, addr, n)
-        end = threading.Event()
-        for _ in range(int(timeout_s / 0.02)):
-            if ok.ev.is_set() or bad.ev.is_set():
-                break
-            end.wait(0.02)
-        return (True, ok.args[0]) if ok.ev.is_set() else (False, None) if bad.ev.is_set() else (None, None)
+        request()
+        assert wait_until(lambda: ok.ev.is_set() or bad.ev.is_set(), timeout_s), "no memory answer"
+        return ("ok", ok.args) if ok.ev.is_set() else ("failed", None)
     finally:
-        cf.mem.mem_read_cb.remove_callback(on_data)
-        cf.mem.mem_read_failed_cb.remove_callback(on_fail)
+        ok_caller.remove_callback(on_ok)
+        fail_caller.remove_callback(on_fail)
 
 
-def write_mem(cf, mem, addr, data, timeout_s=10.0):
+def read_mem(cf, mem, addr, n):
+    """(True, data) or (False, None) of a raw read through cflib's memory handler."""
+    got, args = answer(cf, cf.mem.mem_read_cb, cf.mem.mem_read_failed_cb, mem, addr,
+                       lambda: cf.mem.read(mem, addr, n))
+    return (True, bytes(args[0])) if got == "ok" else (False, None)
+
+
+def write_mem(cf, mem, addr, data):
     """True on the firmware's OK, False on its EIO."""
-    ok, bad = Waiter(), Waiter()
-
-    def on_ok(m, a):
-        if m.id == mem.id:
-            ok()
-
-    def on_fail(m, a, *_):
-        if m.id == mem.id:
-            bad()
-    cf.mem.mem_write_cb.add_callback(on_ok)
-    cf.mem.mem_write_failed_cb.add_callback(on_fail)
-    try:
-        cf.mem.write(mem, addr, data)
-        ev = threading.Event()
-        for _ in range(int(timeout_s / 0.02)):
-            if ok.ev.is_set() or bad.ev.is_set():
-                break
-            ev.wait(0.02)
-        assert ok.ev.is_set() or bad.ev.is_set(), "no write answer"
-        return ok.ev.is_set()
-    finally:
-        cf.mem.mem_write_cb.remove_callback(on_ok)
-        cf.mem.mem_write_failed_cb.remove_callback(on_fail)
+    got, _ = answer(cf, cf.mem.mem_write_cb, cf.mem.mem_write_failed_cb, mem, addr,
+                    lambda: cf.mem.write(mem, addr, data))
+    return got == "ok"
 
 
 def test_memory_toc_of_a_bare_cf21_and_the_config_block(sim):

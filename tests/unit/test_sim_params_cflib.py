@@ -7,7 +7,6 @@ Each test starts its own sim on free ports. No assertion depends on wall-clock s
 import json
 import struct
 import threading
-import time
 
 import pytest
 
@@ -18,35 +17,10 @@ from cflib.crtp.crtpstack import CRTPPort
 
 from dandelion.sim import stock_toc
 from dandelion.sim.params import BOOT_VALUES
-from dandelion.sim.server import SimServer
 from dandelion.sim import protocol as P
+from dandelion.sim.testing import wait_until
 
 cflib.crtp.init_drivers()
-
-
-@pytest.fixture
-def sim():
-    servers = []
-
-    def make(count=1, **kw):
-        kw.setdefault("base_port", 0)
-        s = SimServer(count, **kw).start()
-        servers.append(s)
-        return s
-    try:
-        yield make
-    finally:
-        for s in servers:
-            s.stop()
-
-
-def wait_until(pred, timeout_s=10.0, step_s=0.02):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step_s)
-    return pred()
 
 
 def expected_text(code, value):
@@ -75,6 +49,9 @@ def test_every_stock_param_reads_back_with_its_boot_value_and_default(sim):
         for group, name, code, persistent, default, _cb in stock_toc.PARAMS:
             full = f"{group}.{name}"
             want = BOOT_VALUES.get(full, default) if full != "sound.neffect" else 14
+            if group == "cpu" and name.startswith("id"):
+                want = s.param(1, full)                   # the MCU's unique id, per drone
+                assert want != 0
             if p.get_value(full) != expected_text(code, want):
                 wrong.append((full, p.get_value(full), want))
             el = p.toc.get_element_by_complete_name(full)

@@ -2,10 +2,7 @@
 platform's version queries, the console's boot text, cflib's link statistics (latency from its pings),
 arming through the supervisor and the deprecated platform path. No assertion on wall-clock speed."""
 import math
-import threading
-import time
 
-import pytest
 
 import cflib.crtp
 from cflib.crazyflie import Crazyflie
@@ -13,28 +10,13 @@ from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
 from cflib.crtp.crtpstack import CRTPPacket, CRTPPort
 
 from dandelion.sim.platform import DEVICE_TYPE_NAME, FIRMWARE_VERSION
-from dandelion.sim.server import SimServer
+from dandelion.sim.testing import wait_until
 
 cflib.crtp.init_drivers()
 
 
-@pytest.fixture
-def sim():
-    s = SimServer(1, base_port=0).start()
-    try:
-        yield s
-    finally:
-        s.stop()
-
-
-def wait_until(pred, timeout_s=10.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end and not pred():
-        time.sleep(0.02)
-    return pred()
-
-
 def test_versions_console_boot_text_and_latency(sim):
+    sim = sim(1)
     cf = Crazyflie()
     text = []
     cf.console.receivedChar.add_callback(text.append)
@@ -71,6 +53,7 @@ def test_versions_console_boot_text_and_latency(sim):
 
 
 def test_arming_via_supervisor_and_the_deprecated_platform_channel(sim):
+    sim = sim(1)
     with SyncCrazyflie(sim.uris[0]) as scf:
         cf = scf.cf
         fw = sim.firmware(1)

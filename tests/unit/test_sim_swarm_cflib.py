@@ -4,12 +4,9 @@ it flies. No assertion on wall-clock speed."""
 import importlib.util
 import os
 import threading
-import time
 
 import numpy as np
-import pytest
 
-from dandelion.sim.server import SimServer
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SCRIPT = os.path.join(HERE, "..", "..", "examples", "swarm_leds_go_to.py")
@@ -22,17 +19,8 @@ def load_script():
     return mod
 
 
-@pytest.fixture
-def sim():
-    s = SimServer(4, base_port=0, initial_positions=[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0],
-                                                     [1.0, 1.0, 0.0]]).start()
-    try:
-        yield s
-    finally:
-        s.stop()
-
-
 def test_four_drone_swarm_script_with_leds_and_relative_go_to(sim, tmp_path):
+    sim = sim(4, initial_positions=[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 1.0, 0.0]])
     mod = load_script()
     start = sim.truth().position.copy()
     done, error = threading.Event(), []

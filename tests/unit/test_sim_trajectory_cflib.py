@@ -6,7 +6,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 
 import cflib.crtp
 from cflib.crazyflie.mem import MemoryElement
@@ -14,18 +13,9 @@ from cflib.crazyflie.mem.trajectory_memory import Poly4D
 from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
 
 from dandelion.sim.figure8 import figure8_pieces, figure8_point
-from dandelion.sim.server import SimServer
+from dandelion.sim.testing import wait_until
 
 cflib.crtp.init_drivers()
-
-
-@pytest.fixture
-def sim():
-    s = SimServer(1, base_port=0, initial_positions=[[0.5, 0.5, 0.0]]).start()
-    try:
-        yield s
-    finally:
-        s.stop()
 
 
 def mocap(scf, s, stop):
@@ -35,15 +25,8 @@ def mocap(scf, s, stop):
         time.sleep(0.02)
 
 
-def wait_until(pred, timeout_s):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end and not pred():
-        time.sleep(0.02)
-    return pred()
-
-
 def test_upload_and_fly_a_figure8_within_5cm(sim):
-    s = sim
+    s = sim(1, initial_positions=[[0.5, 0.5, 0.0]])
     pieces = figure8_pieces()
     with SyncCrazyflie(s.uris[0]) as scf:
         cf = scf.cf
@@ -69,7 +52,7 @@ def test_upload_and_fly_a_figure8_within_5cm(sim):
             err, seen = [], set()
             while True:
                 tr = s.truth()
-                t = tr.time_s - t0
+                t = tr.physics_time_s - t0
                 if t > 12.0:
                     break
                 if t >= 0 and round(t, 2) not in seen:

@@ -65,6 +65,7 @@ class Truth:
     crashed: np.ndarray         # (N,) bool
     alive: np.ndarray           # (N,) bool: the drone's port is open (not killed)
     vbat: np.ndarray            # (N,) V
+    physics_time_s: float = None    # the physics' own time of this state (behind time_s in a host stall)
 
     def record(self, i: int) -> dict:
         return {k: (getattr(self, k)[i].tolist() if isinstance(getattr(self, k), np.ndarray) else None)
@@ -698,7 +699,7 @@ class SimServer:
                 s = self._sensors(k)
                 quat[k] = _quaternion(s.roll_deg, s.pitch_deg, yaw[k])
             return Truth(
-                time_s=self.now(), names=list(self.names), position=d.position.copy(),
+                time_s=self.now(), physics_time_s=self._t, names=list(self.names), position=d.position.copy(),
                 velocity=d.velocity.copy(), acceleration=d.acceleration.copy(), yaw_deg=yaw, quaternion=quat,
                 estimate=d.position + self.est_off, motors_on=d.motors_on.copy(),
                 vibrating=np.array([fw.motor.on for fw in self.fw]),

@@ -127,3 +127,13 @@ class LogCollector:
                     return False
                 self._cv.wait(left)
             return True
+
+
+def wait_until(pred, timeout_s=10.0, step_s=0.02) -> bool:
+    """Poll pred() until it is true or timeout_s passes (for tests against a running sim); its last value."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step_s)
+    return bool(pred())
