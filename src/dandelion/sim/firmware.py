@@ -1,4 +1,7 @@
-"""One simulated Crazyflie's firmware: CRTP packet handling, params, log blocks, commander, supervisor.
+"""One simulated Crazyflie's firmware: CRTP dispatch, streamed setpoints, localization, supervisor,
+battery and the commander's output. Ports with their own module: params (params.py), logging
+(log_port.py), memory (memory.py), high-level commander (hl_commander.py, trajectory.py), platform and
+console (platform.py).
 
 Pure and time-injected: ``handle(datagram, now)`` returns the reply datagrams, ``control(now, ...)``
 gives the setpoint the onboard controller tracks (in the estimate frame), ``due_log_packets(now)``
@@ -12,7 +15,8 @@ Rules kept from crazyflie-firmware (spec crtp.md):
   keep the height loop); older than 2 s → motors off, and if the drone was flying it is locked until
   reboot (supervisor "locked").
 - notify-setpoint-stop sets the last setpoint's age to 2 s − remain, as the firmware does.
-- High-level commander: takeoff, land, go_to, stop (planner.py); when a land ends the motors stop.
+- High-level commander: takeoff, land, go_to, trajectories, stop (hl_commander.py, planner.py); when a
+  land ends the motors stop.
 - Supervisor: bitfield, arm/disarm, crash recovery, emergency stop (and its 1 s watchdog).
 - Buzzer deck params drive the vibromotor model (buzzer.py). Firmware "dandelion" (the paper's modified
   firmware) adds the vibro.freq / vibro.duty params, applied when the write is handled (buzzer.py).
@@ -31,6 +35,7 @@ import numpy as np
 from . import protocol as P
 from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
 from .hl_commander import HighLevelCommander
+from .log_port import LogPort
 from .memory import MemoryPort
 from .params import ParamPort, PersistentStore, stock_entries
 from .platform import PlatformPort, boot_text, console_packets
@@ -46,8 +51,6 @@ SHUTDOWN_TIMEOUT_S = 2.0      # COMMANDER_WDT_TIMEOUT_SHUTDOWN
 # notify-setpoint-stop(0) is not lost to host thread scheduling (the firmware: exactly remain ms).
 MIN_RELAX_REMAIN_S = 0.1
 ESTOP_WATCHDOG_S = 1.0
-LOG_MAX_BLOCKS = 16
-LOG_MAX_PAYLOAD = 26
 HOVER_THRUST = 38000.0        # legacy RPYT thrust (0..65535) that holds a ~30 g Crazyflie in hover
 
 PRIO_DISABLE, PRIO_HIGHLEVEL, PRIO_CRTP = 0, 1, 2
@@ -265,18 +268,6 @@ class ControlOut:
     acc: np.ndarray = None
 
 
-@dataclass
-class LogBlock:
-    block_id: int
-    items: list            # (toc index, fetch type code)
-    period_s: float = 0.0
-    started: bool = False
-    next_due: float = 0.0
-
-    def size(self) -> int:
-        return sum(struct.calcsize(P.LOG_TYPES[t]) for _, t in self.items)
-
-
 class DroneFirmware:
     """The firmware of one software Crazyflie. ``sensors()`` (set by the server) returns a
     ``Sensors`` snapshot of the body for log values and the HL commander's start point."""
@@ -296,7 +287,7 @@ class DroneFirmware:
         self.edges_out = []         # motor edges not yet collected by the server (take_edges)
         self.battery = Battery()
         self.planner = Planner()
-        self.log_blocks = {}
+        self.log_port = LogPort(self)
         self.priority = PRIO_DISABLE
         self.stream = None
         self.stream_t = -math.inf
@@ -495,99 +486,17 @@ class DroneFirmware:
     def _param(self, ch, p, now):
         return self.param_port.handle(ch, p, now)
 
-    # ---- logging
+    # ---- logging (log_port.py)
     def _logging(self, ch, p, now):
-        if ch == 0:
-            return self._toc(self.log_toc, P.PORT_LOGGING, p)
-        if ch != 1:
-            return []
-        cmd = p[0]
+        return self.log_port.handle(ch, p, now)
 
-        def reply(block, err):
-            return [P.packet(P.PORT_LOGGING, 1, bytes([cmd, block & 0xFF, err]))]
-
-        if cmd == 5:                                   # reset
-            self.log_blocks.clear()
-            return [P.packet(P.PORT_LOGGING, 1, bytes([5, 0, 0]))]
-        block = p[1]
-        if cmd in (6, 7, 0, 1):                        # create / append (V2: u16 ids; V1: u8 ids)
-            v2 = cmd in (6, 7)
-            step = 3 if v2 else 2
-            raw = p[2:]
-            if len(raw) % step:
-                return reply(block, P.E2BIG)
-            items = []
-            for k in range(0, len(raw), step):
-                t = raw[k] & 0x0F
-                vid = struct.unpack_from("<H", raw, k + 1)[0] if v2 else raw[k + 1]
-                if vid >= len(self.log_toc) or t not in P.LOG_TYPES:
-                    return reply(block, P.ENOENT)
-                items.append((vid, t))
-            if cmd in (6, 0):
-                if block in self.log_blocks:
-                    return reply(block, P.EEXIST)
-                if len(self.log_blocks) >= LOG_MAX_BLOCKS:
-                    return reply(block, P.ENOMEM)
-                b = LogBlock(block, items)
-                if b.size() > LOG_MAX_PAYLOAD:
-                    return reply(block, P.E2BIG)
-                self.log_blocks[block] = b
-                return reply(block, 0)
-            b = self.log_blocks.get(block)
-            if b is None:
-                return reply(block, P.ENOENT)
-            if LogBlock(block, b.items + items).size() > LOG_MAX_PAYLOAD:
-                return reply(block, P.E2BIG)
-            b.items.extend(items)
-            return reply(block, 0)
-        b = self.log_blocks.get(block)
-        if cmd == 3:                                   # start [03, block, period in 10 ms]
-            if b is None:
-                return reply(block, P.ENOENT)
-            period = p[2] if len(p) > 2 else 0
-            b.period_s = max(1, period) * 0.010
-            b.started = True
-            b.next_due = now + b.period_s
-            return reply(block, 0)
-        if cmd == 4:                                   # stop
-            if b is None:
-                return reply(block, P.ENOENT)
-            b.started = False
-            return reply(block, 0)
-        if cmd == 2:                                   # delete
-            if b is None:
-                return reply(block, P.ENOENT)
-            del self.log_blocks[block]
-            return reply(block, 0)
-        self._warn(("logcmd", cmd), "unsupported log command %d", cmd)
-        return []
+    @property
+    def log_blocks(self):
+        return self.log_port.blocks
 
     def due_log_packets(self, now: float):
         """Log data packets due at ``now``: [block, 24-bit ms timestamp, values...] on 5:2."""
-        out = []
-        for b in self.log_blocks.values():
-            if not b.started or now < b.next_due:
-                continue
-            # Deadline scheduled on the block's own grid; if far behind, skip ahead instead of bursting.
-            b.next_due += b.period_s
-            if b.next_due < now - b.period_s:
-                b.next_due = now + b.period_s
-            vals = self.log_values([vid for vid, _ in b.items])
-            ts = int((now - self.boot_time_s) * 1000) & 0xFFFFFF
-            body = bytearray((b.block_id, ts & 0xFF, (ts >> 8) & 0xFF, (ts >> 16) & 0xFF))
-            for (vid, t), v in zip(b.items, vals):
-                fmt = P.LOG_TYPES[t]
-                if fmt not in ("<f", "<e"):
-                    v = int(v)
-                    bits = 8 * struct.calcsize(fmt)
-                    v = max(-(1 << (bits - 1)), min((1 << (bits - 1)) - 1, v)) if fmt.islower() else \
-                        max(0, min((1 << bits) - 1, v))
-                try:
-                    body += struct.pack(fmt, v)
-                except (OverflowError, struct.error):
-                    body += struct.pack(fmt, 0)
-            out.append(P.packet(P.PORT_LOGGING, 2, bytes(body)))
-        return out
+        return self.log_port.due_packets(now)
 
     def log_values(self, vids=None):
         """Current values of log TOC variables (all, or the TOC indices ``vids``), in that order."""
