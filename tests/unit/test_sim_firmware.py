@@ -40,12 +40,13 @@ def test_link_source_version_and_toc_info():
     (src,) = s.inject(1, P.packet(15, 1, b"\0"))
     assert src[1:19] == b"Bitcraze Crazyflie" and len(src) == 31
     (ver,) = s.inject(1, P.packet(13, 1, b"\0"))
-    assert ver[1:] == bytes([0, 12])
+    assert ver[1:] == bytes([0, 12, 0, 0, 0]), "int32 protocol version, as platformservice.c"
     (info,) = s.inject(1, P.packet(5, 0, b"\x03"))
     cmd, count, crc = struct.unpack_from("<BHI", info, 1)
     assert (cmd, count, crc) == (3, len(s.log_toc), s.log_toc.crc)
     (item,) = s.inject(1, P.packet(5, 0, struct.pack("<BH", 2, 0)))
-    assert item[5:].split(b"\0")[:2] == [b"stateEstimate", b"x"] and item.endswith(b"\0")
+    first = s.log_toc.entries[0]
+    assert item[5:].split(b"\0")[:2] == [first.group.encode(), first.name.encode()] and item.endswith(b"\0")
     (echo,) = s.inject(1, P.packet(15, 0, struct.pack("<Bd", 0, 123.5)))
     assert echo == P.packet(15, 0, struct.pack("<Bd", 0, 123.5))
     assert s.inject(1, b"\xff") == [b"\xff"]
@@ -82,8 +83,9 @@ def test_param_read_write_echo_and_errors():
     assert s.param(1, "deck.bcBuzzer") == 1
     (bad,) = s.inject(1, P.packet(2, 2, struct.pack("<HB", 999, 1)))
     assert bad[3] == P.ENOENT
-    assert s.inject(1, P.packet(2, 2, struct.pack("<H", toc.index["sound.freq"]) + b"\x01")) == [], \
-        "wrong value size: ignored, not crashed"
+    short = P.packet(2, 2, struct.pack("<H", toc.index["sound.freq"]) + b"\x01")
+    assert s.inject(1, short) == [short], "a short value is taken as the param's type and echoed (param_logic.c)"
+    assert s.param(1, "sound.freq") == 1
     # kalman.resetEstimation is cleared by the firmware itself and pushed as 2:3.
     out = s.inject(1, T.param_write(toc, "kalman.resetEstimation", 1))
     push = [o for o in out if o[0] == P.header(2, 3)]
@@ -420,7 +422,10 @@ def test_latency_fault_delays_every_reply():
             for _ in range(3):
                 t0 = time.monotonic()
                 c.send(P.packet(15, 0, struct.pack("<Bd", 0, 1.0)))
-                assert c.recv(64)[0] == P.header(15, 0)
+                r = c.recv(64)
+                while r[0] == P.header(0, 0):        # the boot text, queued for the first client
+                    r = c.recv(64)
+                assert r[0] == P.header(15, 0)
                 # 50 ms each way: the round trip can be late on a loaded machine, never early.
                 assert time.monotonic() - t0 >= 0.1
     finally:

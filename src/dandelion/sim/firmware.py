@@ -1,4 +1,7 @@
-"""One simulated Crazyflie's firmware: CRTP packet handling, params, log blocks, commander, supervisor.
+"""One simulated Crazyflie's firmware: CRTP dispatch, streamed setpoints, localization, supervisor,
+battery and the commander's output. Ports with their own module: params (params.py), logging
+(log_port.py), memory (memory.py), high-level commander (hl_commander.py, trajectory.py), platform and
+console (platform.py).
 
 Pure and time-injected: ``handle(datagram, now)`` returns the reply datagrams, ``control(now, ...)``
 gives the setpoint the onboard controller tracks (in the estimate frame), ``due_log_packets(now)``
@@ -12,7 +15,8 @@ Rules kept from crazyflie-firmware (spec crtp.md):
   keep the height loop); older than 2 s → motors off, and if the drone was flying it is locked until
   reboot (supervisor "locked").
 - notify-setpoint-stop sets the last setpoint's age to 2 s − remain, as the firmware does.
-- High-level commander: takeoff, land, go_to, stop (planner.py); when a land ends the motors stop.
+- High-level commander: takeoff, land, go_to, trajectories, stop (hl_commander.py, planner.py); when a
+  land ends the motors stop.
 - Supervisor: bitfield, arm/disarm, crash recovery, emergency stop (and its 1 s watchdog).
 - Buzzer deck params drive the vibromotor model (buzzer.py). Firmware "dandelion" (the paper's modified
   firmware) adds the vibro.freq / vibro.duty params, applied when the write is handled (buzzer.py).
@@ -24,13 +28,20 @@ from dataclasses import dataclass
 import logging
 import math
 import struct
+import zlib
 
 import numpy as np
 
 from . import protocol as P
 from .vibromotor import DEFAULT_FELT_THRESHOLD, DriveSignal, ErmMotor, MotorType
 from .buzzer import FIRMWARES, BuzzerDeck, MotorOutput, N_EFFECTS, VIBRO_DUTY_DEFAULT, VibroDrive
-from .planner import Goal, Planner, PlannerState
+from .hl_commander import HighLevelCommander
+from .log_port import LogPort
+from .memory import MemoryPort
+from .params import ParamPort, PersistentStore, stock_entries
+from .platform import PlatformPort, boot_text, console_packets
+from .planner import Planner, PlannerState
+from . import stock_toc
 
 log = logging.getLogger(__name__)
 
@@ -41,8 +52,6 @@ SHUTDOWN_TIMEOUT_S = 2.0      # COMMANDER_WDT_TIMEOUT_SHUTDOWN
 # notify-setpoint-stop(0) is not lost to host thread scheduling (the firmware: exactly remain ms).
 MIN_RELAX_REMAIN_S = 0.1
 ESTOP_WATCHDOG_S = 1.0
-LOG_MAX_BLOCKS = 16
-LOG_MAX_PAYLOAD = 26
 HOVER_THRUST = 38000.0        # legacy RPYT thrust (0..65535) that holds a ~30 g Crazyflie in hover
 
 PRIO_DISABLE, PRIO_HIGHLEVEL, PRIO_CRTP = 0, 1, 2
@@ -62,50 +71,11 @@ def _e(group, name, t, ro=False):
     return P.TocEntry(group, name, t, ro)
 
 
-LOG_ENTRIES = [
-    _e("stateEstimate", n, P.LOG_FLOAT) for n in ("x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az",
-                                                   "roll", "pitch", "yaw", "qx", "qy", "qz", "qw")
-] + [
-    _e("stabilizer", n, P.LOG_FLOAT) for n in ("roll", "pitch", "yaw", "thrust")
-] + [
-    _e("pm", "vbat", P.LOG_FLOAT), _e("pm", "state", P.LOG_INT8), _e("pm", "batteryLevel", P.LOG_UINT8),
-    _e("supervisor", "info", P.LOG_UINT16),
-    _e("sys", "canfly", P.LOG_UINT8), _e("sys", "isFlying", P.LOG_UINT8), _e("sys", "isTumbled", P.LOG_UINT8),
-    _e("kalman", "varPX", P.LOG_FLOAT), _e("kalman", "varPY", P.LOG_FLOAT), _e("kalman", "varPZ", P.LOG_FLOAT),
-    _e("kalman", "stateX", P.LOG_FLOAT), _e("kalman", "stateY", P.LOG_FLOAT), _e("kalman", "stateZ", P.LOG_FLOAT),
-    _e("locSrv", "x", P.LOG_FLOAT), _e("locSrv", "y", P.LOG_FLOAT), _e("locSrv", "z", P.LOG_FLOAT),
-] + [
-    _e("ctrltarget", n, P.LOG_FLOAT) for n in ("x", "y", "z", "vx", "vy", "vz", "yaw")
-] + [
-    _e("motor", n, P.LOG_UINT16) for n in ("m1", "m2", "m3", "m4")
-] + [
-    _e("sound", "on", P.LOG_UINT8),
-]
+# The stock Crazyflie 2.1 TOCs (stock_toc.py, generated from crazyflie-firmware; params.py).
+LOG_ENTRIES = [_e(g, n, t) for g, n, t, _by_function in stock_toc.LOGS]
 
-# (entry, default value)
-PARAM_ENTRIES = [
-    (_e("sound", "effect", P.P_UINT8), 0),
-    (_e("sound", "freq", P.P_UINT16), 4000),
-    (_e("sound", "neffect", P.P_UINT32, ro=True), N_EFFECTS),
-    (_e("deck", "bcBuzzer", P.P_UINT8, ro=True), 1),
-    (_e("stabilizer", "estimator", P.P_UINT8), 1),
-    (_e("stabilizer", "controller", P.P_UINT8), 1),
-    (_e("stabilizer", "stop", P.P_UINT8), 0),
-    (_e("commander", "enHighLevel", P.P_UINT8), 1),
-    (_e("kalman", "resetEstimation", P.P_UINT8), 0),
-    (_e("kalman", "initialX", P.P_FLOAT), 0.0),
-    (_e("kalman", "initialY", P.P_FLOAT), 0.0),
-    (_e("kalman", "initialZ", P.P_FLOAT), 0.0),
-    (_e("kalman", "initialYaw", P.P_FLOAT), 0.0),
-    (_e("locSrv", "extPosStdDev", P.P_FLOAT), 0.01),
-    (_e("locSrv", "extQuatStdDev", P.P_FLOAT), 4.5e-3),
-    (_e("hlCommander", "vtoff", P.P_FLOAT), 0.5),
-    (_e("hlCommander", "vland", P.P_FLOAT), 0.2),
-    (_e("supervisor", "tmblChckEn", P.P_UINT8), 1),
-    (_e("firmware", "revision0", P.P_UINT32, ro=True), 0x64616E64),   # "dand"
-    (_e("firmware", "revision1", P.P_UINT16, ro=True), 0),
-    (_e("firmware", "modified", P.P_UINT8, ro=True), 1),
-]
+# (entry, value after boot); STOCK_DEFAULTS: the static defaults the firmware answers for them.
+PARAM_ENTRIES, STOCK_DEFAULTS = stock_entries(N_EFFECTS)
 
 
 # The dandelion firmware's vibromotor params (PARAM_ADD_WITH_CALLBACK: applied at once, buzzer.py).
@@ -211,10 +181,11 @@ _LOG_GETTERS.update({
     "sys.canfly": lambda fw, s: int(fw.can_fly),
     "sys.isFlying": lambda fw, s: int(fw.motors_on),
     "sys.isTumbled": _zero,
-    "sound.on": lambda fw, s: int(fw.buzzer.on),
 })
 for _m in ("m1", "m2", "m3", "m4"):
-    _LOG_GETTERS[f"motor.{_m}"] = lambda fw, s: fw._thrust(s)
+    _LOG_GETTERS[f"motor.{_m}"] = (lambda m: lambda fw, s: (
+        fw.param(f"motorPowerSet.{m}") if fw.param("motorPowerSet.enable") == 1 else
+        fw.param("motorPowerSet.m1") if fw.param("motorPowerSet.enable") in (2, 3) else fw._thrust(s)))(_m)
 
 
 # ---------------------------------------------------------------------------------------- battery
@@ -303,25 +274,14 @@ class ControlOut:
     acc: np.ndarray = None
 
 
-@dataclass
-class LogBlock:
-    block_id: int
-    items: list            # (toc index, fetch type code)
-    period_s: float = 0.0
-    started: bool = False
-    next_due: float = 0.0
-
-    def size(self) -> int:
-        return sum(struct.calcsize(P.LOG_TYPES[t]) for _, t in self.items)
-
-
 class DroneFirmware:
     """The firmware of one software Crazyflie. ``sensors()`` (set by the server) returns a
     ``Sensors`` snapshot of the body for log values and the HL commander's start point."""
 
     def __init__(self, name: str, boot_time_s: float, log_toc: P.Toc, param_toc: P.Toc, param_defaults,
                  auto_arm: bool = True, sound_tick_s: float = 0.010, firmware: str = "stock",
-                 motor_type: MotorType = None, felt_threshold: float = DEFAULT_FELT_THRESHOLD):
+                 motor_type: MotorType = None, felt_threshold: float = DEFAULT_FELT_THRESHOLD,
+                 persistent: PersistentStore = None):
         self.name = name
         self.firmware = check_firmware(firmware)
         self.boot_time_s = float(boot_time_s)
@@ -340,12 +300,11 @@ class DroneFirmware:
         self.brake_ms = 0
         self.battery = Battery()
         self.planner = Planner()
-        self.log_blocks = {}
+        self.log_port = LogPort(self)
         self.priority = PRIO_DISABLE
         self.stream = None
         self.stream_t = -math.inf
         self.stream_relaxed = False
-        self.group_mask = 0
         self.auto_arm = bool(auto_arm)
         self.armed = bool(auto_arm)
         self.locked = False
@@ -367,6 +326,20 @@ class DroneFirmware:
         self._fused_count = 0
         self._getters = None
         self.toc_item_requests = 0   # how many TOC items a client fetched (a cached connect fetches none)
+        self.led_bitmask = 0         # led.bitmask: bits 0-6 force the LEDs off/on from the host, bit 7 enables
+        self.param_port = ParamPort(self, STOCK_DEFAULTS, persistent if persistent is not None
+                                    else PersistentStore(name))
+        self.param_port.load_stored()
+        self.memory = MemoryPort(self)
+        self.hl = HighLevelCommander(self)
+        self.platform = PlatformPort(self)
+        cpu = [zlib.crc32(name.encode()) & 0xFFFFFFFF, 0x33385103, 0x00320042]     # the MCU's unique id
+        for k in range(3):
+            if f"cpu.id{k}" in param_toc.index:
+                self.params[param_toc.index[f"cpu.id{k}"]] = cpu[k]
+        # The boot text waits in the console queue until a client talks to the drone.
+        self.console_out = console_packets(boot_text(name, (cpu[2] << 64) | (cpu[1] << 32) | cpu[0]))
+        self.pending_param_pushes = []
 
     # ---- params
     def param(self, full_name: str):
@@ -414,6 +387,8 @@ class DroneFirmware:
             self.pending_param_pushes.append(i)
         elif name == "stabilizer.stop" and value:
             self._kill_motors("stabilizer.stop set")
+        elif name == "led.bitmask":
+            self.led_bitmask = value & 0xFF
         elif name == "stabilizer.estimator" and value not in (0, 1, 2, 3, 4, 5):
             log.warning("%s: stabilizer.estimator=%d is not an estimator; keeping the complementary one",
                         self.name, value)
@@ -504,6 +479,11 @@ class DroneFirmware:
             out = []
         return (out or []) + self.pushes()
 
+    def take_console(self):
+        """Console packets waiting for a connected client (the boot text), once."""
+        out, self.console_out = self.console_out, []
+        return out
+
     def _warn(self, key, msg, *args):
         if key not in self._warned:
             self._warned.add(key)
@@ -520,24 +500,11 @@ class DroneFirmware:
             return [P.packet(P.PORT_LINKCTRL, 1, P.LINK_SOURCE.ljust(P.MAX_PAYLOAD, b"\0"))]
         return []         # 2: sink
 
-    def _platform(self, ch, p, now):
-        if ch == 1:
-            if p[0] == 0:
-                return [P.packet(P.PORT_PLATFORM, 1, bytes([0, P.PROTOCOL_VERSION]))]
-            if p[0] == 1:
-                return [P.packet(P.PORT_PLATFORM, 1, b"\x01dandelion-sim")]
-            return []
-        if ch == 0 and p:
-            if p[0] == 1 and len(p) > 1:            # legacy arming request
-                self._arm(bool(p[1]))
-            elif p[0] == 2:                          # legacy crash recovery
-                self._recover()
-        return []
+    def _platform(self, ch, p, now):     # port 13 (platform.py)
+        return self.platform.handle(ch, p, now)
 
-    def _mem(self, ch, p, now):
-        if ch == 0 and p and p[0] == 1:
-            return [P.packet(P.PORT_MEM, 0, bytes([1, 0]))]     # no memories
-        return []
+    def _mem(self, ch, p, now):          # port 4 (memory.py)
+        return self.memory.handle(ch, p, now)
 
     # ---- TOCs
     def _toc(self, toc: P.Toc, port: int, p):
@@ -554,152 +521,30 @@ class DroneFirmware:
         self._warn(("toccmd", port, cmd), "unsupported TOC command %d on port %d (protocol v1?)", cmd, port)
         return []
 
-    # ---- params
+    LED_NAMES = ("blue_l", "green_l", "red_l", "green_r", "red_r", "blue_r")
+
+    @property
+    def leds(self):
+        """{led: on} while led.bitmask overrides the LED sequencer (bit 7 set), else None (led.c)."""
+        if not self.led_bitmask & 0x80:
+            return None
+        return {n: bool(self.led_bitmask & (1 << i)) for i, n in enumerate(self.LED_NAMES)}
+
+    # ---- params (params.py)
     def _param(self, ch, p, now):
-        if ch == 0:
-            return self._toc(self.param_toc, P.PORT_PARAM, p)
-        if ch == 1:          # read: [u16 id] -> [u16 id, 0, value]
-            (i,) = struct.unpack_from("<H", p, 0)
-            if i >= len(self.param_toc):
-                return [P.packet(P.PORT_PARAM, 1, struct.pack("<HB", i, P.ENOENT))]
-            return [P.packet(P.PORT_PARAM, 1, struct.pack("<HB", i, 0) + self._param_bytes(i))]
-        if ch == 2:          # write: [u16 id, value] -> echo unchanged
-            (i,) = struct.unpack_from("<H", p, 0)
-            if i >= len(self.param_toc):
-                return [P.packet(P.PORT_PARAM, 2, struct.pack("<HB", i, P.ENOENT))]
-            e = self.param_toc.entries[i]
-            if e.read_only:
-                self._warn(("ro", i), "write to read-only param %s ignored", e.full_name)
-                return []
-            fmt = self.param_toc.fmt(i)
-            if len(p) - 2 != struct.calcsize(fmt):
-                self._warn(("plen", i), "write to %s with %d value bytes, expected %d; ignored",
-                           e.full_name, len(p) - 2, struct.calcsize(fmt))
-                return []
-            (v,) = struct.unpack_from(fmt, p, 2)
-            if isinstance(v, float) and not math.isfinite(v) and not (e.group == "vibro" and self.vibro):
-                self._warn(("nan", i), "non-finite value written to %s; ignored", e.full_name)
-                return [P.packet(P.PORT_PARAM, 2, p)]
-            self._apply_param(i, v, now)
-            return [P.packet(P.PORT_PARAM, 2, p)]
-        if ch == 3:
-            return self._param_misc(p, now)
-        return []
+        return self.param_port.handle(ch, p, now)
 
-    def _param_misc(self, p, now=None):
-        cmd = p[0]
-        if cmd == 0:         # set by name: [0, group\0name\0, type, value]; no reply (cflib set_value_raw)
-            parts = p[1:].split(b"\0", 2)
-            if len(parts) < 3:
-                raise ValueError("set-by-name packet without group and name")
-            full = parts[0].decode(errors="replace") + "." + parts[1].decode(errors="replace")
-            rest = parts[2]
-            if full not in self.param_toc.index:
-                self._warn(("misc", full), "set-by-name of unknown param %s", full)
-                return []
-            fmt = P.PARAM_TYPES.get(rest[0] & 0x0F)
-            if fmt is None or self.param_toc.entries[self.param_toc.index[full]].read_only:
-                return []
-            (v,) = struct.unpack_from(fmt, rest, 1)
-            self.set_param(full, v, push=True, now=now)
-            return []
-        if len(p) >= 3:      # persistent storage / default value: not supported -> ENOENT
-            return [P.packet(P.PORT_PARAM, 3, bytes(p[:3]) + bytes([P.ENOENT]))]
-        return []
-
-    # ---- logging
+    # ---- logging (log_port.py)
     def _logging(self, ch, p, now):
-        if ch == 0:
-            return self._toc(self.log_toc, P.PORT_LOGGING, p)
-        if ch != 1:
-            return []
-        cmd = p[0]
+        return self.log_port.handle(ch, p, now)
 
-        def reply(block, err):
-            return [P.packet(P.PORT_LOGGING, 1, bytes([cmd, block & 0xFF, err]))]
-
-        if cmd == 5:                                   # reset
-            self.log_blocks.clear()
-            return [P.packet(P.PORT_LOGGING, 1, bytes([5, 0, 0]))]
-        block = p[1]
-        if cmd in (6, 7, 0, 1):                        # create / append (V2: u16 ids; V1: u8 ids)
-            v2 = cmd in (6, 7)
-            step = 3 if v2 else 2
-            raw = p[2:]
-            if len(raw) % step:
-                return reply(block, P.E2BIG)
-            items = []
-            for k in range(0, len(raw), step):
-                t = raw[k] & 0x0F
-                vid = struct.unpack_from("<H", raw, k + 1)[0] if v2 else raw[k + 1]
-                if vid >= len(self.log_toc) or t not in P.LOG_TYPES:
-                    return reply(block, P.ENOENT)
-                items.append((vid, t))
-            if cmd in (6, 0):
-                if block in self.log_blocks:
-                    return reply(block, P.EEXIST)
-                if len(self.log_blocks) >= LOG_MAX_BLOCKS:
-                    return reply(block, P.ENOMEM)
-                b = LogBlock(block, items)
-                if b.size() > LOG_MAX_PAYLOAD:
-                    return reply(block, P.E2BIG)
-                self.log_blocks[block] = b
-                return reply(block, 0)
-            b = self.log_blocks.get(block)
-            if b is None:
-                return reply(block, P.ENOENT)
-            if LogBlock(block, b.items + items).size() > LOG_MAX_PAYLOAD:
-                return reply(block, P.E2BIG)
-            b.items.extend(items)
-            return reply(block, 0)
-        b = self.log_blocks.get(block)
-        if cmd == 3:                                   # start [03, block, period in 10 ms]
-            if b is None:
-                return reply(block, P.ENOENT)
-            period = p[2] if len(p) > 2 else 0
-            b.period_s = max(1, period) * 0.010
-            b.started = True
-            b.next_due = now + b.period_s
-            return reply(block, 0)
-        if cmd == 4:                                   # stop
-            if b is None:
-                return reply(block, P.ENOENT)
-            b.started = False
-            return reply(block, 0)
-        if cmd == 2:                                   # delete
-            if b is None:
-                return reply(block, P.ENOENT)
-            del self.log_blocks[block]
-            return reply(block, 0)
-        self._warn(("logcmd", cmd), "unsupported log command %d", cmd)
-        return []
+    @property
+    def log_blocks(self):
+        return self.log_port.blocks
 
     def due_log_packets(self, now: float):
         """Log data packets due at ``now``: [block, 24-bit ms timestamp, values...] on 5:2."""
-        out = []
-        for b in self.log_blocks.values():
-            if not b.started or now < b.next_due:
-                continue
-            # Deadline scheduled on the block's own grid; if far behind, skip ahead instead of bursting.
-            b.next_due += b.period_s
-            if b.next_due < now - b.period_s:
-                b.next_due = now + b.period_s
-            vals = self.log_values([vid for vid, _ in b.items])
-            ts = int((now - self.boot_time_s) * 1000) & 0xFFFFFF
-            body = bytearray((b.block_id, ts & 0xFF, (ts >> 8) & 0xFF, (ts >> 16) & 0xFF))
-            for (vid, t), v in zip(b.items, vals):
-                fmt = P.LOG_TYPES[t]
-                if fmt not in ("<f", "<e"):
-                    v = int(v)
-                    bits = 8 * struct.calcsize(fmt)
-                    v = max(-(1 << (bits - 1)), min((1 << (bits - 1)) - 1, v)) if fmt.islower() else \
-                        max(0, min((1 << bits) - 1, v))
-                try:
-                    body += struct.pack(fmt, v)
-                except (OverflowError, struct.error):
-                    body += struct.pack(fmt, 0)
-            out.append(P.packet(P.PORT_LOGGING, 2, bytes(body)))
-        return out
+        return self.log_port.due_packets(now)
 
     def log_values(self, vids=None):
         """Current values of log TOC variables (all, or the TOC indices ``vids``), in that order."""
@@ -815,61 +660,25 @@ class DroneFirmware:
         self.extpos_t = now
         self.extpos_count += 1
 
-    # ---- high-level commander
+    # ---- high-level commander (hl_commander.py)
     def _hl(self, ch, p, now):
-        cmd = p[0]
-        ret = self._hl_command(cmd, p, now)
-        head = bytes(p[:3]).ljust(3, b"\0")
-        return [P.packet(P.PORT_SETPOINT_HL, ch, head + bytes([ret & 0xFF]))]
+        return self.hl.handle(ch, p, now)
 
-    def _in_group(self, mask):
-        return mask == 0 or (mask & self.group_mask) != 0
+    @property
+    def group_mask(self) -> int:
+        return self.hl.group_mask
 
-    def _estimate_goal(self):
-        s = self.sensors()
-        return Goal(np.array(s.est_pos, float), np.zeros(3), np.zeros(3), math.radians(self.yaw_deg))
+    def hl_stop(self):
+        """HL stop: the planner idles; if it was steering, the motors stop."""
+        self.planner.stop()
+        if self.priority == PRIO_HIGHLEVEL:
+            self._kill_motors("high-level stop")
 
-    def _hl_command(self, cmd, p, now) -> int:
-        if cmd == 0:
-            self.group_mask = p[1]
-            return 0
-        if cmd not in (1, 2, 3, 4, 7, 8, 12):
-            self._warn(("hl", cmd), "unsupported high-level command %d (trajectories/spiral)", cmd)
-            return 8  # ENOEXEC, as the firmware answers unknown commands
-        if not self.param("commander.enHighLevel"):
-            self._warn("hloff", "high-level command %d ignored: commander.enHighLevel is 0", cmd)
-            return 1
-        if not self._in_group(p[1]):
-            return 0
-        if cmd == 3:
-            self.planner.stop()
-            if self.priority == PRIO_HIGHLEVEL:
-                self._kill_motors("high-level stop")
-            return 0
-        if self.locked:
-            return 1
-        est = self._estimate_goal()
-        if cmd in (7, 8):
-            _, height, yaw, use_current, duration = struct.unpack_from("<Bff?f", p, 1)
-            yaw = None if use_current else yaw
-        elif cmd in (1, 2):
-            _, height, duration = struct.unpack_from("<Bff", p, 1)
-            yaw = None
-        if cmd in (1, 2, 7, 8):
-            if cmd in (1, 7):
-                self.planner.takeoff(now, est, height, yaw, duration)
-            else:
-                self.planner.land(now, est, height, yaw, duration)
-        elif cmd == 4:
-            _, rel, x, y, z, yaw, duration = struct.unpack_from("<BBfffff", p, 1)
-            self.planner.go_to(now, est, (x, y, z), yaw, duration, relative=bool(rel))
-        elif cmd == 12:
-            _, rel, lin, x, y, z, yaw, duration = struct.unpack_from("<BBBfffff", p, 1)
-            self.planner.go_to(now, est, (x, y, z), yaw, duration, relative=bool(rel), linear=bool(lin))
+    def hl_started(self):
+        """A plan was started: the HL commander steers unless a streamed setpoint holds priority."""
         self._hl_finished = False
         if self.priority != PRIO_CRTP:
             self.priority = PRIO_HIGHLEVEL
-        return 0
 
     # ---- supervisor
     @property
@@ -965,7 +774,24 @@ class DroneFirmware:
             self._update_yaw(dt)
         return out
 
+    def motor_power_override(self):
+        """The mean PWM (0..65535) forced by motorPowerSet.enable 1 (m1..m4) or 2 (all m1), else None
+        (motors.c). The model has one thrust: the mean of the four drives it, no torque."""
+        if "motorPowerSet.enable" not in self.param_toc.index:
+            return None
+        mode = self.param("motorPowerSet.enable")
+        if mode == 1:
+            return sum(self.param(f"motorPowerSet.m{i}") for i in range(1, 5)) / 4.0
+        if mode in (2, 3):
+            return float(self.param("motorPowerSet.m1"))
+        return None
+
     def _select(self, now) -> ControlOut:
+        pwm = self.motor_power_override()
+        if pwm is not None:          # open loop: the thrust of the forced PWM, no attitude (level)
+            if pwm <= 0:
+                return ControlOut(False)
+            return ControlOut(True, (MODE_ACC,) * 3, None, None, np.array([0.0, 0.0, G * pwm / HOVER_THRUST - G]))
         sp = self.stream
         # The HL commander steers once the stream is relaxed (or gone) and it has a plan.
         if self.priority != PRIO_CRTP and not self.planner.is_idle():

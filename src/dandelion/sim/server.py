@@ -30,6 +30,7 @@ from dandelion.core.dynamics import DroneDynamics, DroneModelParams, G
 from . import protocol as P
 from .vibromotor import DEFAULT_FELT_THRESHOLD
 from .firmware import DroneFirmware, MODE_ACC, MODE_VEL, PM_SHUTDOWN, build_tocs, check_firmware
+from .params import PersistentStore
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +66,7 @@ class Truth:
     crashed: np.ndarray         # (N,) bool
     alive: np.ndarray           # (N,) bool: the drone's port is open (not killed)
     vbat: np.ndarray            # (N,) V
+    physics_time_s: float = None    # the physics' own time of this state (behind time_s in a host stall)
 
     def record(self, i: int) -> dict:
         return {k: (getattr(self, k)[i].tolist() if isinstance(getattr(self, k), np.ndarray) else None)
@@ -124,8 +126,8 @@ class SimServer:
                  drift_m_per_sqrt_s: float = 0.005, estimate_noise_m: float = 0.001,
                  collision_distance_m: float = COLLISION_DISTANCE_M, crash_on_collision: bool = True,
                  auto_arm: bool = True, sound_tick_s: float = 0.010, extra_log=(), extra_params=(),
-                 firmware: str = "stock", clock=time.monotonic, motor_type=None,
-                 felt_threshold: float = DEFAULT_FELT_THRESHOLD):
+                 firmware: str = "stock", persistent_params_path: str = None, clock=time.monotonic,
+                 motor_type=None, felt_threshold: float = DEFAULT_FELT_THRESHOLD):
         if ids is None:
             if count is None:
                 raise ValueError("SimServer: give count or ids")
@@ -172,6 +174,9 @@ class SimServer:
         self._t = 0.0                 # sim time (s): the clock when running, stepped by hand otherwise
         self.est_off = np.zeros((n, 3))
         self.var_p = np.full(n, 1e-4)
+        # Persistent params (cflib persistent_store) outlive a reboot: one store per drone for the life of
+        # the server, also kept in a JSON file when persistent_params_path is given.
+        self.persistent = [PersistentStore(name, persistent_params_path) for name in self.names]
         self.fw = [self._new_firmware(k, 0.0) for k in range(n)]
         if ports is not None:
             ports = [int(p) for p in ports]
@@ -207,7 +212,8 @@ class SimServer:
     def _new_firmware(self, k, now):
         fw = DroneFirmware(self.names[k], now, self.log_toc, self.param_toc, self._param_defaults,
                            auto_arm=self._auto_arm, sound_tick_s=self._sound_tick, firmware=self.firmware_kind,
-                           motor_type=self.motor_type, felt_threshold=self.felt_threshold)
+                           motor_type=self.motor_type, felt_threshold=self.felt_threshold,
+                           persistent=self.persistent[k])
         fw.sensors = lambda k=k: self._sensors(k)
         fw.yaw_deg = 0.0
         return fw
@@ -598,6 +604,8 @@ class SimServer:
             if data != P.SCAN_PROBE:
                 lk.client = addr
             replies = self.fw[k].handle(data, self.now())
+            if data != P.SCAN_PROBE:
+                replies += self.fw[k].take_console()     # a client is connected: the queued boot text
             edges = self._collect_edges(k)
         for r in replies:
             self._send(k, r, addr, after_latency=False)
@@ -735,7 +743,7 @@ class SimServer:
                 s = self._sensors(k)
                 quat[k] = _quaternion(s.roll_deg, s.pitch_deg, yaw[k])
             return Truth(
-                time_s=self.now(), names=list(self.names), position=d.position.copy(),
+                time_s=self.now(), physics_time_s=self._t, names=list(self.names), position=d.position.copy(),
                 velocity=d.velocity.copy(), acceleration=d.acceleration.copy(), yaw_deg=yaw, quaternion=quat,
                 estimate=d.position + self.est_off, motors_on=d.motors_on.copy(),
                 vibrating=np.array([fw.motor.on for fw in self.fw]),
@@ -836,7 +844,8 @@ class SimServer:
             self._in_io(lambda: self._close_socket(k))
 
     def reboot(self, drone):
-        """Power-cycle: fresh firmware (unlocked, params at defaults, no log blocks), port open again."""
+        """Power-cycle: fresh firmware (unlocked, params at their boot values and the stored persistent ones,
+        no log blocks), port open again."""
         k = self.index(drone)
         with self._lock:
             self.fw[k] = self._new_firmware(k, self.now())
