@@ -1,9 +1,14 @@
-// dandelion/SwarmState (msg/SwarmState.msg) for ROS#. Not compiled here; keep in step with the .msg file.
+// dandelion/SwarmState (msg/SwarmState.msg) as a ROS# message class; keep it in step with the .msg file (ROS#'s
+// "Generate Messages" makes the same). Compiled against stubs for both ROS# builds by tests/unity/test_unity_compile.py.
 namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
 {
     public class SwarmState : Message
     {
+#if ROS2
+        public const string RosMessageName = "dandelion/msg/SwarmState";
+#else
         public const string RosMessageName = "dandelion/SwarmState";
+#endif
 
         public Std.Header header { get; set; }
         public string state { get; set; }                 // IDLE TAKEOFF APPROACH FOLLOW LAND HOLD EMERGENCY

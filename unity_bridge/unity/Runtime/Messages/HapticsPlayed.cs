@@ -1,9 +1,14 @@
-// dandelion/HapticsPlayed (msg/HapticsPlayed.msg) for ROS#. Not compiled here; keep in step with the .msg file.
+// dandelion/HapticsPlayed (msg/HapticsPlayed.msg) as a ROS# message class; keep it in step with the .msg file (ROS#'s
+// "Generate Messages" makes the same). Compiled against stubs for both ROS# builds by tests/unity/test_unity_compile.py.
 namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
 {
     public class HapticsPlayed : Message
     {
+#if ROS2
+        public const string RosMessageName = "dandelion/msg/HapticsPlayed";
+#else
         public const string RosMessageName = "dandelion/HapticsPlayed";
+#endif
 
         public Std.Header header { get; set; }
         public string pattern { get; set; }               // texture + direction letters, "" if refused

@@ -1,9 +1,14 @@
-// dandelion/DroneState (msg/DroneState.msg) for ROS#. Not compiled here; keep in step with the .msg file.
+// dandelion/DroneState (msg/DroneState.msg) as a ROS# message class; keep it in step with the .msg file (ROS#'s
+// "Generate Messages" makes the same). Compiled against stubs for both ROS# builds by tests/unity/test_unity_compile.py.
 namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
 {
     public class DroneState : Message
     {
+#if ROS2
+        public const string RosMessageName = "dandelion/msg/DroneState";
+#else
         public const string RosMessageName = "dandelion/DroneState";
+#endif
 
         public const byte BATTERY_OK = 0;
         public const byte BATTERY_LOW = 1;

@@ -1,10 +1,14 @@
-// dandelion/Contact (msg/Contact.msg) for ROS# (siemens/ros-sharp), in RosSharp.RosBridgeClient.Message style.
-// Not compiled in this repository (no Unity here); keep it in step with msg/Contact.msg.
+// dandelion/Contact (msg/Contact.msg) as a ROS# message class; keep it in step with the .msg file (ROS#'s
+// "Generate Messages" makes the same). Compiled against stubs for both ROS# builds by tests/unity/test_unity_compile.py.
 namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
 {
     public class Contact : Message
     {
+#if ROS2
+        public const string RosMessageName = "dandelion/msg/Contact";
+#else
         public const string RosMessageName = "dandelion/Contact";
+#endif
 
         public const byte BEGIN = 0;
         public const byte END = 1;
