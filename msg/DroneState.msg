@@ -12,9 +12,9 @@ geometry_msgs/Point setpoint          # position setpoint sent this tick (after 
 geometry_msgs/Vector3 setpoint_velocity
 geometry_msgs/Vector3 error           # position - (hand + formation offset)
 bool link_up
-float32 last_packet_age_s
-float32 mocap_age_s
-float32 battery_v
+float32 last_packet_age_s             # s; -1 = no packet yet (every float here is finite: -1 or 0 stand in)
+float32 mocap_age_s                   # s; 1e6 = never seen
+float32 battery_v                     # V; -1 = unknown
 uint8 battery_state                   # BATTERY_*
 string health                         # ok | mocap_stale | link_lost | battery_low | battery_critical | ...
 bool vibrating

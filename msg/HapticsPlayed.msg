@@ -10,4 +10,4 @@ string actuator_mode                  # modified | firmware | gated (several, co
 string[] fingers
 string[] drones
 float64[] planned_onset_s
-float64[] sent_onset_s
+float64[] sent_onset_s               # s after header.stamp; -1 = cancelled before it was sent

@@ -225,7 +225,7 @@ class WebsocketServer:
         query = urllib.parse.parse_qs(urllib.parse.urlsplit(ws.request.path).query)
         token = query.get("token", [None])[0]
         peer = "%s:%s" % tuple(ws.remote_address[:2]) if ws.remote_address else "?"
-        session = self.bridge.open_session(outbox, peer, token)
+        session = self.bridge.open_session(outbox, peer, token, query.get("nonfinite", [None])[0])
         writer = asyncio.create_task(self._writer(ws, outbox, event))
         ws.read_directly(session.receive, lambda: (outbox.close_code is None and not session.closed and
                                                    session.backlog() <= cfg.max_inbound_backlog))

@@ -168,3 +168,32 @@ def test_converters_are_cached_per_type(conv):
     f = conv._to_json[PoseStamped]
     conv.to_json(PoseStamped())
     assert conv._to_json[PoseStamped] is f
+
+
+def test_nonfinite_choices_finite_and_literal(conv):
+    m = KINDS(f32=math.inf, f3=[math.nan, -math.inf, 1.5], fs=[math.inf], p=genpy.message.Message.__new__(
+        roslib.message.get_message_class("geometry_msgs/Point")))
+    m.p.x, m.p.y, m.p.z = math.nan, 2.0, -math.inf
+    fin = conv.to_json(m, ("ros1", "finite"))
+    assert fin["f32"] == 3.4028234663852886e38 and fin["f3"] == [0.0, -1.7976931348623157e308, 1.5]
+    assert fin["fs"] == [1.7976931348623157e308] and fin["p"] == {"x": 0.0, "y": 2.0, "z": -1.7976931348623157e308}
+    assert json.loads(frames.encode(fin)) == fin  # strict JSON, nothing turned into null
+    lit = frames.encode_literal(conv.to_json(m, ("ros1", "literal")))
+    assert '"f32":Infinity' in lit and '"f3":[NaN,-Infinity,1.5]' in lit
+    null = conv.to_json(m)  # the default stays rosbridge's
+    assert null["f32"] is None and null["p"]["x"] is None and null["f3"] == [None, None, 1.5]
+    # every replaced value is reported, in every variant
+    assert ("bridgetest/AllKinds", "f3[1]") in conv.nonfinite and ("geometry_msgs/Point", "z") in conv.nonfinite
+    with pytest.raises(ValueError, match="nonfinite"):
+        conv.to_json(m, ("ros1", "zero"))
+
+
+def test_ros2_variant_writes_sec_nanosec_everywhere(conv):
+    m = KINDS(t=genpy.Time(5, 6), d=genpy.Duration(-1, 7), ts=[genpy.Time(1, 2)])
+    m.header.stamp = genpy.Time(3, 4)
+    out = conv.to_json(m, ("ros2", "null"))
+    assert out["header"]["stamp"] == {"sec": 3, "nanosec": 4} and out["t"] == {"sec": 5, "nanosec": 6}
+    assert out["d"] == {"sec": -1, "nanosec": 7} and out["ts"] == [{"sec": 1, "nanosec": 2}]
+    assert conv.to_json(m)["header"]["stamp"] == {"secs": 3, "nsecs": 4}
+    back = conv.from_json(KINDS, json.loads(json.dumps(out)))  # and both forms read back
+    assert back.header.stamp == genpy.Time(3, 4) and back.d == genpy.Duration(-1, 7)

@@ -418,3 +418,29 @@ def test_fragment_reassembler_is_bounded():
         r.add({"id": "a", "num": 1, "total": 3, "data": "y" * 200})
     assert len(r) == 1
     assert r.add({"id": "z", "num": 0, "total": 1.0, "data": "{}"}) == "{}"  # a float total (rosbridge) is read
+
+
+def test_per_client_nonfinite_and_ros2_stamps():
+    import math
+
+    import genpy
+    from geometry_msgs.msg import PointStamped
+    graph, b = make()
+    ros1 = Client(b)
+    ros2 = Outbox(b.clock, control_limit=100, default_queue_length=100)
+    s2 = b.open_session(ros2, "ros2-finite", None, "finite")
+    bad = Outbox(b.clock, control_limit=100, default_queue_length=100)
+    b.open_session(bad, "bad", None, "zero")
+    got, _ = bad.pop()
+    assert "nonfinite='zero' is not one of null, finite, literal" in json.loads(got[0])["msg"]
+    ros1.send({"op": "subscribe", "topic": "/p", "type": "geometry_msgs/PointStamped"})
+    s2.receive(json.dumps({"op": "subscribe", "topic": "/p", "type": "geometry_msgs/msg/PointStamped"}))
+    m = PointStamped()
+    m.header.stamp = genpy.Time(10, 20)
+    m.point.x, m.point.y = math.nan, 1.0
+    graph.ros_publish("/p", m)
+    one = ros1.frames()[0]["msg"]
+    got, _ = ros2.pop()
+    two = json.loads(got[0])["msg"]
+    assert one["header"]["stamp"] == {"secs": 10, "nsecs": 20} and one["point"]["x"] is None
+    assert two["header"]["stamp"] == {"sec": 10, "nanosec": 20} and two["point"] == {"x": 0.0, "y": 1.0, "z": 0.0}

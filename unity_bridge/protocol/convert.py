@@ -10,8 +10,13 @@ Rules (as rosbridge_library does, plus the fixes the spec asks for):
 - ``uint8[]``, ``uint8[N]``, ``char[]`` (and ``char[N]``) -> base64 text; inbound base64 text or a list of
   ints 0..255.
 - other arrays <-> lists; a fixed-size array must have exactly N elements.
-- a non-finite float (NaN, +-Inf) -> ``null`` outbound (JSON has no NaN; ROS# throws on null doubles, so
-  the caller is told through ``on_nonfinite``); inbound ``null`` for a float field -> NaN.
+- a non-finite float (NaN, +-Inf) outbound, by the variant's ``nonfinite`` choice: ``null`` (the default,
+  as rosbridge; JSON has no NaN), ``finite`` (NaN -> 0, +-Inf -> the largest finite value of the field's
+  type: every JSON reader, ROS#'s two serializers included, takes it) or ``literal`` (the float itself,
+  for an encoder that writes ``NaN``/``Infinity`` tokens); the caller is told through ``on_nonfinite``.
+  Inbound ``null`` for a float field -> NaN.
+- ``time``/``duration`` outbound as ``{"secs", "nsecs"}`` or, in the ``ros2`` variant (a client that names
+  types ``pkg/msg/Type``, as ROS#'s ROS 2 build does), ``{"sec", "nanosec"}``.
 - ints are accepted for float fields, floats are not accepted for int fields; ints are range-checked.
 - an unknown field or a wrong JSON type raises ConversionError naming the field path; missing fields keep
   their defaults; a ``std_msgs/Header`` whose stamp is omitted (or that is omitted) gets ``now()``.
@@ -32,6 +37,10 @@ INT_RANGES = {
 FLOAT_TYPES = {"float32", "float64"}
 BYTE_ARRAY_BASES = {"uint8", "char"}
 HEADER_TYPES = {"std_msgs/Header", "Header", "roslib/Header"}
+NONFINITE_CHOICES = ("null", "finite", "literal")
+STAMP_FORMS = ("ros1", "ros2")
+DEFAULT_VARIANT = ("ros1", "null")   # (stamp form, nonfinite choice)
+FLOAT_MAX = {"float32": 3.4028234663852886e38, "float64": 1.7976931348623157e308}
 
 
 class ConversionError(ValueError):
@@ -74,26 +83,35 @@ class Converters:
         self._resolve = resolve
         self._now = now or (lambda: genpy.Time(0, 0))
         self._on_nonfinite = on_nonfinite or (lambda type_name, path: None)
-        self._to_json = {}
+        self._to_json = {}                       # the default variant's converters, by class
+        self._variants = {DEFAULT_VARIANT: self._to_json}
         self._from_json = {}
         self._lock = threading.RLock()
 
     # ------------------------------------------------------------------ ROS -> JSON
-    def to_json(self, msg):
-        """A genpy message -> a JSON-ready dict (no NaN left in it)."""
-        cls = type(msg)
-        f = self._to_json.get(cls)
+    def to_json(self, msg, variant=DEFAULT_VARIANT):
+        """A genpy message -> a JSON-ready dict; ``variant`` = (stamp form, nonfinite choice). Only the
+        ``literal`` choice leaves NaN/Inf in it."""
+        cache = self._to_json if variant is DEFAULT_VARIANT else self._variants.get(variant)
+        f = cache.get(type(msg)) if cache is not None else None
         if f is None:
-            f = self._compile_to_json(cls)
+            f = self._compile_to_json(type(msg), variant)
         return f(msg)
 
-    def _compile_to_json(self, cls):
+    def _compile_to_json(self, cls, variant=DEFAULT_VARIANT):
         with self._lock:
-            f = self._to_json.get(cls)
+            stamps, nonfinite = variant
+            if stamps not in STAMP_FORMS or nonfinite not in NONFINITE_CHOICES:
+                raise ValueError(f"unknown conversion variant {variant!r} (stamps: {STAMP_FORMS}, "
+                                 f"nonfinite: {NONFINITE_CHOICES})")
+            cache = self._variants.setdefault(variant, {})
+            f = cache.get(cls)
             if f is not None:
                 return f
-            ns = {"_flt": self._float_out, "_b64": _b64_out, "_t": _time_out, "_fl": self._float_list_out,
+            ns = {"_b64": _b64_out, "_t": _time_out_ros2 if stamps == "ros2" else _time_out,
                   "_str": _str_out, "_strs": _str_list_out, "_type": cls._type}
+            for base in FLOAT_TYPES:
+                ns[f"_flt_{base}"], ns[f"_fl_{base}"] = self._float_writers(nonfinite, FLOAT_MAX[base])
             lines = ["def to_json(m):", "    return {"]
             for i, (slot, st) in enumerate(zip(cls.__slots__, cls._slot_types)):
                 base, is_array, _ = parse_slot_type(st)
@@ -101,7 +119,8 @@ class Converters:
                 if is_array and base in BYTE_ARRAY_BASES:
                     expr = f"_b64({acc})"
                 elif base in FLOAT_TYPES:
-                    expr = f"_fl({acc}, _type, {slot!r})" if is_array else f"_flt({acc}, _type, {slot!r})"
+                    expr = (f"_fl_{base}({acc}, _type, {slot!r})" if is_array else
+                            f"_flt_{base}({acc}, _type, {slot!r})")
                 elif base in INT_RANGES:
                     expr = f"list({acc})" if is_array else acc
                 elif base == "bool":
@@ -113,29 +132,41 @@ class Converters:
                 else:
                     sub = self._resolve(base)
                     # Compile nested converters now so the generated code calls them directly.
-                    subf = self._to_json.get(sub) or self._compile_to_json(sub)
+                    subf = cache.get(sub) or self._compile_to_json(sub, variant)
                     ns[f"_c{i}"] = subf
                     expr = f"[_c{i}(x) for x in {acc}]" if is_array else f"_c{i}({acc})"
                 lines.append(f"        {slot!r}: {expr},")
             lines.append("    }")
             exec("\n".join(lines), ns)  # noqa: S102 -- code generated from the message definition only
             f = ns["to_json"]
-            self._to_json[cls] = f
+            cache[cls] = f
             return f
 
-    def _float_out(self, x, type_name, slot):
-        if x - x == 0.0:  # finite (NaN - NaN and inf - inf are NaN)
-            return x
-        self._on_nonfinite(type_name, slot)
-        return None
+    def _float_writers(self, nonfinite, biggest):
+        """(scalar, list) writers of a float field for one nonfinite choice."""
+        told = self._on_nonfinite
 
-    def _float_list_out(self, xs, type_name, slot):
-        out = list(xs)
-        for i, x in enumerate(out):
-            if not (x - x == 0.0):
-                out[i] = None
-                self._on_nonfinite(type_name, f"{slot}[{i}]")
-        return out
+        def replace(x):
+            if nonfinite == "null":
+                return None
+            if nonfinite == "literal":
+                return x
+            return 0.0 if x != x else (biggest if x > 0 else -biggest)
+
+        def scalar(x, type_name, slot):
+            if x - x == 0.0:  # finite (NaN - NaN and inf - inf are NaN)
+                return x
+            told(type_name, slot)
+            return replace(x)
+
+        def array(xs, type_name, slot):
+            out = list(xs)
+            for i, x in enumerate(out):
+                if not (x - x == 0.0):
+                    out[i] = replace(x)
+                    told(type_name, f"{slot}[{i}]")
+            return out
+        return scalar, array
 
     # ------------------------------------------------------------------ JSON -> ROS
     def from_json(self, cls, obj, path=""):
@@ -293,6 +324,10 @@ def _b64_out(v):
 
 def _time_out(t):
     return {"secs": t.secs, "nsecs": t.nsecs}
+
+
+def _time_out_ros2(t):
+    return {"sec": t.secs, "nanosec": t.nsecs}
 
 
 def _str_out(s):

@@ -19,7 +19,7 @@ import threading
 import time
 
 from . import frames, rosapi, services, topics
-from .convert import ConversionError, Converters
+from .convert import NONFINITE_CHOICES, ConversionError, Converters
 from .fields import OpError, require
 from .frames import FrameError
 from .names import GlobList
@@ -61,11 +61,21 @@ class Bridge:
         if key not in self._nonfinite_seen and len(self._nonfinite_seen) < 1000:
             self._nonfinite_seen.add(key)
             log.warning("%s.%s is NaN/Inf: sent as null (JSON has no NaN; ROS# clients fail on null "
-                        "doubles). Further occurrences are only counted.", type_name, path)
+                        "doubles), or as a client's ?nonfinite= choice asks. Further occurrences are only "
+                        "counted.", type_name, path)
 
-    def open_session(self, outbox, peer="?", token=None):
-        """A new client. ``token``: a token given out of band (the URL's ?token=), checked like auth."""
+    def open_session(self, outbox, peer="?", token=None, nonfinite=None):
+        """A new client. ``token``: a token given out of band (the URL's ?token=), checked like auth.
+        ``nonfinite``: the URL's ?nonfinite= (how NaN/Inf reach this client: null, finite, literal)."""
         s = Session(self, next(self._ids), outbox, peer)
+        if nonfinite is not None:
+            if nonfinite in NONFINITE_CHOICES:
+                s.nonfinite = nonfinite
+            else:
+                log.warning("client from %s asked for nonfinite=%r; the choices are %s; sending null",
+                            peer, nonfinite, ", ".join(NONFINITE_CHOICES))
+                s.send(frames.status("warning", f"nonfinite={nonfinite!r} is not one of "
+                                                f"{', '.join(NONFINITE_CHOICES)}; NaN/Inf are sent as null"))
         if not self.config.token or (token is not None and hmac.compare_digest(str(token), self.config.token)):
             s.authenticated = True
         with self.lock:
@@ -100,6 +110,7 @@ class Session:
         self.outbox: Outbox = outbox
         self.peer = peer
         self.authenticated = False
+        self.nonfinite = "null"   # how NaN/Inf are sent to this client (convert.NONFINITE_CHOICES)
         self.level = STATUS_LEVELS["error"]
         self.closed = False
         cfg = bridge.config
@@ -118,7 +129,8 @@ class Session:
     # ----------------------------------------------------------------- output
     def send(self, frame):
         """A control frame (dict) to this client."""
-        self.outbox.push_control(frames.encode(frame))
+        enc = frames.encode_literal if self.nonfinite == "literal" else frames.encode
+        self.outbox.push_control(enc(frame))
 
     def status(self, level, msg, frame_id=None):
         if STATUS_LEVELS[level] <= self.level:

@@ -6,6 +6,9 @@ import json
 import math
 
 _dumps = json.JSONEncoder(separators=(",", ":"), ensure_ascii=True, allow_nan=False).encode
+# For a client that asked for nonfinite=literal: NaN, Infinity, -Infinity tokens (Newtonsoft.Json and
+# Python's json read them; strict JSON readers such as JSON.parse do not).
+encode_literal = json.JSONEncoder(separators=(",", ":"), ensure_ascii=True, allow_nan=True).encode
 
 
 class FrameError(ValueError):

@@ -127,7 +127,7 @@ def _call_ros(session, name, raw, args, timeout_s=None):
     cls = bridge.graph.service_class(type_name)
     req = bridge.converters.from_json(cls._request_class, args_dict(args, cls._request_class, raw))
     resp = bridge.graph.call_service(name, cls, req, limit)
-    return bridge.converters.to_json(resp)
+    return bridge.converters.to_json(resp, ("ros1", session.nonfinite))
 
 
 # ------------------------------------------------------------------------- ROS -> client
@@ -172,7 +172,7 @@ def _forward(svc, req):
         session.forwarded[call_id] = call
     try:
         session.send({"op": "call_service", "id": call_id, "service": svc.echo,
-                      "args": bridge.converters.to_json(req)})
+                      "args": bridge.converters.to_json(req, ("ros1", session.nonfinite))})
         timeout_s = bridge.config.client_service_timeout_s
         if not call.done.wait(timeout_s):
             raise ServiceFailure(f"service {svc.service}: the client did not answer within {timeout_s:g} s")

@@ -9,6 +9,7 @@ import itertools
 import logging
 
 from . import frames
+from .convert import DEFAULT_VARIANT
 from .fields import OpError, optional, require
 from .names import resolve_name, ros1_type
 
@@ -31,27 +32,41 @@ class SubEntry:
         self.bridge, self.topic, self.type, self.cls = bridge, topic, type_name, cls
         self.handle = None
         self.clients = {}     # session id -> ClientSub
-        self.latched = None   # last message text if the publisher latches (late subscribers get it)
+        self.latched = None   # last message if the publisher latches (late subscribers get it)
 
     def on_message(self, msg, latched=False):
-        """From a rospy thread: convert once, hand the text to every subscribed client's outbox."""
+        """From a rospy thread: convert once per variant the subscribed clients want (almost always one),
+        hand the text to every subscribed client's outbox."""
+        if latched:
+            self.latched = msg
+        texts = {}
+        for sub in list(self.clients.values()):
+            text = texts.get(sub.variant)
+            if text is None:
+                text = texts[sub.variant] = self.text(msg, sub.variant)
+                if text is None:
+                    return
+            sub.deliver(text)
+
+    def text(self, msg, variant):
         try:
-            text = frames.encode(self.bridge.converters.to_json(msg))
+            enc = frames.encode_literal if variant[1] == "literal" else frames.encode
+            return enc(self.bridge.converters.to_json(msg, variant))
         except Exception:
             log.exception("cannot convert a %s message on %s", self.type, self.topic)
-            return
-        if latched:
-            self.latched = text
-        for sub in list(self.clients.values()):
-            sub.deliver(text)
+            return None
 
 
 class ClientSub:
     """One client's (merged) subscription to one topic. ``echo`` is the topic exactly as the client wrote
     it (ROS# routes incoming publish frames on that string)."""
 
-    def __init__(self, session, topic, echo):
+    def __init__(self, session, topic, echo, stamps="ros1"):
         self.session, self.topic, self.echo = session, topic, echo
+        # (stamp form, nonfinite choice): ROS 2 stamps for a client that named the type pkg/msg/Type
+        self.variant = (stamps, session.nonfinite)
+        if self.variant == DEFAULT_VARIANT:
+            self.variant = DEFAULT_VARIANT  # the converters' fast path tests identity
         self.ids = {}   # subscription id -> (throttle_s, queue_length, fragment_size)
         self.prefix = '{"op":"publish","topic":' + frames.encode(echo) + ',"msg":'
         self.fragment_size = None
@@ -221,7 +236,8 @@ def op_subscribe(session, frame):
             entry = SubEntry(bridge, topic, type_name, cls)
         sub = session.subs.get(topic)
         if sub is None:
-            sub = session.subs[topic] = ClientSub(session, topic, raw)
+            stamps = "ros2" if "/msg/" in str(frame.get("type") or "") else "ros1"
+            sub = session.subs[topic] = ClientSub(session, topic, raw, stamps)
         sub.echo = raw
         sub.ids[sub_id] = (throttle_ms / 1000.0, queue_length, fragment_size)
         sub.merge()
@@ -230,7 +246,9 @@ def op_subscribe(session, frame):
             entry.handle = bridge.graph.subscribe(topic, entry.cls, entry.on_message)
             bridge.subscribers[topic] = entry
         elif entry.latched is not None:
-            sub.deliver(entry.latched)
+            text = entry.text(entry.latched, sub.variant)
+            if text is not None:
+                sub.deliver(text)
 
 
 def op_unsubscribe(session, frame):

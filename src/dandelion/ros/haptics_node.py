@@ -9,7 +9,7 @@ Out: /cf<i>/vibration (dandelion/VibrationCommand) per drone, to the crazyflie n
      cflib links and renders the frequency (modified firmware: vibro.freq; stock: effect 12, or host
      gating below ~5 Hz);
      /dandelion/haptics/played (dandelion/HapticsPlayed): one message per contact, published once the
-     first sweep's onsets have all been sent (or cancelled: NaN), so planned and sent are both filled.
+     first sweep's onsets have all been sent (or cancelled: -1), so planned and sent are both filled.
      header.stamp is the ROS time the contact was received; onsets are seconds after it. A refused
      contact gets a message with pattern "" (and a warning naming what was unknown).
 
@@ -28,6 +28,7 @@ import rospy
 from geometry_msgs.msg import TransformStamped
 
 from dandelion.config import ConfigError, load_yaml
+from dandelion.core.sentinels import finite_or
 from dandelion.drivers.config import VIBRATION_ACTUATORS
 from dandelion.haptics import (Actuator, HapticRenderer, Player, PlayedReport, drones_from_crazyflies,
                                load_config)
@@ -202,7 +203,9 @@ class HapticsNode:
         m.freq_hz = r.plan.freq_hz
         m.actuator_mode = r.actuator_mode
         m.fingers, m.drones = r.fingers, r.drones
-        m.planned_onset_s, m.sent_onset_s = r.planned_onset_s, r.sent_onset_s
+        # finite for ROS# subscribers: a cancelled onset (NaN in the report) is sent as UNKNOWN (-1)
+        m.planned_onset_s = [finite_or(x) for x in r.planned_onset_s]
+        m.sent_onset_s = [finite_or(x) for x in r.sent_onset_s]
         self.played_pub.publish(m)
 
 

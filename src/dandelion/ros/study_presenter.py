@@ -57,7 +57,7 @@ class RosPresenter(Presenter):
             return {"confirmed": False, "pattern": name, "duration_s": duration_s}
 
         def clean(xs):
-            return [x if math.isfinite(x) else None for x in xs]
+            return [x if math.isfinite(x) and x >= 0 else None for x in xs]  # -1: cancelled
         return {"confirmed": msg.pattern == name, "pattern": msg.pattern, "duration_s": duration_s,
                 "fingers": list(msg.fingers), "drones": list(msg.drones), "freq_hz": msg.freq_hz,
                 "actuator_mode": msg.actuator_mode, "planned_onset_s": clean(msg.planned_onset_s),

@@ -33,6 +33,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger, TriggerResponse
 
 from dandelion.config import ConfigError
+from dandelion.core.sentinels import finite_age, finite_or, finite_vec
 from dandelion.core.setpoint import SetpointMode
 from dandelion.core.state_machine import Event, EventKind, SwarmState
 from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
@@ -336,32 +337,31 @@ class SwarmNode:
         m.header.stamp = rospy.Time.now()
         m.header.frame_id = "world"
         m.state = out.state.value
-        m.state_age_s = out.state_age_s
+        m.state_age_s = finite_or(out.state_age_s)
         m.topology = self.sup.topology
         m.last_event = out.last_event
         m.hand_valid = out.hand_valid
-        hp = np.nan_to_num(out.hand_pos, nan=0.0)
-        m.hand.position = Point(*hp)
+        m.hand.position = Point(*finite_vec(out.hand_pos))
         m.hand.orientation.w = 1.0
-        m.hand_velocity = Vector3(*out.hand_vel)
+        m.hand_velocity = Vector3(*finite_vec(out.hand_vel))
         now = out.now_s
         sp = out.setpoints
         for i, c in enumerate(self.drones):
             d = DroneState()
             d.name, d.id, d.finger = c.name, c.id, c.finger
-            d.position = Point(*np.nan_to_num(out.drone_pos[i], nan=0.0))
-            d.velocity = Vector3(*out.drone_vel[i])
+            d.position = Point(*finite_vec(out.drone_pos[i]))
+            d.velocity = Vector3(*finite_vec(out.drone_vel[i]))
             if sp is not None and out.commanded[i]:
-                d.setpoint = Point(*sp.position[i])
-                d.setpoint_velocity = Vector3(*sp.velocity[i])
+                d.setpoint = Point(*finite_vec(sp.position[i]))
+                d.setpoint_velocity = Vector3(*finite_vec(sp.velocity[i]))
             else:
-                d.setpoint = Point(*np.nan_to_num(out.drone_pos[i], nan=0.0))
-            d.error = Vector3(*np.nan_to_num(out.error[i], nan=0.0))
-            d.mocap_age_s = min(out.mocap_age_s[i], 1e6)
+                d.setpoint = Point(*finite_vec(out.drone_pos[i]))
+            d.error = Vector3(*finite_vec(out.error[i]))
+            d.mocap_age_s = finite_age(out.mocap_age_s[i])
             h = self.health[i]
             if h is not None:
-                d.link_up, d.last_packet_age_s = h.link_up, h.last_packet_age_s
-                d.battery_v, d.battery_state = h.battery_v, h.battery_state
+                d.link_up, d.last_packet_age_s = h.link_up, finite_or(h.last_packet_age_s)
+                d.battery_v, d.battery_state = finite_or(h.battery_v), h.battery_state
                 d.health = h.health
             else:
                 d.link_up, d.last_packet_age_s, d.battery_v, d.health = False, -1.0, -1.0, "no_health"
@@ -369,10 +369,10 @@ class SwarmNode:
                 d.health = "mocap_stale" if d.health == "ok" else d.health + ",mocap_stale"
             on, f, off_at = self.vibration[i]
             d.vibrating = bool(on and now < off_at)
-            d.vibration_freq_hz = f if d.vibrating else 0.0
+            d.vibration_freq_hz = finite_or(f, 0.0) if d.vibrating else 0.0
             m.drones.append(d)
-        m.min_drone_separation_m = out.min_drone_separation_m if math.isfinite(out.min_drone_separation_m) else -1.0
-        m.min_hand_separation_m = out.min_hand_separation_m if math.isfinite(out.min_hand_separation_m) else -1.0
+        m.min_drone_separation_m = finite_or(out.min_drone_separation_m)
+        m.min_hand_separation_m = finite_or(out.min_hand_separation_m)
         return m
 
     # ---- shutdown --------------------------------------------------------------------------------------
