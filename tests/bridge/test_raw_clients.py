@@ -4,6 +4,7 @@
 server and other clients unaffected. Limits: max frame size, max clients, auth token, bind address."""
 import asyncio
 import json
+import math
 import os
 import time
 
@@ -365,3 +366,40 @@ def test_cpu_affinity(bridge, roscore):
                 assert log_text in b.output(), b.output()
         finally:
             b.stop()
+
+
+def test_nan_in_swarm_state_per_client_choice(bridge):
+    """A NaN forced into SwarmState fields (a client publishes null, the bridge's inbound form of NaN):
+    a ROS# ROS 2 client that asked ?nonfinite=finite gets finite numbers and {sec, nanosec} stamps, the
+    default client gets rosbridge's null, a ?nonfinite=literal client NaN tokens."""
+    async def main():
+        probe = await open_raw(bridge)
+        fin, default, lit = (await open_raw(bridge, "/?nonfinite=finite"), await open_raw(bridge),
+                             await open_raw(bridge, "/?nonfinite=literal"))
+        await rs_send(fin, {"op": "subscribe", "id": None, "topic": "/dandelion/state",
+                            "type": "dandelion/msg/SwarmState", "throttle_rate": 0, "queue_length": 1,
+                            "fragment_size": 2147483647, "compression": "none"})
+        for c in (default, lit):
+            await c.send({"op": "subscribe", "topic": "/dandelion/state", "type": "dandelion/SwarmState"})
+        await probe.send({"op": "advertise", "topic": "/dandelion/state", "type": "dandelion/SwarmState"})
+        msg = {"header": {"stamp": {"secs": 1700000000, "nsecs": 5}, "frame_id": "world"}, "state": "FOLLOW",
+               "min_hand_separation_m": None, "drones": [{"name": "cf1", "position": {"x": None, "y": 1.5}}]}
+        got = {}
+        for _ in range(50):  # until the ROS connection through the bridge is up
+            await probe.send({"op": "publish", "topic": "/dandelion/state", "msg": msg})
+            try:
+                for name, c in (("fin", fin), ("default", default), ("lit", lit)):
+                    if name not in got:
+                        got[name] = (await c.recv_until(lambda f: f["op"] == "publish", 0.2))[0]["msg"]
+                break
+            except AssertionError:
+                continue
+        assert set(got) == {"fin", "default", "lit"}, got
+        f, d, lt = got["fin"], got["default"], got["lit"]
+        assert f["header"]["stamp"] == {"sec": 1700000000, "nanosec": 5}
+        assert f["min_hand_separation_m"] == 0.0 and f["drones"][0]["position"] == {"x": 0.0, "y": 1.5, "z": 0.0}
+        assert d["header"]["stamp"] == {"secs": 1700000000, "nsecs": 5}
+        assert d["min_hand_separation_m"] is None and d["drones"][0]["position"]["x"] is None
+        assert math.isnan(lt["min_hand_separation_m"]) and math.isnan(lt["drones"][0]["position"]["x"])
+    run(main())
+    assert "min_hand_separation_m is NaN/Inf" in bridge.output()
