@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """rostest: a hand pose published on /dandelion/hand comes back on /vicon/hand/hand unchanged;
-a NaN pose and a pose with a broken quaternion do not."""
+stamped with the time the relay received it (Unity's clock is another machine's); a NaN pose and a pose
+with a broken quaternion do not."""
 import math
 import unittest
 
@@ -34,16 +35,19 @@ class HandRelayTest(unittest.TestCase):
             return list(self.received)
 
     def test_round_trip_and_rejection(self):
+        before = rospy.Time.now()
         self.pub.publish(self.pose(float("nan"), 0.0, 1.0))
         self.pub.publish(self.pose(0.0, 0.0, 1.0, qw=3.0))
         self.pub.publish(self.pose(0.25, -0.5, 1.25))
         got = self.wait_for(1)
+        after = rospy.Time.now()
         rospy.sleep(0.3)  # anything the relay wrongly let through would have arrived by now
         got = list(self.received)
         self.assertEqual(len(got), 1, f"expected exactly the valid pose, got {len(got)} messages")
         t = got[0]
         self.assertEqual(t.child_frame_id, "hand")
-        self.assertEqual(t.header.stamp, rospy.Time(100, 5))
+        self.assertNotEqual(t.header.stamp, rospy.Time(100, 5))  # not the sender's clock
+        self.assertTrue(before <= t.header.stamp <= after, (before, t.header.stamp, after))
         self.assertAlmostEqual(t.transform.translation.x, 0.25)
         self.assertAlmostEqual(t.transform.translation.y, -0.5)
         self.assertAlmostEqual(t.transform.translation.z, 1.25)

@@ -4,6 +4,10 @@ Labs without a mocap marker on the hand can use the headset's hand tracking inst
 look like any other vicon_bridge subject (/vicon/hand/hand, TransformStamped), so the swarm node has
 one hand input. Poses with NaN/Inf or a non-unit quaternion are dropped with a throttled warning: a bad
 input never reaches the controllers.
+
+Stamps: Unity stamps with its own machine's clock, which need not agree with the ROS machine's, so the
+relay stamps each pose with the time it received it (``~stamp: receive``, the default). ``~stamp: source``
+keeps the incoming stamp (a source on the ROS clock); a zero stamp is then replaced by the receive time.
 """
 import math
 
@@ -28,10 +32,18 @@ def pose_problem(position, orientation) -> str:
     return ""
 
 
+STAMP_CHOICES = ("receive", "source")
+
+
 class HandRelay:
     def __init__(self):
         self.subject = rospy.get_param("~subject", contract.HAND_SUBJECT)
         self.frame_id = rospy.get_param("~frame_id", "world")
+        self.stamp = rospy.get_param("~stamp", "receive")
+        if self.stamp not in STAMP_CHOICES:
+            rospy.logwarn(f"hand_relay: ~stamp {self.stamp!r} is not one of {', '.join(STAMP_CHOICES)}; "
+                          "using receive")
+            self.stamp = "receive"
         self.dropped = 0
         self.pub = rospy.Publisher(contract.vicon_topic(self.subject), TransformStamped, queue_size=10)
         self.sub = rospy.Subscriber(rospy.get_param("~input", contract.HAND_POSE), PoseStamped,
@@ -45,7 +57,8 @@ class HandRelay:
                                         f"({self.dropped} dropped so far)")
             return
         out = TransformStamped()
-        out.header.stamp = msg.header.stamp if msg.header.stamp.to_sec() > 0 else rospy.Time.now()
+        keep = self.stamp == "source" and msg.header.stamp.to_sec() > 0
+        out.header.stamp = msg.header.stamp if keep else rospy.Time.now()
         out.header.frame_id = self.frame_id
         out.child_frame_id = self.subject
         out.transform.translation.x = msg.pose.position.x
