@@ -1,6 +1,8 @@
 // Signature-only stand-ins for the ROS# (siemens/ros-sharp, com.siemens.ros-sharp 2.x) API the dandelion
 // Unity package uses, written from ROS#'s documented public signatures so that Mono's mcs can type-check the
-// package here for both builds (ROS 1 and -define:ROS2). Message classes carry the fields ROS# generates.
+// package here for both builds (ROS 1 and -define:ROS2). Message classes carry the fields ROS# generates,
+// and their parameterless constructors initialise as ROS#'s generated ones do (strings "", nested messages
+// new, arrays empty): the behaviour harness serializes them.
 using System;
 using System.Threading;
 
@@ -81,6 +83,16 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Std
         public Time stamp { get; set; }
 #endif
         public string frame_id { get; set; }
+
+        public Header()
+        {
+#if ROS2
+            stamp = new BuiltinInterfaces.Time();
+#else
+            stamp = new Time();
+#endif
+            frame_id = "";
+        }
     }
 
     public class Bool : Message
@@ -125,11 +137,13 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Geometry
     {
         public Point position { get; set; }
         public Quaternion orientation { get; set; }
+        public Pose() { position = new Point(); orientation = new Quaternion(); }
     }
 
     public class PoseStamped : Message
     {
         public Std.Header header { get; set; }
         public Pose pose { get; set; }
+        public PoseStamped() { header = new Std.Header(); pose = new Pose(); }
     }
 }

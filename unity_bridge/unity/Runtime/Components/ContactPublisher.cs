@@ -65,15 +65,7 @@ namespace Dandelion.Unity
                 return;
             }
             Vector3 v = velocity.Unity2Ros();
-            var msg = new Msgs.Dandelion.Contact
-            {
-                @event = change.Kind == ContactKind.Begin ? Msgs.Dandelion.Contact.BEGIN : Msgs.Dandelion.Contact.END,
-                surface = change.Surface,
-                direction = "",                            // the haptics node derives it from hand_velocity
-                hand_velocity = new Msgs.Geometry.Vector3(v.x, v.y, v.z),
-                fingers = Fingers,
-            };
-            Stamps.SetNow(msg.header);
+            var msg = ContactMessages.Build(change, v.x, v.y, v.z, Fingers, System.DateTime.UtcNow);
             link.Socket.Publish(contactId, msg);
         }
     }

@@ -1,0 +1,100 @@
+#!/usr/bin/env python3
+"""rostest: the Unity package's non-Unity logic (connection watch, contact rules, Contact messages, stamps
+for both ROS# builds, the message classes deserialized with Newtonsoft.Json) built with Mono's mcs into
+tests/unity/harness/Harness.cs and run with mono against the simulated system's live bridge: its
+proximity and contacts reach the ROS side (and the haptics node plays the surface), and every
+/dandelion/state frame deserializes, with the stamp read in the form of the build."""
+import glob
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import unittest
+
+import rospy
+import rostest
+from std_msgs.msg import Bool
+
+from dandelion.msg import Contact, HapticsPlayed
+from dandelion.ros import contract
+from dandelion.ros.waits import Inbox
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+NEWTONSOFT = (glob.glob("/usr/lib/cli/Newtonsoft.Json-*/Newtonsoft.Json.dll") or [None])[0]
+
+
+def build(out_dir, define):
+    sources = sorted(glob.glob(os.path.join(ROOT, "unity_bridge", "unity", "Runtime", "Core", "*.cs")) +
+                     glob.glob(os.path.join(ROOT, "unity_bridge", "unity", "Runtime", "Messages", "*.cs")) +
+                     glob.glob(os.path.join(ROOT, "tests", "unity", "stubs", "*.cs")))
+    exe = os.path.join(out_dir, f"Harness_{define}.exe")
+    r = subprocess.run(["mcs", "-nologo", "-warnaserror+", f"-define:{define}", f"-out:{exe}",
+                        f"-r:{NEWTONSOFT}", *sources, os.path.join(ROOT, "tests", "unity", "harness", "Harness.cs")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return exe
+
+
+@unittest.skipIf(shutil.which("mcs") is None or shutil.which("mono") is None or NEWTONSOFT is None,
+                 "mono-mcs, mono-devel and libnewtonsoft-json-cil-dev are needed (make apt)")
+class UnityHarnessTest(unittest.TestCase):
+    def setUp(self):
+        self.inbox = Inbox()
+        self.proximity, self.contacts, self.played = [], [], []
+        rospy.Subscriber(contract.PROXIMITY, Bool, self.inbox.callback(lambda m: self.proximity.append(m.data)))
+        rospy.Subscriber(contract.CONTACT, Contact, self.inbox.callback(self.contacts.append))
+        rospy.Subscriber(contract.HAPTICS_PLAYED, HapticsPlayed, self.inbox.callback(self.played.append))
+
+    def run_harness(self, exe, query):
+        port = None
+        for _ in range(300):
+            port = rospy.get_param("/unity_bridge/bound_port", None)
+            if port:
+                break
+            rospy.sleep(0.1)
+        self.assertTrue(port, "the bridge did not set /unity_bridge/bound_port")
+        r = subprocess.run(["mono", exe, f"ws://127.0.0.1:{port}/{query}", "4"], capture_output=True,
+                           text=True, timeout=120)
+        self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+        return r.stdout.splitlines()
+
+    def check_run(self, lines, n_before):
+        self.assertIn("LINK up generation=1", lines[0])
+        tracks = [ln for ln in lines if ln.startswith("TRACK")]
+        self.assertEqual(tracks, ["TRACK ProximityOn ", "TRACK Begin sponge", "TRACK None ", "TRACK None ",
+                                  "TRACK End sponge", "TRACK ProximityOff ", "TRACK None "])
+        self.inbox.wait(lambda: len(self.contacts) >= n_before + 2 and len(self.proximity) >= n_before + 2, 10)
+        with self.inbox.cv:
+            got = [(c.event, c.surface, round(c.hand_velocity.x, 3)) for c in self.contacts[n_before:]]
+            prox = self.proximity[n_before:]
+        self.assertEqual(got, [(Contact.BEGIN, "sponge", 0.3), (Contact.END, "sponge", 0.3)], lines)
+        self.assertEqual(prox, [True, False], lines)
+        done = [ln for ln in lines if ln.startswith("DONE")][0]
+        states = int(re.search(r"states=(\d+)", done).group(1))
+        self.assertGreater(states, 0, lines)
+        self.assertIn("failures=0", done, lines)
+        for ln in lines:
+            if ln.startswith("STATE"):
+                stamp = float(re.search(r"stamp_s=([0-9.]+)", ln).group(1))
+                self.assertGreater(stamp, 1.5e9, ln)  # a real ROS time, not 0 (the stamp form was read)
+                self.assertIn("drones=3", ln)
+                self.assertIn("hand_valid=False", ln)
+                self.assertIn("min_hand_m=-1", ln)  # the sentinel, not NaN/null
+
+    def test_ros1_and_ros2_builds_against_the_live_bridge(self):
+        with tempfile.TemporaryDirectory() as d:
+            ros1, ros2 = build(d, "ROS1"), build(d, "ROS2")
+            # ROS 1 build, the bridge's default (null for NaN): the nodes' sentinels keep it finite
+            self.check_run(self.run_harness(ros1, ""), 0)
+            # ROS 2 build (pkg/msg/Type names, {sec, nanosec} stamps), with ?nonfinite=finite
+            self.check_run(self.run_harness(ros2, "?nonfinite=finite"), 2)
+        self.inbox.wait(lambda: len(self.played) >= 2, 15)
+        with self.inbox.cv:
+            self.assertTrue(all(p.surface == "sponge" and p.texture == "soft" for p in self.played[:2]),
+                            [(p.surface, p.texture, p.pattern) for p in self.played])
+
+
+if __name__ == "__main__":
+    rospy.init_node("test_unity_harness")
+    rostest.rosrun("dandelion", "unity_harness", UnityHarnessTest)
