@@ -60,15 +60,20 @@ class UnityHarnessTest(unittest.TestCase):
         return r.stdout.splitlines()
 
     def check_run(self, lines, n_before):
-        self.assertIn("LINK up generation=1", lines[0])
+        links = [ln for ln in lines if ln.startswith("LINK")]
+        self.assertEqual(links, ["LINK up generation=1 polls_before=" + links[0].rsplit("=", 1)[1],
+                                 "LINK Down", "LINK up generation=2"], lines)
         tracks = [ln for ln in lines if ln.startswith("TRACK")]
         self.assertEqual(tracks, ["TRACK ProximityOn ", "TRACK Begin sponge", "TRACK None ", "TRACK None ",
-                                  "TRACK End sponge", "TRACK ProximityOff ", "TRACK None "])
-        self.inbox.wait(lambda: len(self.contacts) >= n_before + 2 and len(self.proximity) >= n_before + 2, 10)
+                                  "TRACK End sponge", "TRACK ProximityOff ", "TRACK None ",
+                                  "TRACK Begin wood", "TRACK End wood"])
+        self.inbox.wait(lambda: len(self.contacts) >= n_before + 4 and len(self.proximity) >= n_before // 2 + 2, 10)
         with self.inbox.cv:
             got = [(c.event, c.surface, round(c.hand_velocity.x, 3)) for c in self.contacts[n_before:]]
-            prox = self.proximity[n_before:]
-        self.assertEqual(got, [(Contact.BEGIN, "sponge", 0.3), (Contact.END, "sponge", 0.3)], lines)
+            prox = self.proximity[n_before // 2:]
+        # the last two came over the second connection, re-advertised
+        self.assertEqual(got, [(Contact.BEGIN, "sponge", 0.3), (Contact.END, "sponge", 0.3),
+                               (Contact.BEGIN, "wood", 0.3), (Contact.END, "wood", 0.3)], lines)
         self.assertEqual(prox, [True, False], lines)
         done = [ln for ln in lines if ln.startswith("DONE")][0]
         states = int(re.search(r"states=(\d+)", done).group(1))
@@ -88,11 +93,11 @@ class UnityHarnessTest(unittest.TestCase):
             # ROS 1 build, the bridge's default (null for NaN): the nodes' sentinels keep it finite
             self.check_run(self.run_harness(ros1, ""), 0)
             # ROS 2 build (pkg/msg/Type names, {sec, nanosec} stamps), with ?nonfinite=finite
-            self.check_run(self.run_harness(ros2, "?nonfinite=finite"), 2)
-        self.inbox.wait(lambda: len(self.played) >= 2, 15)
+            self.check_run(self.run_harness(ros2, "?nonfinite=finite"), 4)
+        self.inbox.wait(lambda: len(self.played) >= 4, 15)
         with self.inbox.cv:
-            self.assertTrue(all(p.surface == "sponge" and p.texture == "soft" for p in self.played[:2]),
-                            [(p.surface, p.texture, p.pattern) for p in self.played])
+            played = [(p.surface, p.texture) for p in self.played]
+        self.assertEqual(played, [("sponge", "soft"), ("wood", "rigid")] * 2)
 
 
 if __name__ == "__main__":

@@ -89,6 +89,29 @@ public static class Harness
             if (c.Kind != ContactKind.None) Thread.Sleep(300);  // a hand's pace, not a test threshold
         }
 
+        // The connection drops and comes back (a new socket): the watch says Down, then Up with generation 2,
+        // and the topics are advertised again before anything is sent on them.
+        ws.CloseAsync(WebSocketCloseStatus.NormalClosure, "", CancellationToken.None).Wait(2000);
+        Console.WriteLine("LINK " + watch.Poll(ws.State == WebSocketState.Open));
+        ws = new ClientWebSocket();
+        connecting = ws.ConnectAsync(new Uri(url), CancellationToken.None);
+        while (watch.Poll(ws.State == WebSocketState.Open) != LinkChange.Up)
+        {
+            if (connecting.IsFaulted) { Console.WriteLine("LINK failed " + connecting.Exception.InnerException.Message); return 2; }
+            Thread.Sleep(5);
+        }
+        Console.WriteLine("LINK up generation=" + watch.Generation);
+        Send(new { op = "subscribe", id = (string)null, topic = "/dandelion/state",
+                   type = Msgs.Dandelion.SwarmState.RosMessageName, throttle_rate = 0, queue_length = 1,
+                   fragment_size = int.MaxValue, compression = "none" });
+        Send(new { op = "advertise", id = (string)null, topic = "/dandelion/contact", type = Msgs.Dandelion.Contact.RosMessageName });
+        foreach (ContactChange c in new[] { tracker.Enter(4, false, "wood"), tracker.Exit(4) })
+        {
+            Console.WriteLine("TRACK " + c.Kind + " " + c.Surface);
+            Publish("/dandelion/contact", ContactMessages.Build(c, 0.3, 0.0, 0.0, new string[0], DateTime.UtcNow));
+            Thread.Sleep(300);
+        }
+
         // Watch /dandelion/state: each frame deserialized into the package's class as ROS# would.
         DateTime until = DateTime.UtcNow.AddSeconds(watchS);
         int states = 0, failures = 0;
