@@ -21,8 +21,8 @@ class FrameError(ValueError):
 
 def encode(obj):
     """A frame dict -> JSON text. ASCII only (ROS# decodes incoming frames as ASCII), never NaN/Infinity
-    (the converters already turn them into null; anything else echoed back, e.g. an id a Python client
-    wrote as [NaN], is made finite here)."""
+    (the converters already replace them as the client chose; anything else echoed back, e.g. an id a
+    Python client wrote as [NaN], becomes null here)."""
     try:
         return _dumps(obj)
     except ValueError:
