@@ -6,6 +6,9 @@ import json
 import math
 
 _dumps = json.JSONEncoder(separators=(",", ":"), ensure_ascii=True, allow_nan=False).encode
+# For a client that asked for nonfinite=literal: NaN, Infinity, -Infinity tokens (Newtonsoft.Json and
+# Python's json read them; strict JSON readers such as JSON.parse do not).
+encode_literal = json.JSONEncoder(separators=(",", ":"), ensure_ascii=True, allow_nan=True).encode
 
 
 class FrameError(ValueError):
@@ -18,8 +21,8 @@ class FrameError(ValueError):
 
 def encode(obj):
     """A frame dict -> JSON text. ASCII only (ROS# decodes incoming frames as ASCII), never NaN/Infinity
-    (the converters already turn them into null; anything else echoed back, e.g. an id a Python client
-    wrote as [NaN], is made finite here)."""
+    (the converters already replace them as the client chose; anything else echoed back, e.g. an id a
+    Python client wrote as [NaN], becomes null here)."""
     try:
         return _dumps(obj)
     except ValueError:
