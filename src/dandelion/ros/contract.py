@@ -47,6 +47,7 @@ def drone_cmd_topic(drone_id: int) -> str:
 
 # Simulator truth.
 SIM_VIBRATION = "/sim/vibration"          # dandelion/VibrationEdge
+SIM_EVENTS = "/sim/events"                # std_msgs/String "<drone> <sim time s> <what the firmware did itself>"
 
 
 # Haptics node -> crazyflie node, per drone (dandelion/VibrationCommand).

@@ -3,7 +3,8 @@
 Runs a dandelion.sim.server.SimServer (cflib connects over udp://127.0.0.1:<port>), publishes the true
 poses as vicon_bridge does (``/vicon/cf<i>/cf<i>``, geometry_msgs/TransformStamped, frame "world",
 child_frame_id cf<i>) and every vibromotor edge on ``/sim/vibration`` (dandelion/VibrationEdge, stamped
-with the ROS time of the edge). Faults are switched at run time from ``/sim/fault`` (std_msgs/String,
+with the ROS time of the edge), and what each firmware did on its own (watchdog level-out and lock, crash,
+end of a land) on ``/sim/events`` (std_msgs/String "<drone> <sim time s> <text>"). Faults are switched at run time from ``/sim/fault`` (std_msgs/String,
 "<drone> <action> [value]", see SimServer.apply_fault_command), e.g. ``rostopic pub -1 /sim/fault
 std_msgs/String "cf2 hang"``.
 
@@ -96,6 +97,7 @@ class SimNode:
         self.pose_pubs = [rospy.Publisher(contract.vicon_topic(nm), TransformStamped, queue_size=10)
                           for nm in names]
         self.vib_pub = rospy.Publisher(contract.SIM_VIBRATION, VibrationEdge, queue_size=100)
+        self.event_pub = rospy.Publisher(contract.SIM_EVENTS, String, queue_size=100)
         self.edges = queue.Queue()
         self.server.add_edge_listener(self.edges.put)
         self.fault_sub = rospy.Subscriber(SIM_FAULT, String, self.on_fault, queue_size=10)
@@ -108,7 +110,8 @@ class SimNode:
         rospy.set_param("~names", list(names))
         rospy.set_param("~uris", self.server.uris)
         self._threads = [threading.Thread(target=self._mocap_loop, name="sim-mocap", daemon=True),
-                         threading.Thread(target=self._edge_loop, name="sim-edges", daemon=True)]
+                         threading.Thread(target=self._edge_loop, name="sim-edges", daemon=True),
+                         threading.Thread(target=self._event_loop, name="sim-events", daemon=True)]
         for t in self._threads:
             t.start()
 
@@ -166,6 +169,23 @@ class SimNode:
                 self.vib_pub.publish(m)
             except rospy.ROSException:
                 return
+
+    def _event_loop(self, period_s=0.05):
+        """Every firmware's own actions (watchdog level-out and lock, crash, land end) on /sim/events,
+        with the sim time they happened at. A reboot gives a drone a new firmware: its events start over."""
+        seen = {}
+        while not self._stop.wait(period_s):
+            for nm in self.server.names:
+                fw = self.server.firmware(nm)
+                if seen.get(nm, (None,))[0] is not fw:
+                    seen[nm] = (fw, 0)
+                n = len(fw.events)
+                for t, text in fw.events[seen[nm][1]:n]:
+                    try:
+                        self.event_pub.publish(String(data=f"{nm} {t:.4f} {text}"))
+                    except rospy.ROSException:
+                        return
+                seen[nm] = (fw, n)
 
     def shutdown(self):
         self._stop.set()

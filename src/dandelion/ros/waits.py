@@ -48,6 +48,16 @@ def wait_for_publisher_links(node: str, topics, timeout_s: float, poll_s: float 
     return True
 
 
+def node_pid(node: str) -> int:
+    """The process id of a running ROS node, as the node itself reports it (its getPid XML-RPC call)."""
+    from xmlrpc.client import ServerProxy
+    import rosgraph
+    code, msg, pid = ServerProxy(rosgraph.Master(rospy.get_name()).lookupNode(node)).getPid(rospy.get_name())
+    if code != 1:
+        raise RuntimeError(f"{node}: getPid failed: {msg}")
+    return int(pid)
+
+
 def wait_for_param(name: str, timeout_s: float, poll_s: float = 0.1):
     """The value of parameter ``name`` once it exists (a node sets it when it is ready to be used);
     KeyError naming it if it is still unset after timeout_s."""

@@ -10,7 +10,7 @@ Rules kept from crazyflie-firmware (spec crtp.md):
   notify-setpoint-stop (7:1) or after the stream timed out.
 - Watchdog on the streamed setpoint: older than 0.5 s → level out (no horizontal thrust, zero yaw rate,
   keep the height loop); older than 2 s → motors off, and if the drone was flying it is locked until
-  reboot (supervisor "locked").
+  reboot (supervisor "locked"). Both are recorded in ``events`` with the setpoint's age.
 - notify-setpoint-stop sets the last setpoint's age to 2 s − remain, as the firmware does.
 - High-level commander: takeoff, land, go_to, stop (planner.py); when a land ends the motors stop.
 - Supervisor: bitfield, arm/disarm, crash recovery, emergency stop (and its 1 s watchdog).
@@ -347,6 +347,7 @@ class DroneFirmware:
         self.last_goal = None       # the last ControlOut with motors on (for ctrltarget.* and level-out)
         self.pending_param_pushes = []
         self.events = []            # (time, text): what the firmware did on its own (lock, land end ...)
+        self._levelled_stream_t = None   # stream_t of the setpoint whose level-out was reported
         self.reset_estimation_requested = False
         self._last_control_t = None
         self._hl_finished = False
@@ -939,7 +940,7 @@ class DroneFirmware:
         age = now - self.stream_t
         if age > SHUTDOWN_TIMEOUT_S:
             if self.motors_on:
-                self._lock("setpoint watchdog: no setpoint for 2 s")
+                self._lock(f"setpoint watchdog: no setpoint for {age:.3f} s (> {SHUTDOWN_TIMEOUT_S:g} s)")
             self.stream = None
             self.priority = PRIO_DISABLE
             return ControlOut(False)
@@ -959,6 +960,10 @@ class DroneFirmware:
             self._yaw_target, self._yaw_rate = None, sp.yaw_rate_dps
         if age > STABILIZE_TIMEOUT_S:
             # Level out: no horizontal thrust (light drag only), zero yaw rate; the height loop stays.
+            if self._levelled_stream_t != self.stream_t:
+                self._levelled_stream_t = self.stream_t
+                self.events.append((now, f"setpoint watchdog: level out, no setpoint for {age:.3f} s "
+                                         f"(> {STABILIZE_TIMEOUT_S:g} s)"))
             mode[0] = mode[1] = MODE_ACC
             s = self.sensors()
             acc[:2] = (-0.3 * s.est_vel[0], -0.3 * s.est_vel[1])
