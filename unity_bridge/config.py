@@ -22,6 +22,7 @@ class BridgeConfig:
     max_inbound_backlog: int = 1000   # per client, frames waiting for a slow (registration) op
     client_count_topic: str = "/client_count"  # std_msgs/Int32, latched, as rosbridge; "" = off
     ping_interval_s: float = 20.0     # websocket keep-alive; 0 = off
+    stalled_client_timeout_s: float = 10.0  # drop a client whose socket has not drained this long; 0 = off
     tcp_quickack: bool = True         # ACK every read at once (clients with Nagle on, transport.py)
     direct_write: bool = True         # an idle client's frame is written by the thread that made it
     direct_read: bool = True          # a client's message is handled as it is read, not via a task
@@ -49,7 +50,7 @@ class BridgeConfig:
             v = getattr(self, key)
             if not isinstance(v, (int, float)) or not v > 0:
                 bad(key, f"must be a positive number of seconds, got {v!r}")
-        for key in ("ping_interval_s", "replay_window_s"):
+        for key in ("ping_interval_s", "replay_window_s", "stalled_client_timeout_s"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
                 bad(key, f"must be a number of seconds >= 0 (0 = off), got {v!r}")

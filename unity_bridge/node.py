@@ -42,6 +42,8 @@ OPTIONS = [  # (name, type, help)
     ("default_queue_length", int, "per-subscription bound when the client asks for queue_length 0"),
     ("client_count_topic", str, "std_msgs/Int32 topic with the number of clients ('' = off)"),
     ("ping_interval_s", float, "websocket keep-alive ping period (0 = off)"),
+    ("stalled_client_timeout_s", float, "drop a client whose socket has not drained for this long (it stopped "
+                                        "reading; 0 = off)"),
     ("tcp_quickack", flag, "acknowledge every TCP read at once (for clients that leave Nagle on; "
                            "true/false)"),
     ("direct_write", flag, "write a frame for an idle client from the thread that made it, not via the "

@@ -21,6 +21,7 @@ from websockets.frames import Frame, Opcode
 from websockets.protocol import State
 
 from .protocol.outbox import Outbox
+from .stall import StallClock, watch
 
 log = logging.getLogger("unity_bridge")
 
@@ -69,6 +70,7 @@ class BridgeConnection(ServerConnection):
     _queued = 0          # messages handed to websockets' assembler that the handler has not taken yet
     _fragmented = False  # a message in continuation frames is arriving: all of it goes to the assembler
     _burst = 0           # messages taken directly in this read
+    stall = None         # StallClock: since when writing is paused (stall.py)
 
     def connection_made(self, transport):
         super().connection_made(transport)
@@ -167,6 +169,17 @@ class BridgeConnection(ServerConnection):
                 self.loop.call_soon_threadsafe(self._flush_rest)
             return True
 
+    # ------------------------------------------------------------ a client that stopped reading (stall.py)
+    def pause_writing(self):
+        if self.stall is not None:
+            self.stall.paused(time.monotonic())
+        super().pause_writing()
+
+    def resume_writing(self):
+        if self.stall is not None:
+            self.stall.resumed(time.monotonic())
+        super().resume_writing()
+
     def connection_lost(self, exc):
         with self._wlock:
             if self._direct_sock is not None:
@@ -227,6 +240,11 @@ class WebsocketServer:
         peer = "%s:%s" % tuple(ws.remote_address[:2]) if ws.remote_address else "?"
         session = self.bridge.open_session(outbox, peer, token)
         writer = asyncio.create_task(self._writer(ws, outbox, event))
+        stall_watch = None
+        if cfg.stalled_client_timeout_s > 0:
+            ws.stall = StallClock(cfg.stalled_client_timeout_s)
+            stall_watch = asyncio.create_task(watch(ws.stall, time.monotonic, ws.transport.abort,
+                                                    f"client {session.id} ({peer})"))
         ws.read_directly(session.receive, lambda: (outbox.close_code is None and not session.closed and
                                                    session.backlog() <= cfg.max_inbound_backlog))
         try:
@@ -252,6 +270,10 @@ class WebsocketServer:
                 except (asyncio.TimeoutError, Exception):
                     pass
             writer.cancel()
+            if stall_watch is not None:
+                stall_watch.cancel()
+            if ws.protocol.close_rcvd is None:  # it never said goodbye: vanished, or dropped here
+                log.warning("client %d (%s) went without a close: %s", session.id, peer, ws.protocol.close_exc)
             await loop.run_in_executor(None, self.bridge.close_session, session)
 
     async def _writer(self, ws, outbox, event):

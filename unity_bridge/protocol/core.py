@@ -81,8 +81,8 @@ class Bridge:
             self.sessions.pop(session.id, None)
             n = len(self.sessions)
         self.on_client_count(n)
-        log.info("client %d (%s) left (%d connected; it had %d frames dropped)", session.id, session.peer, n,
-                 session.outbox.dropped)
+        log.info("client %d (%s) left (%d connected; it had %d frames dropped, at most %d queued)", session.id,
+                 session.peer, n, session.outbox.dropped, session.outbox.peak)
 
     def client_count(self):
         with self.lock:

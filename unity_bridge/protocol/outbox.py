@@ -50,6 +50,8 @@ class Outbox:
         self.close_code = None
         self.dropped = 0     # frames dropped because a queue was full (newest wins)
         self.sent = 0
+        self.queued = 0      # frames waiting now (control + every lane)
+        self.peak = 0        # the most frames ever waiting at once
 
     # ---------------------------------------------------------------- producers
     def push_control(self, frame):
@@ -61,6 +63,8 @@ class Outbox:
             if len(self._control) >= self._control_limit:
                 self._control.popleft()
                 self.dropped += 1
+            else:
+                self._count(1)
             self._control.append(frame)
             self._kick()
 
@@ -74,13 +78,17 @@ class Outbox:
                 return
             lane.throttle_s = throttle_s
             if lane.items.maxlen != n:
+                before = len(lane.items)
                 lane.items = collections.deque(lane.items, maxlen=n)
+                self.dropped += before - len(lane.items)
+                self._count(len(lane.items) - before)
 
     def remove_lane(self, key):
         with self._lock:
             lane = self._lanes.pop(key, None)
             if lane is not None:
                 lane.alive = False
+                self._count(-len(lane.items))
                 lane.items.clear()
 
     def push(self, key, frame):
@@ -98,6 +106,8 @@ class Outbox:
                     return True
             if len(lane.items) == lane.items.maxlen:
                 self.dropped += 1
+            else:
+                self._count(1)
             lane.items.append(frame)
             if not lane.scheduled:
                 lane.scheduled = True
@@ -122,6 +132,11 @@ class Outbox:
         self.sent += 1
         return True
 
+    def _count(self, n):  # the lock is held
+        self.queued += n
+        if self.queued > self.peak:
+            self.peak = self.queued
+
     def _kick(self):
         if self._idle:
             self._idle = False
@@ -134,6 +149,7 @@ class Outbox:
         with self._lock:
             if self._control:
                 self.sent += 1
+                self.queued -= 1
                 return [self._control.popleft()], None
             now = self._clock()
             while self._timers and self._timers[0][0] <= now:
@@ -146,6 +162,7 @@ class Outbox:
                     lane.scheduled = False
                     continue
                 item = lane.items.popleft()
+                self.queued -= 1
                 if lane.throttle_s > 0:
                     lane.next_due_s = now + lane.throttle_s
                 if lane.items:
@@ -170,6 +187,7 @@ class Outbox:
         """The connection is gone: drop everything, accept nothing more."""
         with self._lock:
             self.closed = True
+            self.queued = 0
             self._control.clear()
             for lane in self._lanes.values():
                 lane.alive = False
