@@ -1,22 +1,21 @@
-"""Hostile or broken clients over real sockets, each its own process (tests/bridge/hostile_client.py):
-one that vanishes without a close (SIGSTOPped: its kernel still holds the TCP connection, nothing answers)
+"""Hostile or broken clients over real sockets, each its own process
+(dandelion.testing.hostile_client): one that vanishes without a close (SIGSTOPped: its kernel still holds the TCP connection, nothing answers)
 and one that stops reading while it is sent a stream (its TCP window fills). Both must be dropped within
 a stated bound and everything they registered with the ROS master removed, while another client is served
 all along. Bounds here are liveness limits (generous), not timings: the measured times are in
 bench/bench_bridge_hostile.py."""
 import asyncio
-import json
-import os
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
 import rosgraph
 
-from conftest import HERE, Raw, run, start_bridge
+from conftest import Raw, run, start_bridge
 from websockets.asyncio.client import connect
 
 # This bridge's ping_interval_s (and so its ping timeout) and stalled_client_timeout_s. The ping period is
@@ -60,7 +59,7 @@ def wait_until(pred, timeout_s, what):
 
 class Client:
     def __init__(self, port, mode, tag, *subscribe):
-        args = [sys.executable, os.path.join(HERE, "hostile_client.py"), str(port), "--mode", mode, "--tag", tag,
+        args = [sys.executable, "-m", "dandelion.testing.hostile_client", str(port), "--mode", mode, "--tag", tag,
                 "--subscribe", f"/hostile/{tag}/in:std_msgs/String"]
         for s in subscribe:
             args += ["--subscribe", s]
@@ -159,3 +158,61 @@ def test_a_client_that_stops_reading_is_bounded_and_dropped(hbridge):
         assert dropped > 0 and peak <= 10 + 1, line      # its lane's queue_length (10) + one control frame
     finally:
         c.kill()
+
+
+def test_a_flooding_publisher_does_not_stall_another_clients_stream(hbridge):
+    """A client publishes 20,000 messages as fast as it can while a bystander gets a 100 Hz stream through the
+    bridge: the bystander keeps receiving while the flood goes on, every message, in order."""
+    async def main():
+        bystander = Raw(await connect(f"ws://127.0.0.1:{hbridge.port}"))
+        src = Raw(await connect(f"ws://127.0.0.1:{hbridge.port}"))
+        await bystander.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String",
+                              "queue_length": 100000})
+        await src.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
+        for _ in range(100):  # ROS connections up
+            await src.send({"op": "publish", "topic": "/peer/echo_in", "msg": {"data": "warm-up"}})
+            try:
+                await bystander.recv_until(lambda f: f["op"] == "publish", 0.2)
+                break
+            except AssertionError:
+                pass
+        got = []        # (sequence number, flood phase when it arrived)
+        phase = ["before"]
+        flooder = subprocess.Popen([sys.executable, "-m", "dandelion.testing.hostile_client", str(hbridge.port),
+                                    "--mode", "flood", "--tag", "flood", "--count", "20000"],
+                                   stdout=subprocess.PIPE, text=True)
+
+        def follow():
+            for line in flooder.stdout:
+                if line.startswith("flood start"):
+                    phase[0] = "during"
+                elif line.startswith("flood done"):
+                    phase[0] = "after"
+        threading.Thread(target=follow, daemon=True).start()
+
+        async def read():
+            while True:
+                f = await bystander.recv(30)
+                if f["op"] == "publish" and f["msg"]["data"].startswith("echo:n"):
+                    got.append((int(f["msg"]["data"][6:]), phase[0]))
+        reader = asyncio.create_task(read())
+        sent, deadline = 0, time.monotonic() + 120
+        try:
+            while not (phase[0] == "after" and sent >= 50):      # the stream until the flood is over
+                assert time.monotonic() < deadline, f"the flood did not end: {phase[0]}"
+                await src.send({"op": "publish", "topic": "/peer/echo_in", "msg": {"data": f"n{sent}"}})
+                sent += 1
+                await asyncio.sleep(0.01)     # 100 Hz
+            deadline = time.monotonic() + 30
+            while len(got) < sent and time.monotonic() < deadline:
+                await asyncio.sleep(0.1)
+        finally:
+            reader.cancel()
+            flooder.kill()
+            flooder.wait(10)
+        assert [n for n, _ in got] == list(range(sent)), (len(got), sent)   # every one, in order
+        during = [n for n, p in got if p == "during"]
+        assert during, f"nothing reached the bystander while the flood went on ({len(got)} in all)"
+        for r in (bystander, src):
+            await r.ws.close()
+    run(main())

@@ -1,10 +1,11 @@
-#!/usr/bin/env python3
-"""A bridge client for the hostile-client tests, as a process of its own (so the test can SIGSTOP it):
+"""A bridge client for the hostile-client tests and bench, as a process of its own (so the test can SIGSTOP it):
 connects, advertises a topic, subscribes to topics, advertises a service, says "ready <what>" on stdout,
-and then either keeps answering (``--mode live``) or never reads its socket again (``--mode stall``:
-the websocket is driven by hand over a plain socket with a small receive buffer, so its TCP window fills).
+and then either keeps answering (``--mode live``), never reads its socket again (``--mode stall``:
+the websocket is driven by hand over a plain socket with a small receive buffer, so its TCP window fills),
+or publishes ``--count`` messages on /hostile/<tag>/out as fast as it can (``--mode flood``: "flood start",
+"flood done" on stdout) and then stays connected.
 
-  hostile_client.py PORT --mode live|stall --tag T [--subscribe TOPIC:TYPE ...] [--publish-hz HZ]
+  python -m dandelion.testing.hostile_client PORT --mode live|stall --tag T [--subscribe TOPIC:TYPE ...]
 """
 import argparse
 import base64
@@ -49,7 +50,8 @@ def handshake(port, rcvbuf):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("port", type=int)
-    ap.add_argument("--mode", choices=["live", "stall"], required=True)
+    ap.add_argument("--mode", choices=["live", "stall", "flood"], required=True)
+    ap.add_argument("--count", type=int, default=20000)
     ap.add_argument("--tag", required=True)
     ap.add_argument("--subscribe", action="append", default=[])
     args = ap.parse_args()
@@ -70,7 +72,13 @@ def main():
     with connect(f"ws://127.0.0.1:{args.port}", open_timeout=10) as ws:
         for op in ops:
             ws.send(json.dumps(op))
-        print("ready live", flush=True)
+        print(f"ready {args.mode}", flush=True)
+        if args.mode == "flood":
+            text = json.dumps({"op": "publish", "topic": f"/hostile/{tag}/out", "msg": {"data": "x" * 100}})
+            print("flood start", flush=True)
+            for _ in range(args.count):
+                ws.send(text)
+            print("flood done", flush=True)
         for message in ws:       # answers service calls and pings (websockets does) until stopped
             f = json.loads(message)
             if f.get("op") == "call_service":

@@ -1,0 +1,392 @@
+"""unity_bridge under hostile or broken clients. Prints measured figures; never fails on time.
+
+  1. flood: one client publishes as fast as it can; meanwhile a bystander's 100 Hz subscription (gaps
+     between arrivals: max, p99; messages lost) and a third client's ping-pong round trip (p50, p99) are
+     measured, and the same without the flood
+  2. stalled reader: a client subscribed to a 100 Hz stream of --stall-kb KB messages never reads; the time
+     until the bridge drops it (stalled_client_timeout_s) and its outbox counters from the bridge's log
+  3. vanished client: a client with a publisher, a subscription and a service is SIGSTOPped; the time until
+     the master has none of them (websocket pings)
+  4. CPU contention: a busy process pinned to the CPU the bridge runs on; ping-pong and the 100 Hz stream
+     with and without, for the bridge pinned (cpu_affinity auto) and free (off)
+  5. churn soak (--soak-s, 3600 for the hour): clients connect, subscribe, advertise, call a service and
+     leave abruptly (TCP abort, no close); the bridge's memory and open files before and after, and what
+     is still registered with the master at the end
+
+Usage: python bench/bench_bridge_hostile.py [--soak-s 3600] [--phase-s 10] [--ping-interval-s 20]
+       [--stalled-client-timeout-s 10] [--stall-kb 10] [--only flood,stall,vanish,cpu,soak]
+(its own roscore, ROS node and bridges on free ports; all stopped afterwards)
+"""
+import argparse
+import asyncio
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import rosgraph
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+
+
+# ---------------------------------------------------------------------------- the ROS side (subprocess)
+def ros_node(big_kb):
+    import rospy
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger, TriggerResponse
+    rospy.init_node("bench_hostile_node")
+    tick = rospy.Publisher("/hb/tick", String, queue_size=100, tcp_nodelay=True)
+    big = rospy.Publisher("/hb/big", String, queue_size=100)
+    pong = rospy.Publisher("/hb/pong", String, queue_size=100, tcp_nodelay=True)
+    rospy.Subscriber("/hb/ping", String, pong.publish, queue_size=100, tcp_nodelay=True)
+    flood_n = [0]
+    rospy.Subscriber("/hb/flood", String, lambda m: flood_n.__setitem__(0, flood_n[0] + 1), queue_size=10000)
+    rospy.Service("/hb/flood_count", Trigger, lambda r: TriggerResponse(True, str(flood_n[0])))
+    pad = "b" * (big_kb * 1000)
+
+    def stream():
+        t0, k = time.monotonic(), 0
+        while not rospy.is_shutdown():
+            k += 1
+            tick.publish(String(str(k)))
+            big.publish(String(f"{k}:{pad}"))
+            time.sleep(max(0.0, t0 + k * 0.01 - time.monotonic()))   # 100 Hz on a fixed grid
+    threading.Thread(target=stream, daemon=True).start()
+    print("node ready", flush=True)
+    rospy.spin()
+
+
+# ---------------------------------------------------------------------------- helpers
+def pct(xs, q):
+    xs = sorted(xs)
+    return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
+
+
+class Procs:
+    def __init__(self):
+        self.procs = []
+
+    def start(self, cmd, ready, stderr=subprocess.DEVNULL):
+        p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True,
+                             start_new_session=True)
+        self.procs.append(p)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            line = p.stdout.readline()
+            if not line:
+                raise RuntimeError(f"{cmd} exited")
+            if ready in line:
+                threading.Thread(target=lambda: [None for _ in p.stdout], daemon=True).start()
+                return p, line
+        raise RuntimeError(f"{cmd} not ready")
+
+    def stop(self, p):
+        from dandelion.testing.processes import stop_process_group
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGCONT)
+            stop_process_group(p, timeout_s=10)
+
+    def stop_all(self):
+        for p in reversed(self.procs):
+            self.stop(p)
+
+
+class Bridge:
+    def __init__(self, procs, name, *args):
+        self.log = tempfile.TemporaryFile("w+")
+        self.name = name
+        self.proc, line = procs.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--name", name,
+                                       *args], "listening on ws://", stderr=self.log)
+        self.port = int(re.search(r"ws://[0-9.]+:([0-9]+)", line).group(1))
+        self.url = f"ws://127.0.0.1:{self.port}"
+
+    def output(self):
+        self.log.flush()
+        self.log.seek(0)
+        return self.log.read()
+
+    def registrations(self, prefix):
+        pubs, subs, srvs = rosgraph.Master("/bench_hostile").getSystemState()
+        node = "/" + self.name
+        return sorted([("pub", t) for t, n in pubs if t.startswith(prefix) and node in n] +
+                      [("sub", t) for t, n in subs if t.startswith(prefix) and node in n] +
+                      [("srv", s) for s, n in srvs if s.startswith(prefix) and node in n])
+
+
+async def client(url, **kw):
+    from websockets.asyncio.client import connect
+    return await connect(url, max_size=None, compression=None, **kw)
+
+
+async def send(ws, **frame):
+    await ws.send(json.dumps(frame))
+
+
+class Bystander:
+    """Subscribed to /hb/tick (100 Hz): arrival gaps and sequence holes."""
+
+    def __init__(self, ws):
+        self.ws, self.t, self.seq = ws, [], []
+
+    async def run(self):
+        async for m in self.ws:
+            f = json.loads(m)
+            if f.get("op") == "publish" and f.get("topic") == "/hb/tick":
+                self.t.append(time.monotonic())
+                self.seq.append(int(f["msg"]["data"]))
+
+    def figures(self, t0, t1):
+        ts = [t for t in self.t if t0 <= t <= t1]
+        seq = [s for t, s in zip(self.t, self.seq) if t0 <= t <= t1]
+        gaps = [b - a for a, b in zip(ts, ts[1:])]
+        lost = (seq[-1] - seq[0] + 1 - len(seq)) if seq else 0
+        return {"n": len(ts), "max_gap_ms": 1e3 * max(gaps, default=float("nan")),
+                "p99_gap_ms": 1e3 * pct(gaps, 0.99), "lost": lost}
+
+
+async def ping_pong(ws, n, queue, rtts):
+    for i in range(n):
+        t = time.perf_counter()
+        await send(ws, op="publish", topic="/hb/ping", msg={"data": f"p{i}"})
+        while True:
+            f = await asyncio.wait_for(queue.get(), 10)
+            if f == f"p{i}":
+                break
+        rtts.append(1e3 * (time.perf_counter() - t))
+
+
+async def pinger(url):
+    ws = await client(url)
+    await send(ws, op="advertise", topic="/hb/ping", type="std_msgs/String")
+    await send(ws, op="subscribe", topic="/hb/pong", type="std_msgs/String")
+    q = asyncio.Queue()
+
+    async def rd():
+        async for m in ws:
+            f = json.loads(m)
+            if f.get("op") == "publish":
+                q.put_nowait(f["msg"]["data"])
+    task = asyncio.create_task(rd())
+    for _ in range(200):   # ROS connections up
+        await send(ws, op="publish", topic="/hb/ping", msg={"data": "warm"})
+        try:
+            await asyncio.wait_for(q.get(), 0.1)
+            break
+        except asyncio.TimeoutError:
+            pass
+    await asyncio.sleep(0.3)
+    while not q.empty():
+        q.get_nowait()
+    return ws, q, task
+
+
+async def serve_phase(url, seconds, pings, during=None):
+    """Bystander + pinger for ``seconds`` while ``during()`` (a coroutine) runs; their figures."""
+    by_ws = await client(url)
+    await send(by_ws, op="subscribe", topic="/hb/tick", type="std_msgs/String", queue_length=1000)
+    by = Bystander(by_ws)
+    by_task = asyncio.create_task(by.run())
+    ws, q, task = await pinger(url)
+    await asyncio.sleep(1.0)
+    extra = asyncio.create_task(during()) if during else None
+    t0 = time.monotonic()
+    rtts = []
+    while time.monotonic() - t0 < seconds:
+        await ping_pong(ws, pings, q, rtts)
+    t1 = time.monotonic()
+    pp = {"n": len(rtts), "p50_ms": pct(rtts, 0.5), "p99_ms": pct(rtts, 0.99), "max_ms": max(rtts)}
+    out = {"stream": by.figures(t0, t1), "ping": pp, "seconds": t1 - t0}
+    if extra:
+        extra.cancel()
+        with contextlib.suppress(asyncio.CancelledError, Exception):
+            out["during"] = await extra
+    for w, t in ((by_ws, by_task), (ws, task)):
+        t.cancel()
+        await w.close()
+    return out
+
+
+# ---------------------------------------------------------------------------- the phases
+def phase_flood(bridge, args):
+    async def main():
+        base = await serve_phase(bridge.url, args.phase_s, 200)
+        sent = [0]
+
+        async def flood():
+            ws = await client(bridge.url)
+            await send(ws, op="advertise", topic="/hb/flood", type="std_msgs/String")
+            await send(ws, op="set_level", level="none")
+            frame = json.dumps({"op": "publish", "topic": "/hb/flood", "msg": {"data": "x" * 100}})
+            try:
+                while True:
+                    await ws.send(frame)
+                    sent[0] += 1
+                    if sent[0] % 64 == 0:
+                        await asyncio.sleep(0)
+            finally:
+                ws.transport.abort()
+        t0 = time.monotonic()
+        load = await serve_phase(bridge.url, args.phase_s, 200, flood)
+        load["flood_sent"] = sent[0]
+        load["flood_sent_per_s"] = sent[0] / (time.monotonic() - t0)
+        return {"idle": base, "flood": load}
+    return asyncio.run(main())
+
+
+def phase_stall(bridge, procs, args):
+    p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(bridge.port), "--mode",
+                        "stall", "--tag", "stall", "--subscribe", "/hostile/stall/in:std_msgs/String",
+                        "--subscribe", "/hb/big:std_msgs/String", "--subscribe", "/hb/tick:std_msgs/String"],
+                       "ready")
+    t0 = time.monotonic()   # it stops reading from here on
+    while len(bridge.registrations("/hostile/stall")) < 3 and time.monotonic() - t0 < 30:
+        time.sleep(0.05)
+    limit = args.stalled_client_timeout_s + 120
+    while bridge.registrations("/hostile/stall") and time.monotonic() - t0 < limit:
+        time.sleep(0.05)
+    dt = time.monotonic() - t0
+    procs.stop(p)
+    out = bridge.output()
+    m = re.findall(r"stopped reading: its socket has not drained for ([0-9.]+) s", out)
+    left = re.findall(r"it had (\d+) frames dropped, at most (\d+) queued", out)
+    return {"dropped_after_s": dt, "dropped": bool(not bridge.registrations("/hostile/stall")),
+            "paused_s": float(m[-1]) if m else None, "by": "stall watchdog" if m else "ping or not at all",
+            "frames_dropped": int(left[-1][0]) if left else None, "peak_queued": int(left[-1][1]) if left else None}
+
+
+def phase_vanish(bridge, procs, args):
+    p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(bridge.port), "--mode",
+                        "live", "--tag", "gone", "--subscribe", "/hostile/gone/in:std_msgs/String"], "ready")
+    deadline = time.monotonic() + 30
+    while len(bridge.registrations("/hostile/gone")) < 3 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    before = bridge.registrations("/hostile/gone")
+    os.kill(p.pid, signal.SIGSTOP)
+    t0 = time.monotonic()
+    limit = 2 * args.ping_interval_s + 60
+    while bridge.registrations("/hostile/gone") and time.monotonic() - t0 < limit:
+        time.sleep(0.05)
+    dt = time.monotonic() - t0
+    procs.stop(p)
+    return {"registered_before": before, "cleaned_after_s": dt,
+            "left": bridge.registrations("/hostile/gone"),
+            "bound_s": 2 * args.ping_interval_s + 2.0,
+            "why": (re.findall(r"went without a close: (.*)", bridge.output()) or ["?"])[-1]}
+
+
+def phase_cpu(bridge, args):
+    cpus = sorted(os.sched_getaffinity(bridge.proc.pid))
+    target = cpus[-1] if len(cpus) == 1 else sorted(os.sched_getaffinity(0))[-1]
+    res = {"bridge_cpus": cpus, "hog_cpu": target}
+
+    async def main():
+        return await serve_phase(bridge.url, args.phase_s, 200)
+    res["without"] = asyncio.run(main())
+    hog = subprocess.Popen([sys.executable, "-c", "import os,sys; os.sched_setaffinity(0, {%d})\nwhile True: pass"
+                            % target])
+    try:
+        time.sleep(0.5)
+        res["with_hog"] = asyncio.run(main())
+    finally:
+        hog.kill()
+        hog.wait()
+    return res
+
+
+def phase_soak(bridge, args):
+    import psutil
+    proc = psutil.Process(bridge.proc.pid)
+
+    def sample():
+        return {"rss_mb": proc.memory_info().rss / 1e6, "fds": proc.num_fds(), "threads": proc.num_threads()}
+
+    async def one(i):
+        ws = await client(bridge.url)
+        tag = f"/churn/c{i % 50}"
+        await send(ws, op="subscribe", topic="/hb/tick", type="std_msgs/String", queue_length=5)
+        await send(ws, op="advertise", topic=tag + "/out", type="std_msgs/String")
+        await send(ws, op="publish", topic=tag + "/out", msg={"data": "hi"})
+        await send(ws, op="advertise_service", service=tag + "/srv", type="std_srvs/Trigger")
+        await send(ws, op="call_service", service="/rosapi/get_time", id="t")
+        with contextlib.suppress(asyncio.TimeoutError):
+            async with asyncio.timeout(5):
+                async for m in ws:
+                    if json.loads(m).get("id") == "t":
+                        break
+        ws.transport.abort()   # leaves without a close
+
+    async def main():
+        t0, i = time.monotonic(), 0
+        while time.monotonic() - t0 < args.soak_s:
+            await asyncio.gather(*(one(i + k) for k in range(4)))
+            i += 4
+            if i == 40:
+                res["after_warmup"] = sample()
+        return i
+    res = {"before": sample()}
+    res["clients"] = asyncio.run(main())
+    time.sleep(2.0)
+    res["after"] = sample()
+    res["left_registered"] = bridge.registrations("/churn")
+    return res
+
+
+# ---------------------------------------------------------------------------- report
+def show(name, r):
+    print(f"\n== {name}")
+    print(json.dumps(r, indent=1, default=str))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--soak-s", type=float, default=3600.0)
+    ap.add_argument("--phase-s", type=float, default=10.0, help="seconds of each measured phase (flood, cpu)")
+    ap.add_argument("--ping-interval-s", type=float, default=20.0, help="the bridge's ping_interval_s")
+    ap.add_argument("--stalled-client-timeout-s", type=float, default=10.0)
+    ap.add_argument("--stall-kb", type=int, default=10, help="size of the 100 Hz stream the stalled client gets")
+    ap.add_argument("--only", default="flood,stall,vanish,cpu,soak")
+    ap.add_argument("--ros-node", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.ros_node is not None:
+        ros_node(args.ros_node)
+        return 0
+    phases = args.only.split(",")
+    from dandelion.testing.roscore import private_roscore
+    procs = Procs()
+    with private_roscore():
+        try:
+            procs.start([sys.executable, os.path.abspath(__file__), "--ros-node", str(args.stall_kb)], "node ready")
+            common = ["--ping-interval-s", str(args.ping_interval_s),
+                      "--stalled-client-timeout-s", str(args.stalled_client_timeout_s)]
+            b = Bridge(procs, "bridge_auto", *common)
+            print(f"bridge (cpu_affinity auto) on CPUs {sorted(os.sched_getaffinity(b.proc.pid))}; machine "
+                  f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}", flush=True)
+            if "flood" in phases:
+                show("flood (cpu_affinity auto)", phase_flood(b, args))
+            if "stall" in phases:
+                show("stalled reader", phase_stall(b, procs, args))
+            if "vanish" in phases:
+                show("vanished client (SIGSTOP)", phase_vanish(b, procs, args))
+            if "cpu" in phases:
+                show("CPU contention, cpu_affinity auto", phase_cpu(b, args))
+                free = Bridge(procs, "bridge_off", *common, "--cpu-affinity", "off")
+                show("CPU contention, cpu_affinity off", phase_cpu(free, args))
+                show("flood (cpu_affinity off)", phase_flood(free, args))
+                procs.stop(free.proc)
+            if "soak" in phases:
+                show(f"churn soak {args.soak_s:.0f} s", phase_soak(b, args))
+        finally:
+            procs.stop_all()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
