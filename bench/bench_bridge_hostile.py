@@ -32,6 +32,8 @@ import time
 
 import rosgraph
 
+from bench_bridge import Bench
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 
@@ -69,23 +71,14 @@ def pct(xs, q):
     return xs[min(len(xs) - 1, int(q * len(xs)))] if xs else float("nan")
 
 
-class Procs:
+class Procs(Bench):
+    """bench_bridge.py's process starter (ready line, then its output drained), plus stopping one process."""
+
     def __init__(self):
-        self.procs = []
+        super().__init__(None)
 
     def start(self, cmd, ready, stderr=subprocess.DEVNULL):
-        p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=stderr, text=True,
-                             start_new_session=True)
-        self.procs.append(p)
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline:
-            line = p.stdout.readline()
-            if not line:
-                raise RuntimeError(f"{cmd} exited")
-            if ready in line:
-                threading.Thread(target=lambda: [None for _ in p.stdout], daemon=True).start()
-                return p, line
-        raise RuntimeError(f"{cmd} not ready")
+        return super().start(cmd, ready, dict(os.environ), stderr=stderr)
 
     def stop(self, p):
         from dandelion.testing.processes import stop_process_group
@@ -93,10 +86,6 @@ class Procs:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(p.pid, signal.SIGCONT)
             stop_process_group(p, timeout_s=10)
-
-    def stop_all(self):
-        for p in reversed(self.procs):
-            self.stop(p)
 
 
 class Bridge:

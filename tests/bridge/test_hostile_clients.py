@@ -73,6 +73,17 @@ class Client:
         self.proc.stdout.close()
 
 
+async def echo_is_up(pub, sub):
+    """Publish warm-up messages on /peer/echo_in until ``sub`` gets the peer's echo (ROS connections up)."""
+    for _ in range(100):
+        await pub.send({"op": "publish", "topic": "/peer/echo_in", "msg": {"data": "warm-up"}})
+        try:
+            await sub.recv_until(lambda f: f["op"] == "publish", 0.2)
+            return
+        except AssertionError:
+            pass
+
+
 def left_lines(bridge):
     return re.findall(r"client \d+ \(\S+\) left .*", bridge.output())
 
@@ -111,13 +122,7 @@ def test_a_client_that_stops_reading_is_bounded_and_dropped(hbridge):
         await bystander.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String",
                               "queue_length": 100000})
         await pub.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
-        for _ in range(100):  # ROS connections up
-            await pub.send({"op": "publish", "topic": "/peer/echo_in", "msg": {"data": "warm-up"}})
-            try:
-                await bystander.recv_until(lambda f: f["op"] == "publish", 0.2)
-                break
-            except AssertionError:
-                pass
+        await echo_is_up(pub, bystander)
         assert registered("stall") == {"pub", "sub", "srv"}
         pad = "p" * 10_000
         got, sent = [], 0
@@ -169,13 +174,7 @@ def test_a_flooding_publisher_does_not_stall_another_clients_stream(hbridge):
         await bystander.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String",
                               "queue_length": 100000})
         await src.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
-        for _ in range(100):  # ROS connections up
-            await src.send({"op": "publish", "topic": "/peer/echo_in", "msg": {"data": "warm-up"}})
-            try:
-                await bystander.recv_until(lambda f: f["op"] == "publish", 0.2)
-                break
-            except AssertionError:
-                pass
+        await echo_is_up(src, bystander)
         got = []        # (sequence number, flood phase when it arrived)
         phase = ["before"]
         flooder = subprocess.Popen([sys.executable, "-m", "dandelion.testing.hostile_client", str(hbridge.port),

@@ -6,17 +6,16 @@ is older than 2 s. Checked on what the software Crazyflies report (/sim/events, 
 sim time) and on their true poses (/vicon/cf<i>/cf<i>)."""
 import os
 import signal
-import threading
 import time
 import unittest
 
 import rospy
 import rostest
-from geometry_msgs.msg import TransformStamped
 from std_msgs.msg import String
 
 from dandelion.msg import DroneCommand, DroneHealth
 from dandelion.ros import contract
+from true_heights import TrueHeights
 from dandelion.ros.waits import Inbox, node_pid
 from dandelion.sim.firmware import SHUTDOWN_TIMEOUT_S, STABILIZE_TIMEOUT_S
 
@@ -43,26 +42,16 @@ def age_in(what):
 class KilledCrazyflieNodeTest(unittest.TestCase):
     def setUp(self):
         self.inbox = Inbox()
-        self.lock = threading.Lock()
-        self.health, self.events, self.z = {}, [], {n: [] for n in NAMES}   # z: (monotonic s, true z)
+        self.health, self.events = {}, []
         on_health = self.inbox.callback(lambda m, n: self.health.__setitem__(n, m))
         self.subs = [rospy.Subscriber(contract.drone_health_topic(n), DroneHealth, on_health, n) for n in NAMES]
-        self.subs += [rospy.Subscriber(contract.vicon_topic(n), TransformStamped, self.on_truth, n, queue_size=50)
-                      for n in NAMES]
+        self.truth = TrueHeights(NAMES)
         self.subs.append(rospy.Subscriber(contract.SIM_EVENTS, String,
                                           self.inbox.callback(lambda m: self.events.append(parse_event(m.data))),
                                           queue_size=100))
         self.cmd = {n: rospy.Publisher(contract.drone_cmd_topic(i + 1), DroneCommand, queue_size=10)
                     for i, n in enumerate(NAMES)}
         rospy.wait_for_service(NODE + "/takeoff", timeout=60)
-
-    def on_truth(self, m, n):
-        with self.lock:
-            self.z[n].append((time.monotonic(), m.transform.translation.z))
-
-    def z_now(self, n):
-        with self.lock:
-            return self.z[n][-1][1] if self.z[n] else float("nan")
 
     def send(self, x_off):
         for n in NAMES:
@@ -79,8 +68,8 @@ class KilledCrazyflieNodeTest(unittest.TestCase):
         from std_srvs.srv import Trigger
         res = rospy.ServiceProxy(NODE + "/takeoff", Trigger)()
         self.assertTrue(res.success, res.message)
-        self.assertTrue(wait(lambda: all(abs(self.z_now(n) - 0.5) < 0.1 for n in NAMES), 20),
-                        {n: self.z_now(n) for n in NAMES})
+        self.assertTrue(wait(lambda: all(abs(self.truth.now(n) - 0.5) < 0.1 for n in NAMES), 20),
+                        {n: self.truth.now(n) for n in NAMES})
         # Stream (as the swarm node does) until the drones are in streamed control, then a little more.
         deadline = time.monotonic() + 20
         while not all(self.health[n].flight_mode == "streaming" for n in NAMES):
@@ -94,8 +83,7 @@ class KilledCrazyflieNodeTest(unittest.TestCase):
         os.kill(pid, signal.SIGKILL)
         t_kill = time.monotonic()
         self.send(0.1)           # nobody listens any more: the drones' last setpoint is from before the kill
-        with self.lock:
-            before = len(self.events)
+        before = len(self.events)
         # Every drone: level out after 0.5 s, then locked (motors off) after 2 s, both in the firmware's bounds.
         def watchdog_events():
             got = {}
@@ -113,13 +101,12 @@ class KilledCrazyflieNodeTest(unittest.TestCase):
             self.assertLess(t_level, t_lock, n)
             # In between, the drone held its height (level-out keeps the height loop): truth samples taken
             # between the two events (sim time is the same monotonic clock as this process's).
-            with self.lock:
-                held = [z for t, z in self.z[n] if t_level + 0.05 < t < t_lock - 0.05]
+            held = self.truth.between(n, t_level + 0.05, t_lock - 0.05)
             self.assertTrue(held, f"{n}: no true pose between level-out and lock")
             self.assertGreater(min(held), 0.3, f"{n}: lost height while levelled out: min z {min(held):.3f} m")
         # Motors off: they fall and stay on the ground.
-        self.assertTrue(wait(lambda: all(self.z_now(n) < 0.05 for n in NAMES), 20),
-                        {n: self.z_now(n) for n in NAMES})
+        self.assertTrue(wait(lambda: all(self.truth.now(n) < 0.05 for n in NAMES), 20),
+                        {n: self.truth.now(n) for n in NAMES})
         rospy.loginfo("killed crazyflie node at t=%.3f; watchdog ages: %s", t_kill,
                       {n: (age_in(got[n]["level"][1]), age_in(got[n]["lock"][1])) for n in NAMES})
 

@@ -17,6 +17,7 @@ from std_msgs.msg import Bool, String
 
 from dandelion.msg import DroneHealth
 from dandelion.ros import contract
+from true_heights import TrueHeights
 from dandelion.ros.waits import Inbox, node_pid, wait_for_connections
 
 NAMES = ["cf1", "cf2", "cf3"]
@@ -26,15 +27,12 @@ HAND_M = (-0.5, 0.0, 0.7)
 class KilledSwarmNodeTest(unittest.TestCase):
     def setUp(self):
         self.inbox = Inbox()
-        self.lock = threading.Lock()
         self.modes = {n: [] for n in NAMES}          # each flight mode change: (monotonic s, mode)
         self.health, self.events = {}, []
-        self.z = {n: [] for n in NAMES}              # (monotonic s, true z)
         self.state = None
         self.subs = [rospy.Subscriber(contract.drone_health_topic(n), DroneHealth, self.inbox.callback(self.on_health),
                                       queue_size=50) for n in NAMES]
-        self.subs += [rospy.Subscriber(contract.vicon_topic(n), TransformStamped, self.on_truth, n, queue_size=50)
-                      for n in NAMES]
+        self.truth = TrueHeights(NAMES)
         self.subs.append(rospy.Subscriber(contract.SIM_EVENTS, String,
                                           self.inbox.callback(lambda m: self.events.append(m.data)), queue_size=100))
         from dandelion.msg import SwarmState
@@ -63,14 +61,6 @@ class KilledSwarmNodeTest(unittest.TestCase):
         if not self.modes[m.name] or self.modes[m.name][-1][1] != m.flight_mode:
             self.modes[m.name].append((time.monotonic(), m.flight_mode))
 
-    def on_truth(self, m, n):
-        with self.lock:
-            self.z[n].append((time.monotonic(), m.transform.translation.z))
-
-    def z_now(self, n):
-        with self.lock:
-            return self.z[n][-1][1] if self.z[n] else float("nan")
-
     def test_crazyflie_node_hovers_then_lands_them(self):
         wait = self.inbox.wait
         self.assertTrue(wait(lambda: all(n in self.health and self.health[n].link_up for n in NAMES), 60),
@@ -93,15 +83,17 @@ class KilledSwarmNodeTest(unittest.TestCase):
             self.assertEqual(after_kill(n), ["hold", "landing", "idle"], n)
             t_hold = next(t for t, m in self.modes[n] if t > t_kill and m == "hold")
             t_land = next(t for t, m in self.modes[n] if t > t_kill and m == "landing")
-            with self.lock:
-                held = [z for t, z in self.z[n] if t_hold < t < t_land]
+            held = self.truth.between(n, t_hold, t_land)
             self.assertTrue(held, f"{n}: no true pose while in hold")
             self.assertGreater(min(held), 0.3, f"{n}: lost height while holding: min z {min(held):.3f} m")
-        self.assertTrue(wait(lambda: all(self.z_now(n) < 0.05 for n in NAMES), 20),
-                        {n: self.z_now(n) for n in NAMES})
+        self.assertTrue(wait(lambda: all(self.truth.now(n) < 0.05 for n in NAMES), 20),
+                        {n: self.truth.now(n) for n in NAMES})
+        # Each firmware reports the end of its land (motors off) a little after it touches down.
+        def landed():
+            return sorted(e.split(" ", 1)[0] for e in self.events[n_events:] if "landed: motors off" in e)
+        self.assertTrue(wait(lambda: landed() == NAMES, 20), self.events[n_events:])
         since = self.events[n_events:]
         self.assertFalse([e for e in since if "locked" in e], f"the firmware had to step in: {since}")
-        self.assertEqual(sorted(e.split(" ", 1)[0] for e in since if "landed: motors off" in e), NAMES, since)
         rospy.loginfo("killed swarm node: hold after %s s, landing after %s s",
                       {n: round(next(t for t, m in self.modes[n] if t > t_kill and m == "hold") - t_kill, 3)
                        for n in NAMES},
