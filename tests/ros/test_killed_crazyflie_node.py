@@ -80,10 +80,10 @@ class KilledCrazyflieNodeTest(unittest.TestCase):
             self.send(0.1)
             time.sleep(0.02)
         pid = node_pid(NODE)
+        before = len(self.events)    # what the firmware did before (takeoff-time events arrived long ago)
         os.kill(pid, signal.SIGKILL)
         t_kill = time.monotonic()
         self.send(0.1)           # nobody listens any more: the drones' last setpoint is from before the kill
-        before = len(self.events)
         # Every drone: level out after 0.5 s, then locked (motors off) after 2 s, both in the firmware's bounds.
         def watchdog_events():
             got = {}
