@@ -49,6 +49,7 @@ def drone_cmd_topic(drone_id: int) -> str:
 SIM_VIBRATION = "/sim/vibration"          # dandelion/VibrationEdge: the motor pin's edges
 SIM_FELT = "/sim/felt"                    # dandelion/VibrationEdge: motor speed crossing the felt threshold (on = onset)
 SIM_VIBROMOTOR = "/sim/vibromotor"        # dandelion/VibromotorSpeed: every motor's speed, every physics tick
+SIM_EVENTS = "/sim/events"                # std_msgs/String "<drone> <sim time s> <what the firmware did itself>"
 
 
 # Haptics node -> crazyflie node, per drone (dandelion/VibrationCommand).
