@@ -8,7 +8,7 @@ import sys
 
 from websockets.asyncio.client import connect
 
-from conftest import ROOT, Proc, run, thread_cpus
+from bridge_support import ROOT, Proc, run, thread_cpus
 
 BASELINES = os.path.join(ROOT, "bench", "bridge_baselines.py")
 

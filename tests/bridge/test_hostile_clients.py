@@ -15,7 +15,7 @@ import time
 import pytest
 import rosgraph
 
-from conftest import Raw, run, start_bridge
+from bridge_support import Raw, run, start_bridge
 from websockets.asyncio.client import connect
 
 # This bridge's ping_interval_s (and so its ping timeout) and stalled_client_timeout_s. The ping period is

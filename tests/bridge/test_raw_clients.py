@@ -13,7 +13,7 @@ import rosgraph
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
-from conftest import Raw, run, start_bridge, thread_cpus
+from bridge_support import Raw, run, start_bridge, thread_cpus
 
 FIXTURES = os.environ.get("DANDELION_FIXTURES", "/work/shared/fixtures")
 ROWS = [json.loads(line) for line in open(os.path.join(FIXTURES, "client-frames.jsonl"))]

@@ -11,7 +11,7 @@ import threading
 
 import pytest
 
-from conftest import HERE
+from bridge_support import HERE
 
 NODE = shutil.which("node") or "/usr/bin/node"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"

@@ -9,7 +9,7 @@ import pytest
 import rosgraph
 import roslibpy
 
-from conftest import run, start_bridge  # noqa: F401  (fixtures: roscore, peer, bridge)
+from bridge_support import run, start_bridge  # noqa: F401  (fixtures: roscore, peer, bridge)
 
 
 def connect(bridge):

@@ -14,7 +14,7 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 from std_srvs.srv import SetBoolRequest, SetBoolResponse, TriggerRequest, TriggerResponse
 
-from conftest import start_bridge
+from bridge_support import start_bridge
 from tcp_unity import TcpUnity, frame, ser
 
 MAX_FRAME = 200_000
