@@ -17,6 +17,8 @@ machine:                    # dandelion.core.state_machine.MachineParams
   takeoff_timeout_s: 10.0   # TAKEOFF not done by then: land
   approach_timeout_s: 15.0  # APPROACH not arrived by then: follow anyway (the safety filter still separates)
   land_timeout_s: 10.0      # LAND not on the ground by then: motors off
+  link_loss: land_swarm     # an active drone's link lost in flight: land_swarm (land every drone) or
+                            # land_drone (drop that drone: its firmware stops it; the others go on)
 
 takeoff:                    # the crazyflie node flies the takeoff (its ~takeoff_height_m, ~takeoff_duration_s)
   done_height_m: 0.35       # every drone above this ...

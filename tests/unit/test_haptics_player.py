@@ -252,3 +252,20 @@ def test_elevated_scheduler_thread_sends_rank_zero_too(cfg):
     for c in act.commands:
         state[c.drone] = c.on
     assert state == {"cf1": False, "cf2": False, "cf3": False}              # close() stopped what was on
+
+
+def test_renderer_leaves_a_lost_drone_out_until_its_link_is_back(cfg, rig):
+    clock, act, player, _ = rig
+    r = HapticRenderer(cfg, player)
+    r.begin("wood", "right")
+    assert player.active_fingers() == ["index", "middle", "ring"]
+    assert r.set_link("cf2", up=False) and not r.set_link("cf2", up=False)
+    assert player.active_fingers() == ["index", "ring"]               # cf2's schedule cancelled at once
+    n_cf2 = len([c for c in act.commands if c.drone == "cf2"])
+    out = r.begin("wood", "forward")
+    assert out.plan is not None and [o.drone for o in out.plan.onsets] == ["cf1", "cf3"]
+    advance(clock, player, 102.0)
+    assert len([c for c in act.commands if c.drone == "cf2"]) == n_cf2   # nothing more addressed to cf2
+    assert "link is down (cf2)" in r.begin("wood", "forward", fingers=["middle"]).refused
+    assert r.set_link("cf2", up=True)
+    assert [o.drone for o in r.begin("wood", "forward").plan.onsets] == ["cf1", "cf2", "cf3"]

@@ -201,6 +201,28 @@ def test_link_lost_lands_the_swarm():
     assert m.state is S.LAND and acts[0].kind is A.LAND and "link_lost[2]" in acts[0].reason
 
 
+@pytest.mark.parametrize("state", [S.TAKEOFF, S.APPROACH, S.FOLLOW, S.HOLD])
+def test_link_lost_with_land_drone_drops_that_drone_and_the_others_go_on(state):
+    P1 = replace(P, link_loss="land_drone")
+    m, acts = step(in_state(state), Event(E.LINK_LOST, drone=2), 10.0, P1)
+    assert m.state is state and m.active == {0, 1} and m.down == {2}
+    assert [(a.kind, a.drone) for a in acts] == [(A.LAND_DRONE, 2)] and "link lost" in acts[0].reason
+    m, acts = step(m, Event(E.LINK_LOST, drone=2), 11.0, P1)        # again: nothing more
+    assert m.state is state and acts[0].kind is A.LOG
+    m, acts = step(m, Event(E.LINK_LOST, drone=0), 12.0, P1)
+    assert m.state is state and m.active == {1}
+    m, acts = step(m, Event(E.LINK_LOST, drone=1), 13.0, P1)        # the last one: the session lands
+    assert m.state is S.LAND and acts[0].kind is A.LAND and "no drone left" in acts[0].reason
+    m, _ = step(m, Event(E.LANDED), 16.0, P1)
+    assert m.state is S.IDLE and m.down == {0, 1, 2}
+
+
+def test_link_loss_policy_is_validated():
+    with pytest.raises(ValueError, match="link_loss must be one of land_swarm, land_drone"):
+        MachineParams(link_loss="land_some").validate()
+    assert MachineParams(link_loss="land_drone").validate().link_loss == "land_drone"
+
+
 def test_a_drone_with_its_link_down_sits_the_session_out():
     m = Machine.initial(N)
     m, acts = step(m, Event(E.LINK_LOST, drone=1), 0.5, P)

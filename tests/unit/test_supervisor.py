@@ -40,6 +40,7 @@ class Plant:
         self.vref = np.zeros((self.n, 3))
         self.aff = np.zeros((self.n, 3))
         self.link = np.ones(self.n, bool)
+        self.motors_off_at = {}             # drone -> time its firmware's setpoint watchdog stops it (link lost)
 
     def takeoff(self, now, idx=None):
         for i in (range(self.n) if idx is None else [idx]):
@@ -66,6 +67,10 @@ class Plant:
         self.ref[i], self.vref[i], self.aff[i] = p[k], v[k], a[k]
 
     def step(self, now):
+        for i, t_off in list(self.motors_off_at.items()):
+            if now >= t_off:
+                self.dyn.motors_on[i] = False
+                del self.motors_off_at[i]
         for i, pl in enumerate(self.plan):
             if pl is None:
                 continue
@@ -88,7 +93,7 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
     clock = ScriptClock(session)
     t, script_t = 0.0, 0.0
     log = {"states": [SwarmState.IDLE], "t": [], "hand": [], "drones": [], "state": [], "error": [],
-           "min_dd": [], "min_dh": [], "actions": []}
+           "min_dd": [], "min_dh": [], "actions": [], "commanded": []}
     faults = faults or {}
     while t < t_max:
         t = round(t + DT, 6)
@@ -127,7 +132,7 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
         if out.state is not log["states"][-1]:
             log["states"].append(out.state)
         log["t"].append(t); log["hand"].append(hp); log["drones"].append(plant.dyn.position.copy())
-        log["state"].append(out.state); log["error"].append(out.error)
+        log["state"].append(out.state); log["error"].append(out.error); log["commanded"].append(out.commanded)
         log["min_dd"].append(out.min_drone_separation_m); log["min_dh"].append(out.min_hand_separation_m)
         if clock.done and out.state is SwarmState.IDLE and len(log["states"]) > 1:
             break
@@ -261,6 +266,38 @@ def test_link_lost_lands_the_swarm():
     log = run_session(faults={"fault": (when, do)}, t_max=60.0)
     S = SwarmState
     assert log["states"][:5] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.LAND]
+
+
+def test_link_lost_with_land_drone_drops_that_drone_and_the_session_goes_on():
+    lost_at = []
+
+    def when(sup, t):
+        return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0
+
+    def do(sup, plant, t):
+        plant.link[1] = False
+        plant.motors_off_at[1] = t + 2.0          # the firmware: no setpoint for 2 s, motors off
+        lost_at.append(t)
+        sup.post(Event(EventKind.LINK_LOST, drone=1), t)
+    log = run_session(faults={"fault": (when, do)}, overrides={"machine": {"link_loss": "land_drone"}})
+    S = SwarmState
+    assert log["states"] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.LAND, S.IDLE]
+    acts = [a for _, a in log["actions"]]
+    assert [a.kind for a in acts] == [DriverKind.TAKEOFF, DriverKind.LAND_DRONE, DriverKind.LAND]
+    assert acts[1].drone == 1 and "link lost" in acts[1].reason
+    t = np.array(log["t"])
+    cmd = np.array(log["commanded"])
+    after = (t > lost_at[0]) & (np.array([s is S.FOLLOW for s in log["state"]]))
+    assert after.sum() > 500                                  # the session went on for seconds
+    assert not cmd[after, 1].any() and cmd[after][:, [0, 2]].all()
+
+
+def test_link_loss_policy_in_the_config():
+    assert SwarmParams.from_dict({}, "swarm.yaml").machine.link_loss == "land_swarm"
+    p = SwarmParams.from_dict({"machine": {"link_loss": "land_drone"}}, "swarm.yaml")
+    assert p.machine.link_loss == "land_drone"
+    with pytest.raises(ConfigError, match="machine.link_loss: must be one of land_swarm, land_drone"):
+        SwarmParams.from_dict({"machine": {"link_loss": "land"}}, "swarm.yaml")
 
 
 def test_emergency_stops_the_motors():

@@ -9,8 +9,10 @@ makes no sense in a state comes back as a single ``Action(LOG, ...)`` naming it,
 Timers (the proximity grace period, the HOLD timeout and the per-phase timeouts) advance only through events;
 the caller sends ``TICK`` every control period so that a timer can expire without any other input.
 
-Per-drone faults (from the crazyflie node's health): a lost link lands the whole swarm (a drone nobody can
-command drifts among the others, and the fingertip set is incomplete anyway); a critical battery lands that
+Per-drone faults (from the crazyflie node's health): a lost link lands the whole swarm by default
+(``link_loss="land_swarm"``: a drone nobody can command drifts among the others, and the fingertip set is
+incomplete anyway) or, with ``link_loss="land_drone"``, drops that drone alone (its firmware's setpoint
+watchdog stops its motors) while the others go on with the remaining fingers; a critical battery lands that
 drone alone and drops it from the active set; the session ends when no active drone is left.
 """
 from dataclasses import dataclass, replace
@@ -85,20 +87,30 @@ class Action:
     drone: Optional[int] = None
 
 
+LINK_LOSS_POLICIES = ("land_swarm", "land_drone")
+TIMER_FIELDS = ("grace_s", "hold_timeout_s", "takeoff_timeout_s", "approach_timeout_s", "land_timeout_s")
+
+
 @dataclass(frozen=True)
 class MachineParams:
     """Timers, in seconds. grace_s: how long proximity may be gone before the session ends;
     hold_timeout_s: how long HOLD waits for fresh mocap before landing; the phase timeouts bound
     TAKEOFF (then land), APPROACH (then follow anyway: the safety filter still separates the drones) and
-    LAND (then stop the motors: a drone that never reports landed must not stay up)."""
+    LAND (then stop the motors: a drone that never reports landed must not stay up).
+    link_loss: what a lost link of an active drone does in flight, one of LINK_LOSS_POLICIES."""
     grace_s: float = 2.0
     hold_timeout_s: float = 2.0
     takeoff_timeout_s: float = 10.0
     approach_timeout_s: float = 15.0
     land_timeout_s: float = 10.0
+    link_loss: str = "land_swarm"
 
     def validate(self) -> "MachineParams":
-        for k, v in self.__dict__.items():
+        if self.link_loss not in LINK_LOSS_POLICIES:
+            raise ValueError(f"state machine: link_loss must be one of {', '.join(LINK_LOSS_POLICIES)}, "
+                             f"got {self.link_loss!r}")
+        for k in TIMER_FIELDS:
+            v = getattr(self, k)
             if not (isinstance(v, (int, float)) and v > 0 and v < float("inf")):
                 raise ValueError(f"state machine: {k} must be a positive finite number of seconds, got {v!r}")
         return self
@@ -162,6 +174,15 @@ def _land(m: Machine, event: Event, now_s: float, why: str) -> Result:
 def _emergency(m: Machine, event: Event, now_s: float) -> Result:
     return _go(m, SwarmState.EMERGENCY, event, now_s, Action(ActionKind.EMERGENCY_STOP, str(event)),
                left_at_s=None, resume=None, forced=False, armed=False)
+
+
+def _drop(m: Machine, event: Event, now_s: float, why: str) -> Result:
+    """Land one drone alone and take it out of the swarm; the session lands when no active drone is left."""
+    active = m.active - {event.drone}
+    if not active:
+        return _land(m, event, now_s, f"{event}: no drone left")
+    return _stay(m, Action(ActionKind.LAND_DRONE, f"{event}: {why}, the others go on", drone=event.drone),
+                 active=active)
 
 
 def step(m: Machine, event: Event, now_s: float, params: MachineParams = MachineParams()) -> Result:
@@ -244,16 +265,15 @@ def step(m: Machine, event: Event, now_s: float, params: MachineParams = Machine
     if k is EventKind.LINK_LOST:
         if event.drone not in m.active:
             return _stay(m, Action(ActionKind.LOG, f"{event}: that drone is already out of the swarm"))
+        if params.link_loss == "land_drone":
+            return _drop(m, event, now_s, "link lost")
         return _land(m, event, now_s, f"{event}: landing the swarm")
     if k is EventKind.BATTERY_LOW:
         return _stay(m, Action(ActionKind.LOG, str(event)))
     if k is EventKind.BATTERY_CRITICAL:
         if event.drone not in m.active:
             return _ignored(m, event, "that drone is already out of the swarm")
-        active = m.active - {event.drone}
-        if not active:
-            return _land(m, event, now_s, f"{event}: no drone left")
-        return _stay(m, Action(ActionKind.LAND_DRONE, str(event), drone=event.drone), active=active)
+        return _drop(m, event, now_s, "battery critical")
     if k is EventKind.TAKEOFF_REQUEST:
         return _ignored(m, event, "already flying")
     if k is EventKind.LANDED:

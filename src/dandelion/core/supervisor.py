@@ -26,7 +26,8 @@ import numpy as np
 from dandelion.config import ConfigError, number, unknown_keys
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
-    Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState, step as machine_step)
+    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState,
+    step as machine_step)
 
 # ---------------------------------------------------------------------------------------------- parameters
 
@@ -93,8 +94,13 @@ class SwarmParams:
         la = sec("land", ("landed_height_m", "clear_radius_m", "clear_timeout_s", "clear_speed_mps"))
         dr = sec("driver", tuple(DRIVER_DEFAULTS))
         mk = sec("markers", tuple(MARKER_DEFAULTS))
-        machine = MachineParams(**{k: num("machine", ma, k, getattr(base.machine, k), positive=True)
-                                   for k in MachineParams.__dataclass_fields__})
+        link_loss = ma.get("link_loss", base.machine.link_loss)
+        if link_loss not in LINK_LOSS_POLICIES:
+            raise ConfigError(source, "machine.link_loss",
+                              f"must be one of {', '.join(LINK_LOSS_POLICIES)}, got {link_loss!r}")
+        machine = MachineParams(link_loss=link_loss,
+                                **{k: num("machine", ma, k, getattr(base.machine, k), positive=True)
+                                   for k in TIMER_FIELDS})
         topology = d.get("topology", base.topology)
         if not isinstance(topology, str) or not topology.strip():
             raise ConfigError(source, "topology", f"must be a controller or graph name, got {topology!r}")

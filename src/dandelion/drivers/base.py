@@ -22,6 +22,10 @@ class LinkState(str, enum.Enum):
     FAILED = "failed"              # the connect did not complete within its timeout
 
 
+# The link states in which nothing reaches the drone (DroneHealth.link_state carries the value).
+LINK_DOWN = (LinkState.DEAD.value, LinkState.LOST.value, LinkState.FAILED.value)
+
+
 class BatteryState(enum.IntEnum):
     """Same values as dandelion/DroneState.BATTERY_*."""
     OK = 0

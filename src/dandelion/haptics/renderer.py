@@ -46,13 +46,42 @@ class HapticRenderer:
     def __init__(self, cfg: HapticsConfig, player: Player):
         self.cfg = cfg
         self.player = player
+        # Drones whose link is down: their fingers are left out of every pattern. A frozenset replaced on
+        # change, so the node's health callback and its contact callback never see it half-changed.
+        self.lost = frozenset()
+
+    def set_link(self, drone: str, up: bool) -> bool:
+        """A drone's link went down (up=False) or came back. While down its fingers are left out of new
+        patterns and what it was playing is cancelled once. Returns True when that changed anything."""
+        if up == (drone not in self.lost):
+            return False
+        if up:
+            self.lost = self.lost - {drone}
+        else:
+            self.lost = self.lost | {drone}
+            self.player.end([f.name for f in self.cfg.fingers if f.drone == drone])
+        return True
+
+    def _reachable(self, fingers: Optional[Sequence[str]]):
+        """The contact's fingers (all when none named) without those on lost drones; unknown names stay in
+        so that plan_pattern refuses them."""
+        lost = self.lost
+        if not lost:
+            return fingers
+        drone = {f.name: f.drone for f in self.cfg.fingers}
+        names = list(fingers) if fingers else list(drone)
+        kept = [n for n in names if drone.get(n) not in lost]
+        if not kept:
+            raise Refused(f"every finger of the contact ({', '.join(names)}) is on a drone whose link is down "
+                          f"({', '.join(sorted(lost))})")
+        return kept
 
     def begin(self, surface: str, direction: str = "", velocity_world=(0.0, 0.0, 0.0), q_hand=None,
               fingers: Optional[Sequence[str]] = None, fallback_velocity=None,
               now: Optional[float] = None, tag=None) -> Outcome:
         try:
-            plan = resolve_contact(self.cfg, surface, direction, velocity_world, q_hand, fingers,
-                                   fallback_velocity)
+            plan = resolve_contact(self.cfg, surface, direction, velocity_world, q_hand,
+                                   self._reachable(fingers), fallback_velocity)
         except Refused as exc:
             return Outcome(None, None, str(exc))
         return Outcome(plan, self.player.begin(plan, now=now, tag=tag))

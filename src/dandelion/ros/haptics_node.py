@@ -4,7 +4,8 @@ In:  /dandelion/contact (dandelion/Contact); /vicon/<hand>/<hand> (TransformStam
      orientation defines the hand frame, identity without it; its finite-difference velocity is used
      when a contact has no direction and a zero hand_velocity).
      /cf<i>/health (dandelion/DroneHealth, from the crazyflie node): its vibration_actuator says whether
-     the drone runs the modified firmware, so HapticsPlayed.actuator_mode is what the driver really does.
+     the drone runs the modified firmware, so HapticsPlayed.actuator_mode is what the driver really does;
+     while its link_state is down (dead, lost, failed) the drone's fingers are left out of every pattern.
 Out: /cf<i>/vibration (dandelion/VibrationCommand) per drone, to the crazyflie node, which owns the
      cflib links and renders the frequency (modified firmware: vibro.freq; stock: effect 12, or host
      gating below ~5 Hz);
@@ -28,6 +29,7 @@ import rospy
 from geometry_msgs.msg import TransformStamped
 
 from dandelion.config import ConfigError, load_yaml
+from dandelion.drivers.base import LINK_DOWN
 from dandelion.drivers.config import VIBRATION_ACTUATORS
 from dandelion.haptics import (Actuator, HapticRenderer, Player, PlayedReport, drones_from_crazyflies,
                                load_config)
@@ -170,9 +172,19 @@ class HapticsNode:
         self.hand_sub = rospy.Subscriber(contract.vicon_topic(subject), TransformStamped, self.hand.update,
                                          queue_size=10)
         self.contact_sub = rospy.Subscriber(contract.CONTACT, Contact, self.on_contact, queue_size=20)
+        self.link_subs = [rospy.Subscriber(contract.drone_health_topic(f.drone), DroneHealth, self.on_health,
+                                           queue_size=5) for f in cfg.fingers]
         rospy.on_shutdown(self.player.close)
         rospy.loginfo("haptics: %s; fingers %s; scheduler priority %s", path,
                       ", ".join(f"{f.name}->{f.drone}" for f in cfg.fingers), self.player.priority)
+
+    def on_health(self, msg: DroneHealth):
+        """A drone whose link is down (the swarm node's link-lost rule) is left out of every pattern."""
+        up = msg.link_state not in LINK_DOWN
+        if self.renderer.set_link(msg.name, up):
+            (rospy.loginfo if up else rospy.logwarn)(
+                f"haptics: {msg.name} link {msg.link_state}: "
+                + ("its fingers play again" if up else "its fingers are left out of the patterns"))
 
     def on_contact(self, msg: Contact):
         received = rospy.Time.now()

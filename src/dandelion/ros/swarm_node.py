@@ -36,6 +36,7 @@ from dandelion.config import ConfigError
 from dandelion.core.setpoint import SetpointMode
 from dandelion.core.state_machine import Event, EventKind, SwarmState
 from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
+from dandelion.drivers.base import LINK_DOWN
 from dandelion.msg import Contact, DroneCommand, DroneHealth, DroneState, SwarmState as SwarmStateMsg, \
     VibrationCommand
 from dandelion.ros import contract
@@ -46,9 +47,6 @@ from dandelion.srv import SetTopology, SetTopologyResponse
 PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 NODE_KEYS = ("crazyflies_yaml", "n_drones")     # this node's own params, next to swarm.yaml's
 DIRECTIONS = ("forward", "backward", "right", "left", "")
-LINK_DOWN = ("dead", "lost", "failed")
-
-
 
 
 def contact_problem(msg) -> str:
