@@ -1,0 +1,433 @@
+"""Run fault-campaign sessions: the swarm core (Supervisor) against the drone model, faults injected, the
+invariants checked every tick; and many sessions into a summary.
+
+One session (``run_session``) is the swarm node's loop without ROS: mocap in (with its faults), Unity's
+proximity, the operator's services and the crazyflie node's health events posted, ``Supervisor.tick`` on a
+stepped clock, its driver actions and setpoints applied to the ``Plant``; contacts go through the haptics
+renderer and player (dandelion.haptics) on the same clock, with the crazyflie node's link reports.
+"""
+import json
+import math
+import os
+import sys
+import time
+import traceback
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from dandelion.core.state_machine import FLYING, Event, EventKind, SwarmState
+from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
+from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
+from dandelion.faults.plant import HL, STREAM, Plant
+from dandelion.faults.scenario import FAULT_KINDS, Scenario, contact_storm
+from dandelion.haptics import HapticRenderer, Player, RecordingActuator, load_config
+from dandelion.sim.session import ScriptClock
+
+HAPTICS_YAML = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                             "..", "..", "..", "config", "haptics.yaml"))
+HANG_DETECT_S = 0.5          # the driver's link watchdog (link_timeout_s)
+MOCAP_NOISE_M = 0.001
+RUN_OUT_S = 20.0             # after the script: time for the session to end and the drones to come down
+SERVICE_EVENTS = {"takeoff": EventKind.TAKEOFF_REQUEST, "land": EventKind.LAND_REQUEST,
+                  "emergency": EventKind.EMERGENCY_REQUEST, "reset": EventKind.RESET_REQUEST}
+_HAPTICS = None
+
+
+def _haptics_config():
+    global _HAPTICS
+    if _HAPTICS is None:
+        _HAPTICS = load_config(HAPTICS_YAML)
+    return _HAPTICS
+
+
+def pads(n: int) -> np.ndarray:
+    """Takeoff pads 0.3 m apart along y at x = 0 (config/crazyflies.yaml for three)."""
+    y = (np.arange(n) - (n - 1) / 2) * -0.3
+    return np.column_stack([np.zeros(n), y, np.zeros(n)])
+
+
+def replay_command(seed: int, index: int, scenario_seed: int, rate_hz: float, link_loss: Optional[str]) -> str:
+    cmd = f"python -m dandelion.faults replay --seed {seed} --index {index} --rate-hz {rate_hz:g}"
+    return cmd + (f" --link-loss {link_loss}" if link_loss else "")
+
+
+def session_seed(seed: int, index: int) -> int:
+    """The scenario seed of session ``index`` of a campaign seeded ``seed``."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+class _Session:
+    """The state of one running session (see run_session)."""
+
+    def __init__(self, sc: Scenario, trace: Optional[list]):
+        self.sc, self.trace = sc, trace
+        self.rng = np.random.default_rng([sc.seed, 1])
+        cfg = {"topology": sc.topology, "machine": {"link_loss": sc.link_loss},
+               "follow": {"setpoint_mode": sc.setpoint_mode, "loop_rate_hz": sc.rate_hz}}
+        self.params = SwarmParams.from_dict(cfg, f"campaign session {sc.seed}")
+        n = self.n = sc.n_drones
+        self.names = [f"cf{i + 1}" for i in range(n)]
+        self.sup = Supervisor(self.params, n, names=self.names)
+        self.plant = Plant(pads(n), self.rng)
+        self.period = 1.0 / sc.rate_hz
+        self.bounds = Bounds.from_params(self.params, self.period)
+        s = self.params.control.safety
+        self.chk = Checker(self.bounds, s.geofence_min_m, s.geofence_max_m)
+        self.t = 0.0
+        self.clock = ScriptClock(sc.session)
+        self.script_t = 0.0
+        self.faults = list(sc.faults)
+        self.active: List[tuple] = []          # (fault, end script time)
+        self.host_events: List[tuple] = []      # (t, kind, drone) the crazyflie node reports later
+        self.proximity = False                  # what the script says
+        self.flap_next = None
+        self.last_sent = {}                     # subject -> last delivered pose (frozen streams)
+        self.emergency_at = None
+        self.land_at = None
+        self.takeoff_since_land = False
+        self.dropped_flag = set()
+        self.counts = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0}
+        self.hclock = [0.0]
+        self.act = RecordingActuator(lambda: self.hclock[0])
+        self.player = Player(self.act, lambda: self.hclock[0])
+        self.haptics = HapticRenderer(_haptics_config(), self.player)
+        self.n_cmd_seen = 0
+        self.link_reported_down: Dict[str, float] = {}
+        self.storm: List[tuple] = []
+        self.unreachable_hover = 0
+
+    def log(self, what: str):
+        if self.trace is not None:
+            self.trace.append(f"{self.t:8.3f}  {what}")
+
+    # -- faults ----------------------------------------------------------------------------------------
+    def _start(self, f):
+        sup, plant = self.sup, self.plant
+        self.log("fault: " + f.describe())
+        k = f.kind
+        if k.startswith("mocap_") or k == "link_loss" or k == "proximity_flap":
+            self.active.append((f, self.script_t + f.duration_s))
+            if k == "link_loss":
+                plant.loss[f.subject] = f.value
+            if k == "proximity_flap":
+                self.flap_next = self.t
+        elif k == "contact_storm":
+            for ev in contact_storm(self.rng, f.value):
+                self.storm.append((self.t + self.rng.uniform(0, f.duration_s), ev))
+            self.storm.sort(key=lambda x: x[0])
+        elif k == "link_die":
+            plant.link[f.subject] = "dead"
+            self.host_events.append((self.t, "down", f.subject, "lost: connection closed"))
+        elif k == "link_hang":
+            plant.link[f.subject] = "hung"
+            self.host_events.append((self.t + HANG_DETECT_S, "down", f.subject, "dead: no packet for 0.5 s"))
+            if f.duration_s:
+                self.host_events.append((self.t + f.duration_s, "back", f.subject, "up again"))
+        elif k == "battery_low":
+            sup.post(Event(EventKind.BATTERY_LOW, drone=f.subject, detail="3.4 V"), self.t)
+        elif k == "battery_critical":
+            plant.battery_critical(self.t, f.subject)
+            sup.post(Event(EventKind.BATTERY_CRITICAL, drone=f.subject, detail="3.1 V"), self.t)
+        elif k == "service":
+            self._service(*f.value)
+
+    def _end(self, f):
+        if f.kind == "link_loss":
+            self.plant.loss[f.subject] = 0.0
+        elif f.kind == "proximity_flap":
+            self.flap_next = None
+            self._proximity(self.proximity)
+        self.log(f"fault over: {f.kind}")
+
+    def _proximity(self, on: bool):
+        self.sup.post(Event(EventKind.PROXIMITY_ENTER if on else EventKind.PROXIMITY_LEAVE), self.t)
+
+    def _service(self, name, arg):
+        self.counts["services"] += 1
+        if name == "set_topology":
+            ok, msg = self.sup.set_topology(arg, self.t)
+            self.log(f"service set_topology {arg!r}: {ok} {msg}")
+            return
+        out = self.sup.handle(Event(SERVICE_EVENTS[name], detail="service"), self.t)
+        self.log(f"service {name}: {out.state.value}")
+        self._drive(out)
+
+    def _host(self):
+        due = [e for e in self.host_events if e[0] <= self.t]
+        if not due:
+            return
+        self.host_events = [e for e in self.host_events if e[0] > self.t]
+        for _, what, i, detail in due:
+            if what == "down":
+                if self.plant.link[i] == "ok":
+                    continue                        # a hang shorter than the driver's watchdog
+                self.sup.post(Event(EventKind.LINK_LOST, drone=i, detail=f"{self.names[i]}: {detail}"), self.t)
+                self.haptics.set_link(self.names[i], False)
+                self.link_reported_down[self.names[i]] = self.t
+            else:
+                self.plant.link[i] = "ok"
+                if self.names[i] in self.link_reported_down:
+                    self.sup.post(Event(EventKind.LINK_UP, drone=i, detail=f"{self.names[i]}: {detail}"), self.t)
+                    self.haptics.set_link(self.names[i], True)
+                    del self.link_reported_down[self.names[i]]
+
+    # -- mocap -----------------------------------------------------------------------------------------
+    def _pose(self, subject, true_p):
+        p = true_p + self.rng.normal(0.0, MOCAP_NOISE_M, 3)
+        for f, _ in self.active:
+            if f.subject != subject:
+                continue
+            if f.kind == "mocap_dropout":
+                return None
+            if f.kind == "mocap_frozen":
+                return self.last_sent.get(subject)
+            if f.kind == "mocap_nonfinite":
+                return np.array([float(f.value), 0.0, 0.5])
+            if f.kind == "mocap_jump":
+                p = p + f.value
+        self.last_sent[subject] = p
+        return p
+
+    # -- driver actions --------------------------------------------------------------------------------
+    def _drive(self, out):
+        plant, m = self.plant, self.sup.machine
+        for a in out.driver_actions:
+            self.log(f"driver {a.kind}" + (f" drone {a.drone}" if a.drone is not None else "") + f": {a.reason}")
+            if a.kind == DriverKind.TAKEOFF:
+                self.takeoff_since_land = True
+                for i in range(self.n):
+                    if i not in m.active and plant.reachable(i) and not plant.locked[i] \
+                            and not plant.dyn.motors_on[i]:
+                        self.chk.flag("dropped_relaunched", i, self.t,
+                                      f"drone {i} is out of the swarm and was taken off again")
+                plant.takeoff(self.t, getattr(a, "drones", None))
+            elif a.kind == DriverKind.LAND:
+                plant.land(self.t)
+            elif a.kind == DriverKind.LAND_DRONE:
+                plant.land(self.t, [a.drone])
+            elif a.kind == DriverKind.EMERGENCY_STOP:
+                plant.emergency_stop(self.t)
+                self.emergency_at = self.t
+        for frm, to, why in out.transitions:
+            self.log(f"{frm.value} -> {to.value} ({why})")
+            if to is SwarmState.LAND:
+                self.land_at, self.takeoff_since_land = self.t, False
+
+    # -- one tick --------------------------------------------------------------------------------------
+    def _period(self) -> float:
+        if not self.sc.jitter:
+            return self.period
+        p = self.period * self.rng.uniform(0.5, 1.5)
+        stall = [f.value for f in self.sc.faults if f.kind == "clock_jitter"][0]
+        if self.rng.random() < stall:
+            p = self.rng.uniform(0.1, 0.3)
+            self.counts["stalls"] += 1
+        return max(0.005, round(p / 0.005) * 0.005)     # a few distinct steps: the model caches per dt
+
+    def step(self) -> bool:
+        """One tick; False when the session is over."""
+        sup, plant, chk = self.sup, self.plant, self.chk
+        dt = self._period()
+        self.t = round(self.t + dt, 6)
+        t = self.t
+        plant.step(t, dt)
+        prev = self.script_t
+        self.script_t = self.clock.advance(dt, sup.machine.state.value)
+        for e in self.sc.session.events_between(prev, self.script_t):
+            if e.kind == "proximity":
+                self.proximity = bool(e.value)
+                if self.flap_next is None:
+                    self._proximity(self.proximity)
+            elif e.kind == "contact":
+                self._contact(e.event, e.surface, e.direction)
+        while self.faults and self.faults[0].t_s <= self.script_t:
+            self._start(self.faults.pop(0))
+        for f, end in list(self.active):
+            if self.script_t >= end:
+                self.active.remove((f, end))
+                self._end(f)
+        if self.flap_next is not None and t >= self.flap_next:
+            flap = [f for f, _ in self.active if f.kind == "proximity_flap"][0]
+            self._proximity(self.rng.random() < 0.5)
+            self.flap_next = t + flap.value
+        while self.storm and self.storm[0][0] <= t:
+            _, (ev, surface, direction) = self.storm.pop(0)
+            self._contact(ev, surface, direction)
+        self._host()
+        hand = self.sc.session.hand(self.script_t)[0]
+        p = self._pose("hand", hand)
+        if p is not None:
+            sup.set_hand(p, t)
+        for i in range(self.n):
+            p = self._pose(i, plant.dyn.position[i])
+            if p is not None:
+                sup.set_drone(i, p, t)
+        out = sup.tick(t)
+        self._drive(out)
+        sp = out.setpoints
+        if sp is not None:
+            chk.setpoints(t, sp, out.commanded)
+            pr, vr, ar = sp.effective()
+            for i in np.flatnonzero(out.commanded):
+                if not plant.stream(t, i, pr[i], vr[i], ar[i]):
+                    self.counts["lost_setpoints"] += 1
+        self.hclock[0] = t
+        self.player.run_due(t)
+        self._check(t, hand, out.state)
+        self.counts["ticks"] += 1
+        return not self._over(out.state)
+
+    def _contact(self, event, surface, direction):
+        self.counts["contacts"] += 1
+        self.hclock[0] = self.t
+        if event == 0:
+            self.haptics.begin(surface, direction, now=self.t)
+        elif event == 1:
+            self.haptics.end()
+
+    def _check(self, t, hand, state):
+        plant, chk, b = self.plant, self.chk, self.bounds
+        recent_stop = self.emergency_at is not None and t - self.emergency_at < 1.5
+        chk.poses(t, plant.dyn.position, plant.airborne(), hand, state is SwarmState.EMERGENCY or recent_stop)
+        chk.episodes("setpoint_watchdog", t, {
+            i: f"drone {i}: no setpoint for {t - plant.stream_t[i]:.2f} s in {state.value}"
+            for i in range(self.n) if plant.mode[i] == STREAM and t - plant.stream_t[i] > b.watchdog_s
+            and plant.reachable(i) and plant.dyn.motors_on[i]})
+        if self.emergency_at is not None and t - self.emergency_at >= b.emergency_s:
+            on = [i for i in range(self.n) if plant.reachable(i) and plant.dyn.motors_on[i]]
+            if on and not self.takeoff_since_land and state not in FLYING:
+                chk.flag("landing_bound", ("emergency", self.emergency_at), t,
+                         f"drones {on} still on {t - self.emergency_at:.2f} s after an emergency stop")
+            self.emergency_at = None if t - self.emergency_at > 1.5 else self.emergency_at
+        if self.land_at is not None and t - self.land_at >= b.land_s:
+            on = [i for i in range(self.n) if plant.reachable(i) and plant.dyn.motors_on[i]]
+            if on and not self.takeoff_since_land:
+                chk.flag("landing_bound", ("land", self.land_at), t,
+                         f"drones {on} still on {t - self.land_at:.2f} s after the session began to land")
+            self.land_at = None
+        cmds = self.act.commands
+        for c in cmds[self.n_cmd_seen:]:
+            t_down = self.link_reported_down.get(c.drone)
+            if c.on and t_down is not None and c.t_s > t_down:
+                chk.flag("haptics_to_lost_drone", c.drone, t, f"vibration on {c.drone} {c.t_s - t_down:.2f} s "
+                         "after its link was reported down")
+        self.n_cmd_seen = len(cmds)
+
+    def _over(self, state) -> bool:
+        if not self.clock.done:
+            return False
+        if not hasattr(self, "t_done"):
+            self.t_done = self.t
+            if state in FLYING and self.sup.machine.forced:
+                self._service("land", None)          # the operator ends a session they started
+        idle = state in (SwarmState.IDLE, SwarmState.EMERGENCY) and not self.plant.dyn.motors_on.any()
+        return idle or self.t - self.t_done > RUN_OUT_S
+
+    def finish(self):
+        plant = self.plant
+        for i in range(self.n):
+            if plant.dyn.motors_on[i]:
+                if not plant.reachable(i) and plant.mode[i] == HL:
+                    self.unreachable_hover += 1      # the firmware's high-level commander has no watchdog
+                    self.log(f"drone {i}: link lost under the high-level commander: hovers (firmware)")
+                else:
+                    self.chk.flag("landing_bound", ("end", i), self.t, f"drone {i} still flying "
+                                  f"{self.t - self.t_done:.1f} s after the script ended "
+                                  f"({self.sup.machine.state.value}, {plant.mode[i]})")
+
+
+def run_session(sc: Scenario, trace: Optional[list] = None) -> dict:
+    s = _Session(sc, trace)
+    try:
+        while s.step():
+            pass
+    except Exception as exc:                       # the core must never raise: record it as a violation
+        tb = traceback.format_exc(limit=-3).strip().splitlines()
+        s.chk.flag("core_exception", None, s.t, f"{type(exc).__name__}: {exc} [{' | '.join(tb[-4:])}]")
+        if not hasattr(s, "t_done"):
+            s.t_done = s.t
+    s.finish()
+    for v in s.chk.violations:
+        s.log(f"VIOLATION {v['invariant']} at {v['t_s']} s: {v['detail']}")
+    return {"seed": sc.seed, "n_drones": sc.n_drones, "link_loss": sc.link_loss,
+            "faults": [f.kind for f in sc.faults], "violations": s.chk.violations,
+            "sim_s": round(s.t, 3), "counts": s.counts, "unreachable_hover": s.unreachable_hover,
+            "min_drone_separation_m": s.chk.min_drone_m, "min_hand_separation_m": s.chk.min_hand_m,
+            "bounds": s.bounds.as_dict()}
+
+
+def _one(job):
+    seed, index, rate_hz, link_loss = job
+    sc = Scenario.generate(session_seed(seed, index), rate_hz=rate_hz, link_loss=link_loss)
+    r = run_session(sc)
+    r["index"] = index
+    return r
+
+
+def campaign(sessions: int, seed: int, out_dir: str, rate_hz: float = 25.0, link_loss: Optional[str] = None,
+             jobs: int = 1, progress=sys.stderr) -> dict:
+    """Run ``sessions`` sessions; write DIR/summary.json and DIR/violations.jsonl; return the summary."""
+    os.makedirs(out_dir, exist_ok=True)
+    t0 = time.perf_counter()
+    jobs_list = [(seed, i, rate_hz, link_loss) for i in range(sessions)]
+    per_inv = {k: 0 for k in INVARIANTS}
+    faults = {k: 0 for k in FAULT_KINDS}
+    faults_violating = {k: 0 for k in FAULT_KINDS}
+    policies = {}
+    violating, replays = [], []
+    totals = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0, "sim_s": 0.0,
+              "unreachable_hover": 0}
+    min_dd, min_dh = math.inf, math.inf
+    every = max(1, sessions // 20)
+    if jobs > 1:
+        import multiprocessing
+        pool = multiprocessing.Pool(jobs)
+        results = pool.imap(_one, jobs_list, chunksize=8)
+    else:
+        pool, results = None, map(_one, jobs_list)
+    with open(os.path.join(out_dir, "violations.jsonl"), "w") as vf:
+        for k, r in enumerate(results, 1):
+            for f in r["faults"]:
+                faults[f] += 1
+            policies[r["link_loss"]] = policies.get(r["link_loss"], 0) + 1
+            for c in ("ticks", "contacts", "services", "stalls", "lost_setpoints"):
+                totals[c] += r["counts"][c]
+            totals["sim_s"] += r["sim_s"]
+            totals["unreachable_hover"] += r["unreachable_hover"]
+            min_dd, min_dh = min(min_dd, r["min_drone_separation_m"]), min(min_dh, r["min_hand_separation_m"])
+            if r["violations"]:
+                cmd = replay_command(seed, r["index"], r["seed"], rate_hz, link_loss)
+                violating.append(r["index"])
+                replays.append(cmd)
+                for v in r["violations"]:
+                    per_inv[v["invariant"]] += 1
+                for f in set(r["faults"]):
+                    faults_violating[f] += 1
+                vf.write(json.dumps({"index": r["index"], "scenario_seed": r["seed"], "replay": cmd,
+                                     "faults": r["faults"], "violations": r["violations"]}) + "\n")
+            if progress is not None and (k % every == 0 or k == sessions):
+                print(f"campaign: {k}/{sessions} sessions, {len(violating)} violating, "
+                      f"{time.perf_counter() - t0:.1f} s", file=progress, flush=True)
+    if pool is not None:
+        pool.close()
+        pool.join()
+    wall = time.perf_counter() - t0
+    summary = {
+        "sessions": sessions, "seed": seed, "rate_hz": rate_hz, "link_loss": policies,
+        "violating_sessions": len(violating), "violations": sum(per_inv.values()),
+        "violations_per_invariant": per_inv,
+        "faults_injected": sum(faults.values()), "faults_per_kind": faults,
+        "violating_sessions_per_fault_kind": faults_violating,
+        "sessions_without_faults": None,
+        "totals": {**totals, "sim_s": round(totals["sim_s"], 1)},
+        "min_drone_separation_m": round(min_dd, 4), "min_hand_separation_m": round(min_dh, 4),
+        "bounds": Bounds.from_params(SwarmParams.from_dict({"follow": {"loop_rate_hz": rate_hz}}, "defaults"),
+                                     1.0 / rate_hz).as_dict(),
+        "wall_s": round(wall, 2),
+        "replay": replays,
+    }
+    summary.pop("sessions_without_faults")
+    with open(os.path.join(out_dir, "summary.json"), "w") as f:
+        json.dump(summary, f, indent=1)
+    return summary
