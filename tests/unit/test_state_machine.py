@@ -217,6 +217,29 @@ def test_link_lost_with_land_drone_drops_that_drone_and_the_others_go_on(state):
     assert m.state is S.IDLE and m.down == {0, 1, 2}
 
 
+def test_a_link_back_after_the_drone_left_the_swarm_lands_it():
+    """Found by the fault campaign: a hung link that comes back after the drone was dropped left it flying
+    on its last setpoint, uncommanded, until its firmware's watchdog cut the motors in the air."""
+    P1 = replace(P, link_loss="land_drone")
+    m, _ = step(in_state(S.FOLLOW), Event(E.LINK_LOST, drone=2), 10.0, P1)
+    m, acts = step(m, Event(E.LINK_UP, drone=2), 11.0, P1)
+    assert m.state is S.FOLLOW and m.active == {0, 1} and m.down == frozenset()
+    assert (acts[0].kind, acts[0].drone) == (A.LAND_DRONE, 2)
+    # land_swarm: the swarm's land missed it; it gets its own.
+    m, _ = step(in_state(S.FOLLOW), Event(E.LINK_LOST, drone=1), 10.0, P)
+    assert m.state is S.LAND
+    m, acts = step(m, Event(E.LINK_UP, drone=1), 11.0, P)
+    assert (acts[0].kind, acts[0].drone) == (A.LAND_DRONE, 1)
+    # EMERGENCY: the stop is sent again.
+    m, _ = step(in_state(S.EMERGENCY), Event(E.LINK_LOST, drone=0), 10.0, P)
+    m, acts = step(m, Event(E.LINK_UP, drone=0), 11.0, P)
+    assert m.state is S.EMERGENCY and acts[0].kind is A.EMERGENCY_STOP
+    # On the ground nothing is sent.
+    m, _ = step(Machine.initial(N), Event(E.LINK_LOST, drone=0), 1.0, P)
+    m, acts = step(m, Event(E.LINK_UP, drone=0), 2.0, P)
+    assert [a.kind for a in acts] == [A.LOG]
+
+
 def test_link_loss_policy_is_validated():
     with pytest.raises(ValueError, match="link_loss must be one of land_swarm, land_drone"):
         MachineParams(link_loss="land_some").validate()

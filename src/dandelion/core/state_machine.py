@@ -217,6 +217,14 @@ def step(m: Machine, event: Event, now_s: float, params: MachineParams = Machine
         if event.drone not in m.down:
             return _stay(m)
         m = replace(m, down=m.down - {event.drone})
+        # Its link went while it was out of reach: whatever was sent meanwhile (the swarm's land, its own
+        # land, the emergency stop) may have missed it, and nothing streams to it now. Send it again.
+        if m.state is SwarmState.EMERGENCY:
+            return _stay(m, Action(ActionKind.EMERGENCY_STOP, f"{event}: stopping it too"))
+        if m.state is SwarmState.LAND or (m.state in FLYING and event.drone not in m.active):
+            return _stay(m, Action(ActionKind.LAND_DRONE, f"{event}: landing it (out of the swarm)",
+                                   drone=event.drone),
+                         Action(ActionKind.LOG, f"{event}: drone takes part in the next session"))
         return _stay(m, Action(ActionKind.LOG, f"{event}: drone takes part in the next session"))
 
     if s is SwarmState.EMERGENCY:
