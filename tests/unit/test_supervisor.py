@@ -5,6 +5,7 @@ The drones' high-level commander (takeoff/land, which the crazyflie node and the
 stack) is emulated here by ``Plant``: the firmware's 7th-order takeoff/land polynomial to a height, then
 motors off at the end of a land. The rostests (tests/ros/) run the same loop through ROS, cflib and the
 software Crazyflies."""
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 
 from dandelion.config import ConfigError
 from dandelion.core.dynamics import DroneDynamics, DroneModelParams
-from dandelion.core.setpoint import SetpointMode
+from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import Event, EventKind, SwarmState
 from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
 from dandelion.sim.session import ScriptClock, build
@@ -290,6 +291,22 @@ def test_link_lost_with_land_drone_drops_that_drone_and_the_session_goes_on():
     after = (t > lost_at[0]) & (np.array([s is S.FOLLOW for s in log["state"]]))
     assert after.sum() > 500                                  # the session went on for seconds
     assert not cmd[after, 1].any() and cmd[after][:, [0, 2]].all()
+
+
+def test_drones_out_of_the_swarm_are_obstacles_for_the_others():
+    """Found by the fault campaign: the setpoint rows of dropped drones were the controller's phantoms, so
+    the others flew into a lost drone drifting where it really was."""
+    params = SwarmParams.from_dict({}, "test")
+    sup = Supervisor(params, 3, now_s=0.0)
+    sup.machine = replace(sup.machine, active=frozenset({0, 2}))
+    sp = Setpoints(np.array([[0.0, 0.3, 1.0], [0.0, 0.0, 1.0], [0.0, -0.3, 1.0]]))
+    pos = np.array([[0.0, 0.3, 1.0], [0.0, 0.28, 1.0], [0.0, -0.3, 0.01]])   # drone 1 drifted under drone 0
+    out, fixed = sup._with_obstacles(sp, pos, np.array([0, 2]))
+    assert fixed.tolist() == [False, True, False] and np.allclose(out.position[1], pos[1])
+    filtered, _ = sup.safety.apply(out, pos, None, 0.01, fixed)
+    assert np.linalg.norm(filtered.position[0] - pos[1]) >= params.control.safety.min_drone_separation_m - 1e-9
+    pos[1, 2] = 0.01                                                          # on the floor: no obstacle
+    assert sup._with_obstacles(sp, pos, np.array([0, 2]))[1] is None
 
 
 def test_link_loss_policy_in_the_config():

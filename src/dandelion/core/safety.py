@@ -142,9 +142,14 @@ class SafetyFilter:
                     return False
         return True
 
-    def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s) -> tuple:
+    def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
-        separation is skipped and reported), dt_s the time since the previous call (s)."""
+        separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
+        rows that are obstacles, not setpoints (drones out of the swarm, at their measured positions): the
+        separation moves only the other drone of a pair, by the whole shortfall; their own rows are not
+        meant to be sent."""
+        if fixed is not None and np.any(fixed):
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool))
         if self._all_clear(setpoints, hand_pos, dt_s):
             pos, vel = setpoints.position, setpoints.velocity
             self._last_pos = pos.copy()
@@ -153,7 +158,7 @@ class SafetyFilter:
                                     setpoints.yaw_deg.copy()), []
         return self._apply_full(setpoints, drone_pos, hand_pos, dt_s)
 
-    def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s) -> tuple:
+    def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None) -> tuple:
         """apply() without the all-clear screen: every step of the filter, in order."""
         p = self.params
         msgs = []
@@ -224,6 +229,10 @@ class SafetyFilter:
                 pos[i] = hand + u * p.min_hand_separation_m
                 self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from the hand, pushed out to "
                            f"{p.min_hand_separation_m:.2f} m")
+        if fixed is not None:
+            pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
+        else:
+            fixed = np.zeros(n, bool)
         if n > 1:
             for _ in range(4):   # a few relaxation sweeps settle clusters of three or more
                 # Squared distances from the Gram matrix: O(N²) scalars instead of an (N, N, 3) difference
@@ -244,9 +253,17 @@ class SafetyFilter:
                     if dn >= p.min_drone_separation_m * (1 - 1e-9):
                         continue            # the Gram-matrix test's rounding: not actually too close
                     u = dij / dn if dn > 1e-9 else np.array([0.0, 1.0, 0.0])
-                    push = (p.min_drone_separation_m - dn) / 2
-                    pos[i] += u * push
-                    pos[j] -= u * push
+                    if fixed[i] and fixed[j]:
+                        continue
+                    short = p.min_drone_separation_m - dn
+                    if fixed[i] or fixed[j]:
+                        if fixed[i]:
+                            pos[j] -= u * short
+                        else:
+                            pos[i] += u * short
+                    else:
+                        pos[i] += u * short / 2
+                        pos[j] -= u * short / 2
                     self._note(msgs, "separation", f"drones {i + 1} and {j + 1}: {dn:.3f} m apart, pushed to "
                                f"{p.min_drone_separation_m:.2f} m")
 

@@ -357,6 +357,22 @@ class Supervisor:
             hand = self.hand.position if self.hand is not None else np.full(3, np.nan)
             self.follow.reset(now_s, hand, self._positions())
 
+    def _with_obstacles(self, sp: Setpoints, pos: np.ndarray, active: np.ndarray):
+        """Drones out of the swarm that are still in the air (landing alone, or lost and drifting) are
+        obstacles at their measured positions: the safety filter keeps the others' setpoints clear of them.
+        Returns (setpoints, fixed mask or None)."""
+        if len(active) == self.n:
+            return sp, None
+        fixed = np.ones(self.n, bool)
+        fixed[active] = False
+        fixed &= np.all(np.isfinite(pos), axis=1)
+        fixed[fixed] = pos[fixed, 2] > self.params.landed_height_m
+        if not fixed.any():
+            return sp, None
+        position = sp.position.copy()
+        position[fixed] = pos[fixed]
+        return Setpoints(position, sp.velocity, sp.acceleration, sp.mode, sp.yaw_deg), fixed
+
     def handle(self, event: Event, now_s: float) -> TickResult:
         """Fire one external event now (a service call: the caller wants the answer at once). The result
         carries only transitions, driver actions and log lines; the next tick carries the rest."""
@@ -438,7 +454,8 @@ class Supervisor:
             self._clearing = None
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
-            sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt)
+            sp, fixed = self._with_obstacles(sp, pos, active)
+            sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed)
             out.violations = list(violations)
             commanded = np.zeros(n, bool)
             commanded[active] = True
