@@ -199,6 +199,9 @@ def test_battery_critical_lands_that_drone_then_the_swarm():
 def test_link_lost_lands_the_swarm():
     m, acts = step(in_state(S.APPROACH), Event(E.LINK_LOST, drone=2), 10.0, P)
     assert m.state is S.LAND and acts[0].kind is A.LAND and "link_lost[2]" in acts[0].reason
+    # Found by the fault campaign: the land moved every active drone clear of the hand first and waited
+    # (3 s) for the lost one too, which nothing could reach. It is out of the swarm now.
+    assert m.active == {0, 1}
 
 
 @pytest.mark.parametrize("state", [S.TAKEOFF, S.APPROACH, S.FOLLOW, S.HOLD])

@@ -20,6 +20,7 @@ from dandelion.core.setpoint import Setpoints
 
 
 SMALL_N = 8     # up to this many drones the all-clear screen runs on plain floats
+OBSTACLE_FACTOR = 1.5   # a drone out of the swarm is kept this many min_drone_separation_m away
 
 
 def _norm(a):
@@ -142,12 +143,26 @@ class SafetyFilter:
                     return False
         return True
 
+    def _keep_off(self, pos, fixed, msgs):
+        """Push every other row out to OBSTACLE_FACTOR × min_drone_separation_m from each fixed row, in place:
+        neither the obstacle (drifting, falling) nor the drone avoiding it (lagging its setpoint) is where a
+        setpoint says, so it gets a wider berth than a drone of the swarm."""
+        r = self.params.min_drone_separation_m * OBSTACLE_FACTOR
+        for i in np.flatnonzero(fixed):
+            d = pos - pos[i]
+            dn = _norm(d)
+            for j in np.flatnonzero((dn < r) & ~fixed):
+                u = d[j] / dn[j] if dn[j] > 1e-9 else np.array([0.0, 1.0, 0.0])
+                pos[j] = pos[i] + u * r
+                self._note(msgs, "separation", f"drone {j + 1}: {dn[j]:.3f} m from drone {i + 1} (out of the "
+                           f"swarm), pushed to {r:.2f} m")
+
     def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
         separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
         rows that are obstacles, not setpoints (drones out of the swarm, at their measured positions): the
-        separation moves only the other drone of a pair, by the whole shortfall; their own rows are not
-        meant to be sent."""
+        other rows are pushed out to OBSTACLE_FACTOR × min_drone_separation_m from them, the obstacles do not
+        move; their own rows are not meant to be sent."""
         if fixed is not None and np.any(fixed):
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool))
         if self._all_clear(setpoints, hand_pos, dt_s):
@@ -231,6 +246,7 @@ class SafetyFilter:
                            f"{p.min_hand_separation_m:.2f} m")
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
+            self._keep_off(pos, fixed, msgs)
         else:
             fixed = np.zeros(n, bool)
         if n > 1:
@@ -252,20 +268,17 @@ class SafetyFilter:
                     dn = float(np.linalg.norm(dij))
                     if dn >= p.min_drone_separation_m * (1 - 1e-9):
                         continue            # the Gram-matrix test's rounding: not actually too close
-                    u = dij / dn if dn > 1e-9 else np.array([0.0, 1.0, 0.0])
-                    if fixed[i] and fixed[j]:
-                        continue
-                    short = p.min_drone_separation_m - dn
                     if fixed[i] or fixed[j]:
-                        if fixed[i]:
-                            pos[j] -= u * short
-                        else:
-                            pos[i] += u * short
-                    else:
-                        pos[i] += u * short / 2
-                        pos[j] -= u * short / 2
+                        continue            # obstacles: _keep_off, before and after these sweeps
+                    u = dij / dn if dn > 1e-9 else np.array([0.0, 1.0, 0.0])
+                    push = (p.min_drone_separation_m - dn) / 2
+                    pos[i] += u * push
+                    pos[j] -= u * push
                     self._note(msgs, "separation", f"drones {i + 1} and {j + 1}: {dn:.3f} m apart, pushed to "
                                f"{p.min_drone_separation_m:.2f} m")
+
+        if fixed.any():
+            self._keep_off(pos, fixed, msgs)
 
         # (4) geofence (last: the output is always inside the box)
         clipped = np.minimum(np.maximum(pos, self.lo), self.hi)

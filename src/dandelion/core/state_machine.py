@@ -166,9 +166,9 @@ def _start_session(m: Machine, event: Event, now_s: float, forced: bool) -> Resu
                armed=False, forced=forced, left_at_s=None, active=active, resume=None)
 
 
-def _land(m: Machine, event: Event, now_s: float, why: str) -> Result:
+def _land(m: Machine, event: Event, now_s: float, why: str, active: Optional[FrozenSet[int]] = None) -> Result:
     return _go(m, SwarmState.LAND, event, now_s, Action(ActionKind.LAND, why),
-               left_at_s=None, resume=None, forced=False)
+               left_at_s=None, resume=None, forced=False, active=m.active if active is None else active)
 
 
 def _emergency(m: Machine, event: Event, now_s: float) -> Result:
@@ -275,7 +275,8 @@ def step(m: Machine, event: Event, now_s: float, params: MachineParams = Machine
             return _stay(m, Action(ActionKind.LOG, f"{event}: that drone is already out of the swarm"))
         if params.link_loss == "land_drone":
             return _drop(m, event, now_s, "link lost")
-        return _land(m, event, now_s, f"{event}: landing the swarm")
+        # The lost drone leaves the swarm too: nothing can reach it, so the land does not wait for it.
+        return _land(m, event, now_s, f"{event}: landing the swarm", active=m.active - {event.drone})
     if k is EventKind.BATTERY_LOW:
         return _stay(m, Action(ActionKind.LOG, str(event)))
     if k is EventKind.BATTERY_CRITICAL:
