@@ -28,6 +28,7 @@ HAPTICS_YAML = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__f
                                              "..", "..", "..", "config", "haptics.yaml"))
 HANG_DETECT_S = 0.5          # the driver's link watchdog (link_timeout_s)
 MOCAP_NOISE_M = 0.001
+SWAP_SETTLE_S = 1.0          # after a hand marker swap ends: time to move off the real hand
 RUN_OUT_S = 20.0             # after the script: time for the session to end and the drones to come down
 SERVICE_EVENTS = {"takeoff": EventKind.TAKEOFF_REQUEST, "land": EventKind.LAND_REQUEST,
                   "emergency": EventKind.EMERGENCY_REQUEST, "reset": EventKind.RESET_REQUEST}
@@ -96,6 +97,8 @@ class _Session:
         self.link_reported_down: Dict[str, float] = {}
         self.storm: List[tuple] = []
         self.unreachable_hover = 0
+        self.swap = None                        # (offset, last time) of a hand marker swap
+        self.swaps = {}                         # drone -> (offset, end time) of a drone marker swap that ended
 
     def log(self, what: str):
         if self.trace is not None:
@@ -112,6 +115,8 @@ class _Session:
                 plant.loss[f.subject] = f.value
             if k == "proximity_flap":
                 self.flap_next = self.t
+            if k == "mocap_jump" and f.subject != "hand":
+                plant.estimate_offset[f.subject] = f.value
         elif k == "contact_storm":
             for ev in contact_storm(self.rng, f.value):
                 self.storm.append((self.t + self.rng.uniform(0, f.duration_s), ev))
@@ -133,6 +138,9 @@ class _Session:
             self._service(*f.value)
 
     def _end(self, f):
+        if f.kind == "mocap_jump" and f.subject != "hand":
+            self.plant.estimate_offset[f.subject] = 0.0
+            self.swaps[f.subject] = (f.value, self.t)
         if f.kind == "link_loss":
             self.plant.loss[f.subject] = 0.0
         elif f.kind == "proximity_flap":
@@ -289,7 +297,26 @@ class _Session:
     def _check(self, t, hand, state):
         plant, chk, b = self.plant, self.chk, self.bounds
         recent_stop = self.emergency_at is not None and t - self.emergency_at < 1.5
-        chk.poses(t, plant.dyn.position, plant.airborne(), hand, state is SwarmState.EMERGENCY or recent_stop)
+        # A marker swap (hand or drone): nothing can tell the reported pose from the real one, so the limits are
+        # held against the reported poses while a swap lasts (its offset comes off the real margin).
+        # When it ends, the real hand shows up where the drones were kept off the reported one: they get
+        # SWAP_SETTLE_S to move off it.
+        jump = [f.value for f, _ in self.active if f.kind == "mocap_jump" and f.subject == "hand"]
+        if jump:
+            self.swap = (jump[0], t)
+        elif self.swap is not None and t - self.swap[1] > SWAP_SETTLE_S:
+            self.swap = None
+        known_hand = hand + self.swap[0] if self.swap is not None else hand
+        known = plant.dyn.position + plant.estimate_offset      # where the drones are as far as anyone knows
+        for i, (off, t_end) in list(self.swaps.items()):
+            if t - t_end > SWAP_SETTLE_S:
+                del self.swaps[i]
+            else:
+                known[i] += off
+        reach = np.array([plant.reachable(i) for i in range(self.n)])
+        steered = np.array([m == STREAM for m in plant.mode])
+        chk.poses(t, known, plant.airborne(), known_hand,
+                  state is SwarmState.EMERGENCY or recent_stop, reach, steered)
         chk.episodes("setpoint_watchdog", t, {
             i: f"drone {i}: no setpoint for {t - plant.stream_t[i]:.2f} s in {state.value}"
             for i in range(self.n) if plant.mode[i] == STREAM and t - plant.stream_t[i] > b.watchdog_s
@@ -354,6 +381,7 @@ def run_session(sc: Scenario, trace: Optional[list] = None) -> dict:
             "faults": [f.kind for f in sc.faults], "violations": s.chk.violations,
             "sim_s": round(s.t, 3), "counts": s.counts, "unreachable_hover": s.unreachable_hover,
             "min_drone_separation_m": s.chk.min_drone_m, "min_hand_separation_m": s.chk.min_hand_m,
+            "min_lost_drone_hand_m": s.chk.min_lost_hand_m, "min_lost_drone_drone_m": s.chk.min_lost_drone_m,
             "bounds": s.bounds.as_dict()}
 
 
@@ -378,7 +406,7 @@ def campaign(sessions: int, seed: int, out_dir: str, rate_hz: float = 25.0, link
     violating, replays = [], []
     totals = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0, "sim_s": 0.0,
               "unreachable_hover": 0}
-    min_dd, min_dh = math.inf, math.inf
+    min_dd, min_dh, min_lost, min_lost_dd = math.inf, math.inf, math.inf, math.inf
     every = max(1, sessions // 20)
     if jobs > 1:
         import multiprocessing
@@ -396,6 +424,8 @@ def campaign(sessions: int, seed: int, out_dir: str, rate_hz: float = 25.0, link
             totals["sim_s"] += r["sim_s"]
             totals["unreachable_hover"] += r["unreachable_hover"]
             min_dd, min_dh = min(min_dd, r["min_drone_separation_m"]), min(min_dh, r["min_hand_separation_m"])
+            min_lost = min(min_lost, r["min_lost_drone_hand_m"])
+            min_lost_dd = min(min_lost_dd, r["min_lost_drone_drone_m"])
             if r["violations"]:
                 cmd = replay_command(seed, r["index"], r["seed"], rate_hz, link_loss)
                 violating.append(r["index"])
@@ -406,6 +436,7 @@ def campaign(sessions: int, seed: int, out_dir: str, rate_hz: float = 25.0, link
                     faults_violating[f] += 1
                 vf.write(json.dumps({"index": r["index"], "scenario_seed": r["seed"], "replay": cmd,
                                      "faults": r["faults"], "violations": r["violations"]}) + "\n")
+                vf.flush()
             if progress is not None and (k % every == 0 or k == sessions):
                 print(f"campaign: {k}/{sessions} sessions, {len(violating)} violating, "
                       f"{time.perf_counter() - t0:.1f} s", file=progress, flush=True)
@@ -422,6 +453,8 @@ def campaign(sessions: int, seed: int, out_dir: str, rate_hz: float = 25.0, link
         "sessions_without_faults": None,
         "totals": {**totals, "sim_s": round(totals["sim_s"], 1)},
         "min_drone_separation_m": round(min_dd, 4), "min_hand_separation_m": round(min_dh, 4),
+        "min_lost_drone_hand_m": round(min_lost, 4) if math.isfinite(min_lost) else None,
+        "min_lost_drone_drone_m": round(min_lost_dd, 4) if math.isfinite(min_lost_dd) else None,
         "bounds": Bounds.from_params(SwarmParams.from_dict({"follow": {"loop_rate_hz": rate_hz}}, "defaults"),
                                      1.0 / rate_hz).as_dict(),
         "wall_s": round(wall, 2),

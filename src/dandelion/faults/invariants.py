@@ -62,6 +62,8 @@ class Checker:
         self._open = set()
         self.min_drone_m = math.inf
         self.min_hand_m = math.inf
+        self.min_lost_hand_m = math.inf
+        self.min_lost_drone_m = math.inf
 
     def flag(self, name: str, key, t: float, detail: str, active: bool = True):
         k = (name, key)
@@ -93,7 +95,19 @@ class Checker:
         for key, detail in now_bad.items():
             self.flag(name, key, t, detail)
 
-    def poses(self, t: float, pos, airborne, hand, emergency: bool):
+    def poses(self, t: float, pos, airborne, hand, emergency: bool, reachable=None, steered=None):
+        """pos (N, 3) true drone positions, airborne (N,), hand (3,) where the hand is as far as anyone can
+        know; reachable (N,): drones whose link works. A drone nothing can reach (lost link: its firmware
+        levels it out and cuts its motors) is held to the drone–drone limit by the drones the core streams
+        setpoints to (steered (N,)), which can avoid it; its distance to the hand and the fence, and to a
+        drone the high-level commander takes straight up or down, is beyond the system: recorded as
+        min_lost_hand_m and min_lost_drone_m."""
+        reach = np.ones(len(pos), bool) if reachable is None else np.asarray(reachable, bool)
+        steered = reach if steered is None else np.asarray(steered, bool) & reach
+        lost = np.flatnonzero(airborne & ~reach)
+        if len(lost):
+            self.min_lost_hand_m = min(self.min_lost_hand_m,
+                                       float(np.sqrt(((pos[lost] - hand) ** 2).sum(axis=1)).min()))
         idx = np.flatnonzero(airborne)
         bad_dd, bad_dh, bad_fence = {}, {}, {}
         if len(idx) >= 2:
@@ -104,7 +118,12 @@ class Checker:
                 self.min_drone_m = min(self.min_drone_m, float(d.min()))
                 for a, c in zip(*np.nonzero(np.triu(d < self.b.drone_separation_m))):
                     key = (int(idx[a]), int(idx[c]))
+                    ra, rc = reach[key[0]], reach[key[1]]
+                    if not ((ra and rc) or (not ra and steered[key[1]]) or (not rc and steered[key[0]])):
+                        self.min_lost_drone_m = min(self.min_lost_drone_m, float(d[a, c]))
+                        continue
                     bad_dd[key] = f"drones {key}: {d[a, c]:.3f} m"
+        idx = idx[reach[idx]]
         if len(idx):
             dh = np.sqrt(((pos[idx] - hand) ** 2).sum(axis=1))
             if not emergency:

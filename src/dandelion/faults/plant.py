@@ -9,7 +9,9 @@ Per drone, what the crazyflie node and the firmware would do with the swarm core
 - an emergency stop turns the motors off and locks the drone until reboot; a locked drone does not take off;
 - a link that died or hangs carries nothing; one that loses packets drops each streamed setpoint with its
   loss fraction (takeoff, land and emergency stop are acknowledged commands: the radio resends them);
-- a critical battery cuts the motors (locked) ``battery_shutdown_s`` after the warning if still flying.
+- a critical battery cuts the motors (locked) ``battery_shutdown_s`` after the warning if still flying;
+- a drone's mocap marker swap reaches its onboard estimator too (the crazyflie node forwards mocap as
+  extpos): the drone tracks its setpoint with its estimate off by the swap's offset (``estimate_offset``).
 Everything takes the campaign's clock; randomness comes from the caller's generator.
 """
 import math
@@ -51,6 +53,7 @@ class Plant:
         self.loss = np.zeros(n)                 # fraction of streamed setpoints lost
         self.shutdown_at = [None] * n           # battery: motors off at this time
         self.events: List[tuple] = []           # (t, drone, what) for the report
+        self.estimate_offset = np.zeros((n, 3))  # the onboard estimate's error (a mocap marker swap: extpos lies)
 
     # -- what reaches a drone ----------------------------------------------------------------------------
     def reachable(self, i: int) -> bool:
@@ -140,4 +143,5 @@ class Plant:
                     ref[i, :2] = dyn.position[i, :2]
                     vref[i, :2] = dyn.velocity[i, :2] * (1 - LEVEL_OUT_DRAG_1_S / k)
                     aff[i, :2] = 0.0
-        dyn.step(dt, ref, vref, aff)
+        # The onboard controller tracks its estimate: an estimate off by e puts the drone at ref − e.
+        dyn.step(dt, ref - self.estimate_offset, vref, aff)

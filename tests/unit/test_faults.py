@@ -1,0 +1,137 @@
+"""The headless fault campaign (dandelion.faults): the plant's firmware rules, the invariant checker, the
+per-drone link-loss policies in whole sessions, replay, and a seeded 200-session campaign that must hold
+every invariant."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from dandelion.core.setpoint import Setpoints
+from dandelion.faults.__main__ import main
+from dandelion.faults.campaign import campaign, run_session, session_seed
+from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
+from dandelion.faults.plant import HL, OFF, STREAM, Plant
+from dandelion.faults.scenario import FAULT_KINDS, Fault, Scenario
+from dandelion.core.supervisor import SwarmParams
+from dandelion.sim.watchdog import StreamWatch, stream_watch
+
+
+def plant(n=2):
+    return Plant(np.array([[0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])[:n], np.random.default_rng(0), substep_s=0.01)
+
+
+def run(p, t0, t1, dt=0.04):
+    t = t0
+    while t < t1 - 1e-9:
+        t = round(t + dt, 6)
+        p.step(t, dt)
+    return t
+
+
+def test_watchdog_rule_matches_the_firmware_thresholds():
+    assert stream_watch(0.4) is StreamWatch.TRACK
+    assert stream_watch(0.6) is StreamWatch.LEVEL_OUT
+    assert stream_watch(2.1) is StreamWatch.SHUTDOWN
+
+
+def test_plant_streamed_drone_levels_out_then_locks_without_setpoints():
+    p = plant(1)
+    p.takeoff(0.0)
+    t = run(p, 0.0, 3.0)
+    assert p.mode[0] == HL and abs(p.dyn.position[0, 2] - 0.5) < 0.05
+    assert p.stream(t, 0, np.array([0.3, 0.0, 0.6]), np.zeros(3), np.zeros(3))
+    t = run(p, t, t + 1.0)                       # 1 s without a new setpoint: levelled out, still up
+    assert p.mode[0] == STREAM and p.dyn.motors_on[0] and p.dyn.position[0, 2] > 0.4
+    t = run(p, t, t + 1.2)                       # past 2 s: motors off, locked, falling
+    assert p.mode[0] == OFF and not p.dyn.motors_on[0] and p.locked[0]
+    p.takeoff(t)
+    assert not p.dyn.motors_on[0]                # a locked drone does not take off
+
+
+def test_plant_high_level_hover_has_no_watchdog_and_dead_links_carry_nothing():
+    p = plant(2)
+    p.takeoff(0.0)
+    p.link[1] = "dead"
+    t = run(p, 0.0, 10.0)
+    assert p.dyn.motors_on.all() and p.mode == [HL, HL]          # hovering on the HL commander, both
+    assert not p.stream(t, 1, np.zeros(3), np.zeros(3), np.zeros(3))
+    p.land(t)
+    p.emergency_stop(t)
+    assert not p.dyn.motors_on[0] and p.dyn.motors_on[1]         # the dead link heard neither
+
+
+def test_checker_flags_each_kind_once_per_episode():
+    params = SwarmParams.from_dict({}, "test")
+    b = Bounds.from_params(params, 0.04)
+    assert b.drone_separation_m == pytest.approx(0.10) and b.hand_separation_m == pytest.approx(0.15)
+    c = Checker(b, params.control.safety.geofence_min_m, params.control.safety.geofence_max_m)
+    hand = np.array([0.0, 0.0, 0.7])
+    close = np.array([[0.5, 0.0, 1.0], [0.5, 0.05, 1.0], [0.05, 0.0, 0.75]])
+    for t in (1.0, 1.04):
+        c.poses(t, close, np.ones(3, bool), hand, emergency=False)
+    c.poses(1.08, close + [[0, 0, 0], [0, 1, 0], [1, 0, 0]], np.ones(3, bool), hand, emergency=False)
+    c.poses(1.12, close, np.ones(3, bool), hand, emergency=False)           # a second episode
+    c.poses(1.16, close, np.ones(3, bool), hand, emergency=True)            # not counted in EMERGENCY
+    sp = Setpoints(np.array([[np.nan, 0, 1], [0, 0, 9.0], [0, 0, 1]]))
+    c.setpoints(1.2, sp, np.array([True, True, False]))
+    counts = c.summary_counts()
+    assert counts["drone_separation"] == 2 and counts["hand_separation"] == 2
+    assert counts["nonfinite_setpoint"] == 1 and counts["geofence"] == 1
+    assert set(counts) == set(INVARIANTS)
+
+
+def _scenario(seed, link_loss, faults):
+    sc = Scenario.generate(seed, link_loss=link_loss, max_faults=0)
+    barrier = sc.session.barriers[0].t_s             # the script's clock waits here for FOLLOW
+    sc.faults = [Fault(k, barrier + dt, dur, subj, val) for k, dt, dur, subj, val in faults]
+    return sc
+
+
+@pytest.mark.parametrize("policy", ["land_swarm", "land_drone"])
+def test_a_link_that_dies_in_follow_under_each_policy(policy):
+    sc = _scenario(5, policy, [("link_die", 1.0, 0.0, 1, None), ("contact_storm", 1.2, 1.5, None, 120)])
+    trace = []
+    r = run_session(sc, trace)
+    assert r["violations"] == []
+    text = "\n".join(trace)
+    if policy == "land_swarm":
+        assert "FOLLOW -> LAND (link_lost[1]" in text
+    else:
+        assert "driver land_drone drone 1: link_lost[1]" in text and "the others go on" in text
+        assert "driver land: proximity gone" in text                  # the session ended as scripted
+    assert r["counts"]["contacts"] >= 120
+
+
+def test_a_hung_link_that_comes_back_gets_its_drone_landed():
+    sc = _scenario(9, "land_drone", [("link_hang", 1.0, 1.5, 0, None)])
+    trace = []
+    r = run_session(sc, trace)
+    assert r["violations"] == []
+    assert any("driver land_drone drone 0: link_up[0]" in l for l in trace)
+
+
+def test_sessions_replay_exactly():
+    sc1 = Scenario.generate(session_seed(4, 17))
+    sc2 = Scenario.generate(session_seed(4, 17))
+    assert [f.describe() for f in sc1.faults] == [f.describe() for f in sc2.faults]
+    r1, r2 = run_session(sc1), run_session(sc2)
+    assert r1["sim_s"] == r2["sim_s"] and r1["counts"] == r2["counts"]
+    assert r1["min_drone_separation_m"] == r2["min_drone_separation_m"]
+
+
+def test_replay_command_prints_the_session(capsys):
+    assert main(["replay", "--seed", "2", "--index", "132"]) == 0
+    out = capsys.readouterr().out
+    assert "link_hang" in out and "0 violation(s)" in out
+
+
+def test_seeded_campaign_of_200_sessions_holds_every_invariant(tmp_path):
+    s = campaign(200, seed=21, out_dir=str(tmp_path), jobs=2, progress=None)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["sessions"] == 200 and set(summary["violations_per_invariant"]) == set(INVARIANTS)
+    assert all(summary["faults_per_kind"][k] > 0 for k in FAULT_KINDS)          # every kind was tried
+    assert summary["link_loss"].keys() == {"land_swarm", "land_drone"}
+    assert summary["faults_injected"] > 300 and summary["totals"]["ticks"] > 50_000
+    assert math.isfinite(summary["min_drone_separation_m"])
+    assert s["violating_sessions"] == 0, "\n".join(s["replay"]) + "\n" + (tmp_path / "violations.jsonl").read_text()
