@@ -243,6 +243,22 @@ def test_a_link_back_after_the_drone_left_the_swarm_lands_it():
     assert [a.kind for a in acts] == [A.LOG]
 
 
+def test_a_critical_battery_sits_the_next_sessions_out_until_its_link_comes_back():
+    """Found by the fault campaign: a critical battery reported on the ground was only logged (and one
+    reported in flight forgotten at the session's end), so that drone took off with the next session."""
+    m, acts = step(Machine.initial(N), Event(E.BATTERY_CRITICAL, drone=1), 1.0, P)
+    assert m.state is S.IDLE and m.down == {1} and acts[0].kind is A.LOG
+    m, acts = step(m, Event(E.TAKEOFF_REQUEST), 2.0, P)
+    assert m.state is S.TAKEOFF and m.active == {0, 2}
+    m, _ = step(m, Event(E.BATTERY_CRITICAL, drone=2), 3.0, P)          # in flight: landed alone
+    m, _ = step(m, Event(E.LAND_REQUEST), 4.0, P)
+    m, _ = step(m, Event(E.LANDED), 7.0, P)
+    m, _ = step(m, Event(E.LINK_LOST, drone=1), 8.0, P)                 # battery swap: power cycle
+    m, _ = step(m, Event(E.LINK_UP, drone=1), 30.0, P)
+    m, _ = step(m, Event(E.TAKEOFF_REQUEST), 31.0, P)
+    assert m.active == {0, 1}
+
+
 def test_link_loss_policy_is_validated():
     with pytest.raises(ValueError, match="link_loss must be one of land_swarm, land_drone"):
         MachineParams(link_loss="land_some").validate()

@@ -130,7 +130,7 @@ class Machine:
     mocap_ok: bool = True
     resume: Optional[SwarmState] = None        # where HOLD returns to when mocap is fresh again
     active: FrozenSet[int] = frozenset()       # drones still part of the swarm (not landed alone or lost)
-    down: FrozenSet[int] = frozenset()         # drones whose link is down: they sit the next session out
+    down: FrozenSet[int] = frozenset()         # link down or battery critical: they sit the next session out
 
     @classmethod
     def initial(cls, n_drones: int, now_s: float = 0.0) -> "Machine":
@@ -212,6 +212,10 @@ def step(m: Machine, event: Event, now_s: float, params: MachineParams = Machine
     elif k is EventKind.MOCAP_FRESH:
         m = replace(m, mocap_ok=True)
     elif k is EventKind.LINK_LOST:
+        m = replace(m, down=m.down | {event.drone})
+    elif k is EventKind.BATTERY_CRITICAL:
+        # A drone with a spent battery sits the next sessions out until its link comes back (a battery swap
+        # is a power cycle: the link goes and comes back).
         m = replace(m, down=m.down | {event.drone})
     elif k is EventKind.LINK_UP:
         if event.drone not in m.down:
