@@ -257,6 +257,32 @@ def test_battery_critical_lands_that_drone_and_the_others_follow_on():
     assert log["states"][-1] is SwarmState.IDLE and not log["plant"].dyn.motors_on.any()
 
 
+def test_a_drone_landing_alone_moves_clear_of_the_hand_first():
+    """Found by the fault campaign: a drone landing alone (battery critical) came straight down past the
+    fingers (0.14 m from the hand). It is now streamed out of the hand's column first, then landed."""
+    def when(sup, t):
+        return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0
+
+    at = []
+
+    def do(sup, plant, t):
+        at.append(t)
+        sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), t)
+    log = run_session(faults={"fault": (when, do)})
+    acts = [(t, a) for t, a in log["actions"] if a.kind == DriverKind.LAND_DRONE]
+    assert len(acts) == 1 and acts[0][1].drone == 1
+    assert acts[0][0] - at[0] > 0.3                                    # streamed out first, then landed
+    t = np.array(log["t"])
+    i0 = int(np.searchsorted(t, at[0]))
+    i1 = int(np.searchsorted(t, acts[0][0]))
+    moved = log["drones"][i1][1, :2] - log["drones"][i0][1, :2]
+    away = log["drones"][i0][1, :2] - log["hand"][i0][:2]
+    assert np.dot(moved, away / np.linalg.norm(away)) > 0.1           # out of the hand's column, radially
+    after = t > acts[0][0]
+    dh = np.linalg.norm(log["drones"][after][:, 1] - log["hand"][after], axis=1)
+    assert dh.min() > 0.2
+
+
 def test_link_lost_lands_the_swarm():
     def when(sup, t):
         return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0

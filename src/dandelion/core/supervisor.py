@@ -224,6 +224,8 @@ class Supervisor:
         self.mocap_ok = True
         self.stale_subjects: List[str] = []
         self._clearing = None       # (t0, targets (N, 3), reason) while moving clear of the hand before a land
+        self._drone_clearing = {}   # drone -> (t0, target (3,), reason, setpoint (3,)): the same, one drone alone
+        self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
         self._clear_sp = None
 
     # -- inputs ----------------------------------------------------------------------------------------
@@ -258,15 +260,15 @@ class Supervisor:
         return True, f"follow controller is now {name}"
 
     # -- landing clear of the hand ---------------------------------------------------------------------
-    def _clear_targets(self, now_s: float) -> Optional[np.ndarray]:
-        """Where each drone goes before landing: drones above (or level with) the last known hand and within
-        land.clear_radius_m of it horizontally move radially out to that radius at their height; None when no
-        drone needs to (or mocap of an active drone is stale: then land where they are)."""
+    def _clear_targets(self, now_s: float, drones=None) -> Optional[np.ndarray]:
+        """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
+        last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
+        their height; None when no drone needs to (or mocap of one of them is stale: then land where they are)."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
-        active = sorted(self.machine.active)
+        active = sorted(self.machine.active if drones is None else drones)
         if any(self.drones[i] is None or now_s - self.drones[i].t_s > p.mocap_timeout_s for i in active):
             return None
         h = self.hand.position
@@ -316,6 +318,8 @@ class Supervisor:
                 self._drone_v[k - 1] = v
 
     def _fire(self, event: Event, now_s: float, out: TickResult) -> None:
+        if isinstance(event, Event) and event.kind in (EventKind.LINK_LOST, EventKind.LINK_UP):
+            (self._no_link.add if event.kind is EventKind.LINK_LOST else self._no_link.discard)(event.drone)
         before = self.machine.state
         self.machine, actions = machine_step(self.machine, event, now_s, self.params.machine)
         if self.machine.state is not before:
@@ -341,7 +345,15 @@ class Supervisor:
                 self.safety.reset()
                 out.log.append(f"moving clear of the hand before landing ({a.reason})")
         elif k is ActionKind.LAND_DRONE:
-            out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, a.reason, a.drone))
+            targets = (self._clear_targets(now_s, [a.drone])
+                       if self.machine.state in (SwarmState.APPROACH, SwarmState.FOLLOW, SwarmState.HOLD)
+                       and a.drone not in self._no_link else None)
+            if targets is None:
+                out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, a.reason, a.drone))
+            else:
+                # Landing alone is straight down too: out of the hand's column first, streamed with the others.
+                self._drone_clearing[a.drone] = (now_s, targets[a.drone], a.reason, self._positions()[a.drone])
+                out.log.append(f"moving {self.names[a.drone]} clear of the hand before it lands ({a.reason})")
         elif k is ActionKind.EMERGENCY_STOP:
             out.driver_actions.append(DriverAction(DriverKind.EMERGENCY_STOP, a.reason))
         elif k is ActionKind.HOVER:
@@ -356,6 +368,34 @@ class Supervisor:
         elif k is ActionKind.START_FOLLOW:
             hand = self.hand.position if self.hand is not None else np.full(3, np.nan)
             self.follow.reset(now_s, hand, self._positions())
+
+    def _drone_clear_step(self, now_s, dt, sp, pos, out):
+        """Advance the drones moving clear of the hand before landing alone: their rows of the setpoints step
+        toward their targets at land.clear_speed_mps; once there (or after land.clear_timeout_s, or when
+        nothing streams any more) their land goes to the driver. Returns (setpoints, drones still moving)."""
+        if not self._drone_clearing:
+            return sp, []
+        p = self.params
+        moving = []
+        if sp is not None:
+            sp = Setpoints(sp.position.copy(), sp.velocity.copy(), sp.acceleration.copy(), sp.mode, sp.yaw_deg)
+        for i, (t0, target, reason, spi) in list(self._drone_clearing.items()):
+            done = float(np.linalg.norm(pos[i, :2] - target[:2])) < 0.04
+            timeout = now_s - t0 >= p.land_clear_timeout_s
+            if sp is None or done or timeout:
+                del self._drone_clearing[i]
+                if self.machine.state is not SwarmState.EMERGENCY:
+                    out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, reason + (
+                        "" if done or sp is None else f"; not clear of the hand after {p.land_clear_timeout_s:g} s"),
+                        i))
+                continue
+            delta = target - spi
+            dist = float(np.linalg.norm(delta))
+            spi = spi + delta * min(1.0, p.land_clear_speed_mps * dt / max(dist, 1e-9))
+            self._drone_clearing[i] = (t0, target, reason, spi)
+            sp.position[i], sp.velocity[i], sp.acceleration[i] = spi, 0.0, 0.0
+            moving.append(i)
+        return sp, moving
 
     def _with_obstacles(self, sp: Setpoints, pos: np.ndarray, active: np.ndarray):
         """Drones out of the swarm that are still in the air (landing alone, or lost and drifting) are
@@ -452,6 +492,9 @@ class Supervisor:
             sp = self._clear_step(now_s, dt, out)
         if s is not SwarmState.LAND:
             self._clearing = None
+        sp, clearing = self._drone_clear_step(now_s, dt, sp, pos, out)
+        if clearing:
+            active = np.array(sorted(set(active.tolist()) | set(clearing)), dtype=int)
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
             sp, fixed = self._with_obstacles(sp, pos, active)
