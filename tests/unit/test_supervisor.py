@@ -107,6 +107,8 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
         if session.hand_visible(script_t):
             sup.set_hand(hp, t)
         for i in range(3):
+            if i == 0 and t >= faults.get("drone_gone_at", math.inf):
+                continue
             if "nan_drone_at" in faults and abs(t - faults["nan_drone_at"]) < DT / 2 and i == 0:
                 assert not sup.set_drone(i, [np.nan, 0, 0], t)
                 continue
@@ -281,6 +283,20 @@ def test_a_drone_landing_alone_moves_clear_of_the_hand_first():
     after = t > acts[0][0]
     dh = np.linalg.norm(log["drones"][after][:, 1] - log["hand"][after], axis=1)
     assert dh.min() > 0.2
+
+
+def test_with_one_drone_s_mocap_gone_the_others_still_move_clear_before_landing():
+    """Found by the fault campaign: one stale drone made the land skip moving clear of the hand for all of
+    them, and the middle drone came straight down 0.148 m from the hand. Only the stale one holds now."""
+    log = run_session(faults={"drone_gone_at": 24.0}, script="hold", t_max=60.0)
+    S = SwarmState
+    assert log["states"][:6] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.HOLD, S.LAND]
+    st = np.array([s is S.LAND for s in log["state"]])
+    d, h = log["drones"][st][:, 1], log["hand"][st]
+    below = d[:, 2] < h[:, 2] + 0.1                      # drone 1 (middle) coming down past the hand's height
+    assert below.any()
+    assert np.linalg.norm(d[below][0, :2] - h[below][0, :2]) > 0.3
+    assert np.linalg.norm(d - h, axis=1).min() > 0.2
 
 
 def test_link_lost_lands_the_swarm():

@@ -263,14 +263,13 @@ class Supervisor:
     def _clear_targets(self, now_s: float, drones=None) -> Optional[np.ndarray]:
         """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
         last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
-        their height; None when no drone needs to (or mocap of one of them is stale: then land where they are)."""
+        their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
+        (it is not moved blind); the others still move clear."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
-        active = sorted(self.machine.active if drones is None else drones)
-        if any(self.drones[i] is None or now_s - self.drones[i].t_s > p.mocap_timeout_s for i in active):
-            return None
+        active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
         h = self.hand.position
         targets = pos.copy()
         need = False
@@ -284,10 +283,14 @@ class Supervisor:
                 need = True
         return targets if need else None
 
+    def _fresh(self, i: int, now_s: float) -> bool:
+        d = self.drones[i]
+        return d is not None and now_s - d.t_s <= self.params.mocap_timeout_s
+
     def _clear_step(self, now_s: float, dt: float, out: TickResult) -> Optional[Setpoints]:
         t0, targets, reason = self._clearing
         pos = self._positions()
-        active = sorted(self.machine.active)
+        active = [i for i in sorted(self.machine.active) if self._fresh(i, now_s)]
         done = all(np.linalg.norm(pos[i, :2] - targets[i, :2]) < 0.04 for i in active)
         if done or now_s - t0 >= self.params.land_clear_timeout_s:
             self._clearing = None
