@@ -41,6 +41,7 @@ driver:                     # the crazyflie node (std_srvs/Trigger services, dan
   land_service: /crazyflie/land
   emergency_service: /crazyflie/emergency
   drone_land_service: /{name}/land
+  drone_takeoff_service: /{name}/takeoff   # when some drones sit a session out
   drone_health_topic: /{name}/health
 
 markers:                    # RViz (/dandelion/markers)

@@ -121,6 +121,8 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
             log["actions"].append((t, a))
             if a.kind == DriverKind.TAKEOFF:
                 plant.takeoff(t)
+            elif a.kind == DriverKind.TAKEOFF_DRONE:
+                plant.takeoff(t, a.drone)
             elif a.kind == DriverKind.LAND:
                 plant.land(t)
             elif a.kind == DriverKind.LAND_DRONE:
@@ -297,6 +299,23 @@ def test_with_one_drone_s_mocap_gone_the_others_still_move_clear_before_landing(
     assert below.any()
     assert np.linalg.norm(d[below][0, :2] - h[below][0, :2]) > 0.3
     assert np.linalg.norm(d - h, axis=1).min() > 0.2
+
+
+def test_a_drone_sitting_the_session_out_is_not_taken_off():
+    """Found by the fault campaign: the takeoff went to the crazyflie node's swarm-wide service, which takes
+    off every drone, also one that sits the session out with a spent battery."""
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    sup.set_hand([-0.5, 0.0, 0.7], 0.0)
+    for i, p in enumerate(START):
+        sup.set_drone(i, p, 0.0)
+    sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), 0.0)
+    sup.tick(0.0)
+    out = sup.handle(Event(EventKind.TAKEOFF_REQUEST), 0.01)
+    assert [(a.kind, a.drone) for a in out.driver_actions] == [(DriverKind.TAKEOFF_DRONE, 0),
+                                                                (DriverKind.TAKEOFF_DRONE, 2)]
+    full = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    assert [a.kind for a in full.handle(Event(EventKind.TAKEOFF_REQUEST), 0.0).driver_actions] == \
+        [DriverKind.TAKEOFF]
 
 
 def test_link_lost_lands_the_swarm():

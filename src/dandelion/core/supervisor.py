@@ -139,6 +139,7 @@ DRIVER_DEFAULTS = {
     "land_service": "/crazyflie/land",
     "emergency_service": "/crazyflie/emergency",
     "drone_land_service": "/{name}/land",
+    "drone_takeoff_service": "/{name}/takeoff",
     "drone_health_topic": "/{name}/health",
 }
 MARKER_DEFAULTS = {"drone_diameter_m": 0.1, "hand_diameter_m": 0.08, "rate_hz": 20.0}
@@ -155,6 +156,7 @@ class MocapSample:
 
 class DriverKind:
     TAKEOFF = "takeoff"
+    TAKEOFF_DRONE = "takeoff_drone"
     LAND = "land"
     LAND_DRONE = "land_drone"
     EMERGENCY_STOP = "emergency_stop"
@@ -162,7 +164,7 @@ class DriverKind:
 
 @dataclass(frozen=True)
 class DriverAction:
-    """What the ROS shell must ask the crazyflie node to do. drone: index, for LAND_DRONE."""
+    """What the ROS shell must ask the crazyflie node to do. drone: index, for TAKEOFF_DRONE and LAND_DRONE."""
     kind: str
     reason: str
     drone: Optional[int] = None
@@ -335,7 +337,13 @@ class Supervisor:
         if k is ActionKind.LOG:
             out.log.append(a.reason)
         elif k is ActionKind.TAKEOFF:
-            out.driver_actions.append(DriverAction(DriverKind.TAKEOFF, a.reason))
+            active = sorted(self.machine.active)
+            if len(active) == self.n:
+                out.driver_actions.append(DriverAction(DriverKind.TAKEOFF, a.reason))
+            else:
+                # The crazyflie node's takeoff service takes off every drone it flies: one drone sitting the
+                # session out (spent battery) would go up too. Its per-drone takeoff for each active one.
+                out.driver_actions.extend(DriverAction(DriverKind.TAKEOFF_DRONE, a.reason, i) for i in active)
         elif k is ActionKind.LAND:
             targets = self._clear_targets(now_s)
             if targets is None:

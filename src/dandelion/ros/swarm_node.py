@@ -246,6 +246,8 @@ class SwarmNode:
             return drv["land_service"]
         if a.kind == DriverKind.EMERGENCY_STOP:
             return drv["emergency_service"]
+        if a.kind == DriverKind.TAKEOFF_DRONE:
+            return drv["drone_takeoff_service"].format(name=self.names[a.drone])
         return drv["drone_land_service"].format(name=self.names[a.drone])
 
     def call_driver(self, a, timeout_s=5.0) -> bool:
