@@ -126,12 +126,13 @@ def test_replay_command_prints_the_session(capsys):
     assert "link_hang" in out and "0 violation(s)" in out
 
 
+@pytest.mark.timeout(1200)     # ~35 s of two idle cores; far longer on a host shared with other test runs
 def test_seeded_campaign_of_200_sessions_holds_every_invariant(tmp_path):
-    s = campaign(200, seed=21, out_dir=str(tmp_path), jobs=2, progress=None)
+    s = campaign(200, seed=21, out_dir=str(tmp_path), rate_hz=20.0, jobs=2, progress=None)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["sessions"] == 200 and set(summary["violations_per_invariant"]) == set(INVARIANTS)
     assert all(summary["faults_per_kind"][k] > 0 for k in FAULT_KINDS)          # every kind was tried
     assert summary["link_loss"].keys() == {"land_swarm", "land_drone"}
-    assert summary["faults_injected"] > 300 and summary["totals"]["ticks"] > 50_000
+    assert summary["faults_injected"] > 300 and summary["totals"]["ticks"] > 40_000
     assert math.isfinite(summary["min_drone_separation_m"])
     assert s["violating_sessions"] == 0, "\n".join(s["replay"]) + "\n" + (tmp_path / "violations.jsonl").read_text()

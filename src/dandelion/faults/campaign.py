@@ -28,7 +28,7 @@ HAPTICS_YAML = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__f
                                              "..", "..", "..", "config", "haptics.yaml"))
 HANG_DETECT_S = 0.5          # the driver's link watchdog (link_timeout_s)
 MOCAP_NOISE_M = 0.001
-SWAP_SETTLE_S = 1.0          # after a hand marker swap ends: time to move off the real hand
+SWAP_SETTLE_S = 1.0          # a marker swap's start and end: time for the drones to move off
 RUN_OUT_S = 20.0             # after the script: time for the session to end and the drones to come down
 SERVICE_EVENTS = {"takeoff": EventKind.TAKEOFF_REQUEST, "land": EventKind.LAND_REQUEST,
                   "emergency": EventKind.EMERGENCY_REQUEST, "reset": EventKind.RESET_REQUEST}
@@ -97,8 +97,7 @@ class _Session:
         self.link_reported_down: Dict[str, float] = {}
         self.storm: List[tuple] = []
         self.unreachable_hover = 0
-        self.swap = None                        # (offset, last time) of a hand marker swap
-        self.swaps = {}                         # drone -> (offset, end time) of a drone marker swap that ended
+        self.swaps = {}                         # "hand" or drone -> (offset, start, end or None): marker swaps
 
     def log(self, what: str):
         if self.trace is not None:
@@ -115,8 +114,10 @@ class _Session:
                 plant.loss[f.subject] = f.value
             if k == "proximity_flap":
                 self.flap_next = self.t
-            if k == "mocap_jump" and f.subject != "hand":
-                plant.estimate_offset[f.subject] = f.value
+            if k == "mocap_jump":
+                self.swaps[f.subject] = (f.value, self.t, None)
+                if f.subject != "hand":
+                    plant.estimate_offset[f.subject] = f.value
         elif k == "contact_storm":
             for ev in contact_storm(self.rng, f.value):
                 self.storm.append((self.t + self.rng.uniform(0, f.duration_s), ev))
@@ -138,9 +139,10 @@ class _Session:
             self._service(*f.value)
 
     def _end(self, f):
-        if f.kind == "mocap_jump" and f.subject != "hand":
-            self.plant.estimate_offset[f.subject] = 0.0
-            self.swaps[f.subject] = (f.value, self.t)
+        if f.kind == "mocap_jump":
+            self.swaps[f.subject] = (f.value, self.swaps.get(f.subject, (0, self.t))[1], self.t)
+            if f.subject != "hand":
+                self.plant.estimate_offset[f.subject] = 0.0
         if f.kind == "link_loss":
             self.plant.loss[f.subject] = 0.0
         elif f.kind == "proximity_flap":
@@ -202,14 +204,15 @@ class _Session:
         plant, m = self.plant, self.sup.machine
         for a in out.driver_actions:
             self.log(f"driver {a.kind}" + (f" drone {a.drone}" if a.drone is not None else "") + f": {a.reason}")
-            if a.kind == DriverKind.TAKEOFF:
+            if a.kind in (DriverKind.TAKEOFF, DriverKind.TAKEOFF_DRONE):
                 self.takeoff_since_land = True
-                for i in range(self.n):
+                drones = range(self.n) if a.kind == DriverKind.TAKEOFF else [a.drone]
+                for i in drones:
                     if i not in m.active and plant.reachable(i) and not plant.locked[i] \
                             and not plant.dyn.motors_on[i]:
                         self.chk.flag("dropped_relaunched", i, self.t,
                                       f"drone {i} is out of the swarm and was taken off again")
-                plant.takeoff(self.t, getattr(a, "drones", None))
+                plant.takeoff(self.t, drones)
             elif a.kind == DriverKind.LAND:
                 plant.land(self.t)
             elif a.kind == DriverKind.LAND_DRONE:
@@ -297,25 +300,30 @@ class _Session:
     def _check(self, t, hand, state):
         plant, chk, b = self.plant, self.chk, self.bounds
         recent_stop = self.emergency_at is not None and t - self.emergency_at < 1.5
-        # A marker swap (hand or drone): nothing can tell the reported pose from the real one, so the limits are
-        # held against the reported poses while a swap lasts (its offset comes off the real margin).
-        # When it ends, the real hand shows up where the drones were kept off the reported one: they get
-        # SWAP_SETTLE_S to move off it.
-        jump = [f.value for f, _ in self.active if f.kind == "mocap_jump" and f.subject == "hand"]
-        if jump:
-            self.swap = (jump[0], t)
-        elif self.swap is not None and t - self.swap[1] > SWAP_SETTLE_S:
-            self.swap = None
-        known_hand = hand + self.swap[0] if self.swap is not None else hand
+        # A marker swap (hand or drone): nothing can tell the reported pose from the real one, so while it lasts
+        # the limits are held against the reported pose (its offset comes off the real margin). Its first and
+        # last SWAP_SETTLE_S are transitions: at the start the hand is still where the drones were kept off
+        # (held against the real hand), at the end it shows up where they were kept off the reported one
+        # (held against that); a swapped drone's own estimate moves it at both (its pairs are not held).
+        known_hand = hand
         known = plant.dyn.position + plant.estimate_offset      # where the drones are as far as anyone knows
-        for i, (off, t_end) in list(self.swaps.items()):
-            if t - t_end > SWAP_SETTLE_S:
-                del self.swaps[i]
-            else:
-                known[i] += off
+        airborne = plant.airborne()
+        for subject, (off, t0, t1) in list(self.swaps.items()):
+            if t1 is not None and t - t1 > SWAP_SETTLE_S:
+                del self.swaps[subject]
+                continue
+            transition = t - t0 < SWAP_SETTLE_S or t1 is not None
+            if subject == "hand":
+                if not (t - t0 < SWAP_SETTLE_S):
+                    known_hand = hand + off
+            elif transition:
+                airborne = airborne.copy()
+                airborne[subject] = False
+            if t1 is not None and subject != "hand":
+                known[subject] += off
         reach = np.array([plant.reachable(i) for i in range(self.n)])
         steered = np.array([m == STREAM for m in plant.mode])
-        chk.poses(t, known, plant.airborne(), known_hand,
+        chk.poses(t, known, airborne, known_hand,
                   state is SwarmState.EMERGENCY or recent_stop, reach, steered)
         chk.episodes("setpoint_watchdog", t, {
             i: f"drone {i}: no setpoint for {t - plant.stream_t[i]:.2f} s in {state.value}"
@@ -393,74 +401,96 @@ def _one(job):
     return r
 
 
+class _Tally:
+    """What a campaign adds up over its sessions; ``summary()`` is summary.json."""
+
+    def __init__(self, sessions, seed, rate_hz, link_loss):
+        self.sessions, self.seed, self.rate_hz, self.link_loss = sessions, seed, rate_hz, link_loss
+        self.done = 0
+        self.per_inv = {k: 0 for k in INVARIANTS}
+        self.faults = {k: 0 for k in FAULT_KINDS}
+        self.faults_violating = {k: 0 for k in FAULT_KINDS}
+        self.policies = {}
+        self.replays = []
+        self.totals = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0, "sim_s": 0.0,
+                       "unreachable_hover": 0}
+        self.mins = {k: math.inf for k in ("min_drone_separation_m", "min_hand_separation_m",
+                                           "min_lost_drone_hand_m", "min_lost_drone_drone_m")}
+
+    def add(self, r) -> Optional[dict]:
+        """Count one session's result; returns its violations.jsonl record when it violated something."""
+        self.done += 1
+        for f in r["faults"]:
+            self.faults[f] += 1
+        self.policies[r["link_loss"]] = self.policies.get(r["link_loss"], 0) + 1
+        for c in ("ticks", "contacts", "services", "stalls", "lost_setpoints"):
+            self.totals[c] += r["counts"][c]
+        self.totals["sim_s"] += r["sim_s"]
+        self.totals["unreachable_hover"] += r["unreachable_hover"]
+        for k in self.mins:
+            self.mins[k] = min(self.mins[k], r[k])
+        if not r["violations"]:
+            return None
+        cmd = replay_command(self.seed, r["index"], r["seed"], self.rate_hz, self.link_loss)
+        self.replays.append(cmd)
+        for v in r["violations"]:
+            self.per_inv[v["invariant"]] += 1
+        for f in set(r["faults"]):
+            self.faults_violating[f] += 1
+        return {"index": r["index"], "scenario_seed": r["seed"], "replay": cmd, "faults": r["faults"],
+                "violations": r["violations"]}
+
+    def summary(self, wall_s: float) -> dict:
+        params = SwarmParams.from_dict({"follow": {"loop_rate_hz": self.rate_hz}}, "defaults")
+        return {
+            "sessions": self.done, "sessions_planned": self.sessions, "seed": self.seed, "rate_hz": self.rate_hz,
+            "link_loss": self.policies, "violating_sessions": len(self.replays),
+            "violations": sum(self.per_inv.values()), "violations_per_invariant": self.per_inv,
+            "faults_injected": sum(self.faults.values()), "faults_per_kind": self.faults,
+            "violating_sessions_per_fault_kind": self.faults_violating,
+            "totals": {**self.totals, "sim_s": round(self.totals["sim_s"], 1)},
+            **{k: (round(v, 4) if math.isfinite(v) else None) for k, v in self.mins.items()},
+            "bounds": Bounds.from_params(params, 1.0 / self.rate_hz).as_dict(),
+            "wall_s": round(wall_s, 2),
+            "replay": self.replays,
+        }
+
+
 def campaign(sessions: int, seed: int, out_dir: str, rate_hz: float = 25.0, link_loss: Optional[str] = None,
              jobs: int = 1, progress=sys.stderr) -> dict:
-    """Run ``sessions`` sessions; write DIR/summary.json and DIR/violations.jsonl; return the summary."""
+    """Run ``sessions`` sessions; write DIR/summary.json (rewritten at every progress step, so a long run
+    stopped early leaves its figures so far) and DIR/violations.jsonl; return the summary."""
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()
     jobs_list = [(seed, i, rate_hz, link_loss) for i in range(sessions)]
-    per_inv = {k: 0 for k in INVARIANTS}
-    faults = {k: 0 for k in FAULT_KINDS}
-    faults_violating = {k: 0 for k in FAULT_KINDS}
-    policies = {}
-    violating, replays = [], []
-    totals = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0, "sim_s": 0.0,
-              "unreachable_hover": 0}
-    min_dd, min_dh, min_lost, min_lost_dd = math.inf, math.inf, math.inf, math.inf
-    every = max(1, sessions // 20)
+    tally = _Tally(sessions, seed, rate_hz, link_loss)
+    every = max(1, sessions // 100)
     if jobs > 1:
         import multiprocessing
         pool = multiprocessing.Pool(jobs)
-        results = pool.imap(_one, jobs_list, chunksize=8)
+        results = pool.imap(_one, jobs_list, chunksize=4)
     else:
         pool, results = None, map(_one, jobs_list)
-    with open(os.path.join(out_dir, "violations.jsonl"), "w") as vf:
-        for k, r in enumerate(results, 1):
-            for f in r["faults"]:
-                faults[f] += 1
-            policies[r["link_loss"]] = policies.get(r["link_loss"], 0) + 1
-            for c in ("ticks", "contacts", "services", "stalls", "lost_setpoints"):
-                totals[c] += r["counts"][c]
-            totals["sim_s"] += r["sim_s"]
-            totals["unreachable_hover"] += r["unreachable_hover"]
-            min_dd, min_dh = min(min_dd, r["min_drone_separation_m"]), min(min_dh, r["min_hand_separation_m"])
-            min_lost = min(min_lost, r["min_lost_drone_hand_m"])
-            min_lost_dd = min(min_lost_dd, r["min_lost_drone_drone_m"])
-            if r["violations"]:
-                cmd = replay_command(seed, r["index"], r["seed"], rate_hz, link_loss)
-                violating.append(r["index"])
-                replays.append(cmd)
-                for v in r["violations"]:
-                    per_inv[v["invariant"]] += 1
-                for f in set(r["faults"]):
-                    faults_violating[f] += 1
-                vf.write(json.dumps({"index": r["index"], "scenario_seed": r["seed"], "replay": cmd,
-                                     "faults": r["faults"], "violations": r["violations"]}) + "\n")
-                vf.flush()
-            if progress is not None and (k % every == 0 or k == sessions):
-                print(f"campaign: {k}/{sessions} sessions, {len(violating)} violating, "
-                      f"{time.perf_counter() - t0:.1f} s", file=progress, flush=True)
-    if pool is not None:
-        pool.close()
-        pool.join()
-    wall = time.perf_counter() - t0
-    summary = {
-        "sessions": sessions, "seed": seed, "rate_hz": rate_hz, "link_loss": policies,
-        "violating_sessions": len(violating), "violations": sum(per_inv.values()),
-        "violations_per_invariant": per_inv,
-        "faults_injected": sum(faults.values()), "faults_per_kind": faults,
-        "violating_sessions_per_fault_kind": faults_violating,
-        "sessions_without_faults": None,
-        "totals": {**totals, "sim_s": round(totals["sim_s"], 1)},
-        "min_drone_separation_m": round(min_dd, 4), "min_hand_separation_m": round(min_dh, 4),
-        "min_lost_drone_hand_m": round(min_lost, 4) if math.isfinite(min_lost) else None,
-        "min_lost_drone_drone_m": round(min_lost_dd, 4) if math.isfinite(min_lost_dd) else None,
-        "bounds": Bounds.from_params(SwarmParams.from_dict({"follow": {"loop_rate_hz": rate_hz}}, "defaults"),
-                                     1.0 / rate_hz).as_dict(),
-        "wall_s": round(wall, 2),
-        "replay": replays,
-    }
-    summary.pop("sessions_without_faults")
-    with open(os.path.join(out_dir, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=1)
+
+    def write(summary):
+        with open(os.path.join(out_dir, "summary.json"), "w") as f:
+            json.dump(summary, f, indent=1)
+    try:
+        with open(os.path.join(out_dir, "violations.jsonl"), "w") as vf:
+            for k, r in enumerate(results, 1):
+                rec = tally.add(r)
+                if rec is not None:
+                    vf.write(json.dumps(rec) + "\n")
+                    vf.flush()
+                if k % every == 0 or k == sessions:
+                    write(tally.summary(time.perf_counter() - t0))
+                    if progress is not None:
+                        print(f"campaign: {k}/{sessions} sessions, {len(tally.replays)} violating, "
+                              f"{time.perf_counter() - t0:.1f} s", file=progress, flush=True)
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+    summary = tally.summary(time.perf_counter() - t0)
+    write(summary)
     return summary

@@ -90,6 +90,8 @@ class Checker:
     def episodes(self, name: str, t: float, now_bad: Dict[object, str]):
         """The keys of ``name`` that are violated now (key -> detail): new ones are recorded, the others'
         episodes end."""
+        if not now_bad and not self._open:
+            return
         for k in [k for k in self._open if k[0] == name and k[1] not in now_bad]:
             self._open.discard(k)
         for key, detail in now_bad.items():
@@ -114,8 +116,10 @@ class Checker:
             p = pos[idx]
             d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=2))
             d[np.diag_indices(len(idx))] = np.inf
+            dmin = float(d.min())
             if not emergency:
-                self.min_drone_m = min(self.min_drone_m, float(d.min()))
+                self.min_drone_m = min(self.min_drone_m, dmin)
+            if not emergency and dmin < self.b.drone_separation_m:
                 for a, c in zip(*np.nonzero(np.triu(d < self.b.drone_separation_m))):
                     key = (int(idx[a]), int(idx[c]))
                     ra, rc = reach[key[0]], reach[key[1]]
@@ -135,10 +139,8 @@ class Checker:
             outside = np.any(pos[idx, :2] < self.lo[:2] - m, axis=1) | np.any(pos[idx] > self.hi + m, axis=1)
             for j in np.flatnonzero(outside):
                 bad_fence[("pose", int(idx[j]))] = f"drone {idx[j]} at {np.round(pos[idx[j]], 3).tolist()}"
-        if bad_dd or self._open:
-            self.episodes("drone_separation", t, bad_dd)
-        if bad_dh or self._open:
-            self.episodes("hand_separation", t, bad_dh)
+        self.episodes("drone_separation", t, bad_dd)
+        self.episodes("hand_separation", t, bad_dh)
         if bad_fence:
             for k, v in bad_fence.items():
                 self.flag("geofence", k, t, v)

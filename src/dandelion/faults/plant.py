@@ -143,5 +143,7 @@ class Plant:
                     ref[i, :2] = dyn.position[i, :2]
                     vref[i, :2] = dyn.velocity[i, :2] * (1 - LEVEL_OUT_DRAG_1_S / k)
                     aff[i, :2] = 0.0
+        if not dyn.motors_on.any() and not self.airborne().any() and not dyn.velocity.any():
+            return                               # everything rests on the floor: nothing would change
         # The onboard controller tracks its estimate: an estimate off by e puts the drone at ref − e.
         dyn.step(dt, ref - self.estimate_offset, vref, aff)
