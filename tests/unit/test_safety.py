@@ -75,12 +75,12 @@ def test_separation_from_hand_and_between_drones():
 
 def test_a_fixed_obstacle_row_stays_and_the_other_drone_takes_the_whole_push():
     """Found by the fault campaign: a drone out of the swarm (lost link, drifting) was not avoided. Its
-    measured position is now a fixed row: the other drone's setpoint ends 1.5 min_drone_separation_m away."""
+    measured position is now a fixed row: the other drone's setpoint ends 2 min_drone_separation_m away."""
     f = SafetyFilter(P)
     fixed = np.array([True, False, False])
     out, msgs = f.apply(sp([[1.0, 1.0, 1.0], [1.0, 1.05, 1.0], [-1.0, -1.0, 1.0]]), None, HAND, None, fixed)
     assert np.allclose(out.position[0], [1.0, 1.0, 1.0])
-    assert np.isclose(np.linalg.norm(out.position[1] - out.position[0]), 1.5 * P.min_drone_separation_m)
+    assert np.isclose(np.linalg.norm(out.position[1] - out.position[0]), 2.0 * P.min_drone_separation_m)
     assert np.allclose(out.position[2], [-1.0, -1.0, 1.0])
     assert any("drone 2: 0.050 m from drone 1 (out of the swarm)" in m for m in msgs)
     # Two fixed rows are left alone.

@@ -259,6 +259,13 @@ def test_a_critical_battery_sits_the_next_sessions_out_until_its_link_comes_back
     assert m.active == {0, 1}
 
 
+def test_a_link_lost_while_landing_takes_that_drone_out_of_the_swarm():
+    """Found by the fault campaign: a drone whose link died during the land's clearing stayed a member, so
+    the others' clearing setpoints did not keep off it (0.099 m)."""
+    m, _ = step(in_state(S.LAND), Event(E.LINK_LOST, drone=2), 10.0, P)
+    assert m.state is S.LAND and m.active == {0, 1} and m.down == {2}
+
+
 def test_link_loss_policy_is_validated():
     with pytest.raises(ValueError, match="link_loss must be one of land_swarm, land_drone"):
         MachineParams(link_loss="land_some").validate()

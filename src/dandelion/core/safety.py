@@ -20,7 +20,7 @@ from dandelion.core.setpoint import Setpoints
 
 
 SMALL_N = 8     # up to this many drones the all-clear screen runs on plain floats
-OBSTACLE_FACTOR = 1.5   # a drone out of the swarm is kept this many min_drone_separation_m away
+OBSTACLE_FACTOR = 2.0   # a drone out of the swarm is kept this many min_drone_separation_m away
 
 
 def _norm(a):

@@ -266,6 +266,9 @@ def step(m: Machine, event: Event, now_s: float, params: MachineParams = Machine
         if k in (EventKind.TICK, EventKind.PROXIMITY_ENTER, EventKind.PROXIMITY_LEAVE,
                  EventKind.MOCAP_STALE, EventKind.MOCAP_FRESH):
             return _stay(m)
+        if k is EventKind.LINK_LOST and event.drone in m.active:
+            # Out of the swarm: the others' clearing before the land treats it as an obstacle, not a member.
+            return _stay(m, Action(ActionKind.LOG, f"{event} while landing"), active=m.active - {event.drone})
         if k in DRONE_EVENTS:
             return _stay(m, Action(ActionKind.LOG, f"{event} while landing"))
         return _ignored(m, event, "landing")
