@@ -98,7 +98,9 @@ class FaultsTest(unittest.TestCase):
         self.fault.publish(String("cf1 battery 0.0"))
         w.wait(lambda: "cf1" in w.health and w.health["cf1"].battery_state == 2, 20, "cf1 battery critical")
         w.wait(lambda: w.state.drones[0].position.z < 0.05 and not w.health["cf1"].flying, 20, "cf1 landed")
-        self.assertTrue(w.logged("swarm", "land_drone"))
+        # It moves out of the hand's column first, then its own land goes out (here the battery model may cut
+        # its motors before that: SoC 0 shuts down within a second).
+        w.wait(lambda: w.logged("swarm", "land_drone"), 10, "cf1's own land requested")
         self.follow_for(1.0)       # the other two go on following
         self.assertGreater(w.state.drones[1].position.z, 0.5)
         self.assertGreater(w.state.drones[2].position.z, 0.5)
