@@ -199,6 +199,77 @@ def test_battery_critical_lands_that_drone_then_the_swarm():
 def test_link_lost_lands_the_swarm():
     m, acts = step(in_state(S.APPROACH), Event(E.LINK_LOST, drone=2), 10.0, P)
     assert m.state is S.LAND and acts[0].kind is A.LAND and "link_lost[2]" in acts[0].reason
+    # Found by the fault campaign: the land moved every active drone clear of the hand first and waited
+    # (3 s) for the lost one too, which nothing could reach. It is out of the swarm now.
+    assert m.active == {0, 1}
+
+
+@pytest.mark.parametrize("state", [S.TAKEOFF, S.APPROACH, S.FOLLOW, S.HOLD])
+def test_link_lost_with_land_drone_drops_that_drone_and_the_others_go_on(state):
+    P1 = replace(P, link_loss="land_drone")
+    m, acts = step(in_state(state), Event(E.LINK_LOST, drone=2), 10.0, P1)
+    assert m.state is state and m.active == {0, 1} and m.down == {2}
+    assert [(a.kind, a.drone) for a in acts] == [(A.LAND_DRONE, 2)] and "link lost" in acts[0].reason
+    m, acts = step(m, Event(E.LINK_LOST, drone=2), 11.0, P1)        # again: nothing more
+    assert m.state is state and acts[0].kind is A.LOG
+    m, acts = step(m, Event(E.LINK_LOST, drone=0), 12.0, P1)
+    assert m.state is state and m.active == {1}
+    m, acts = step(m, Event(E.LINK_LOST, drone=1), 13.0, P1)        # the last one: the session lands
+    assert m.state is S.LAND and acts[0].kind is A.LAND and "no drone left" in acts[0].reason
+    m, _ = step(m, Event(E.LANDED), 16.0, P1)
+    assert m.state is S.IDLE and m.down == {0, 1, 2}
+
+
+def test_a_link_back_after_the_drone_left_the_swarm_lands_it():
+    """Found by the fault campaign: a hung link that comes back after the drone was dropped left it flying
+    on its last setpoint, uncommanded, until its firmware's watchdog cut the motors in the air."""
+    P1 = replace(P, link_loss="land_drone")
+    m, _ = step(in_state(S.FOLLOW), Event(E.LINK_LOST, drone=2), 10.0, P1)
+    m, acts = step(m, Event(E.LINK_UP, drone=2), 11.0, P1)
+    assert m.state is S.FOLLOW and m.active == {0, 1} and m.down == frozenset()
+    assert (acts[0].kind, acts[0].drone) == (A.LAND_DRONE, 2)
+    # land_swarm: the swarm's land missed it; it gets its own.
+    m, _ = step(in_state(S.FOLLOW), Event(E.LINK_LOST, drone=1), 10.0, P)
+    assert m.state is S.LAND
+    m, acts = step(m, Event(E.LINK_UP, drone=1), 11.0, P)
+    assert (acts[0].kind, acts[0].drone) == (A.LAND_DRONE, 1)
+    # EMERGENCY: the stop is sent again.
+    m, _ = step(in_state(S.EMERGENCY), Event(E.LINK_LOST, drone=0), 10.0, P)
+    m, acts = step(m, Event(E.LINK_UP, drone=0), 11.0, P)
+    assert m.state is S.EMERGENCY and acts[0].kind is A.EMERGENCY_STOP
+    # On the ground nothing is sent.
+    m, _ = step(Machine.initial(N), Event(E.LINK_LOST, drone=0), 1.0, P)
+    m, acts = step(m, Event(E.LINK_UP, drone=0), 2.0, P)
+    assert [a.kind for a in acts] == [A.LOG]
+
+
+def test_a_critical_battery_sits_the_next_sessions_out_until_its_link_comes_back():
+    """Found by the fault campaign: a critical battery reported on the ground was only logged (and one
+    reported in flight forgotten at the session's end), so that drone took off with the next session."""
+    m, acts = step(Machine.initial(N), Event(E.BATTERY_CRITICAL, drone=1), 1.0, P)
+    assert m.state is S.IDLE and m.down == {1} and acts[0].kind is A.LOG
+    m, acts = step(m, Event(E.TAKEOFF_REQUEST), 2.0, P)
+    assert m.state is S.TAKEOFF and m.active == {0, 2}
+    m, _ = step(m, Event(E.BATTERY_CRITICAL, drone=2), 3.0, P)          # in flight: landed alone
+    m, _ = step(m, Event(E.LAND_REQUEST), 4.0, P)
+    m, _ = step(m, Event(E.LANDED), 7.0, P)
+    m, _ = step(m, Event(E.LINK_LOST, drone=1), 8.0, P)                 # battery swap: power cycle
+    m, _ = step(m, Event(E.LINK_UP, drone=1), 30.0, P)
+    m, _ = step(m, Event(E.TAKEOFF_REQUEST), 31.0, P)
+    assert m.active == {0, 1}
+
+
+def test_a_link_lost_while_landing_takes_that_drone_out_of_the_swarm():
+    """Found by the fault campaign: a drone whose link died during the land's clearing stayed a member, so
+    the others' clearing setpoints did not keep off it (0.099 m)."""
+    m, _ = step(in_state(S.LAND), Event(E.LINK_LOST, drone=2), 10.0, P)
+    assert m.state is S.LAND and m.active == {0, 1} and m.down == {2}
+
+
+def test_link_loss_policy_is_validated():
+    with pytest.raises(ValueError, match="link_loss must be one of land_swarm, land_drone"):
+        MachineParams(link_loss="land_some").validate()
+    assert MachineParams(link_loss="land_drone").validate().link_loss == "land_drone"
 
 
 def test_a_drone_with_its_link_down_sits_the_session_out():

@@ -5,6 +5,7 @@ The drones' high-level commander (takeoff/land, which the crazyflie node and the
 stack) is emulated here by ``Plant``: the firmware's 7th-order takeoff/land polynomial to a height, then
 motors off at the end of a land. The rostests (tests/ros/) run the same loop through ROS, cflib and the
 software Crazyflies."""
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 
 from dandelion.config import ConfigError
 from dandelion.core.dynamics import DroneDynamics, DroneModelParams
-from dandelion.core.setpoint import SetpointMode
+from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import Event, EventKind, SwarmState
 from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
 from dandelion.sim.session import ScriptClock, build
@@ -40,6 +41,7 @@ class Plant:
         self.vref = np.zeros((self.n, 3))
         self.aff = np.zeros((self.n, 3))
         self.link = np.ones(self.n, bool)
+        self.motors_off_at = {}             # drone -> time its firmware's setpoint watchdog stops it (link lost)
 
     def takeoff(self, now, idx=None):
         for i in (range(self.n) if idx is None else [idx]):
@@ -66,6 +68,10 @@ class Plant:
         self.ref[i], self.vref[i], self.aff[i] = p[k], v[k], a[k]
 
     def step(self, now):
+        for i, t_off in list(self.motors_off_at.items()):
+            if now >= t_off:
+                self.dyn.motors_on[i] = False
+                del self.motors_off_at[i]
         for i, pl in enumerate(self.plan):
             if pl is None:
                 continue
@@ -88,7 +94,7 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
     clock = ScriptClock(session)
     t, script_t = 0.0, 0.0
     log = {"states": [SwarmState.IDLE], "t": [], "hand": [], "drones": [], "state": [], "error": [],
-           "min_dd": [], "min_dh": [], "actions": []}
+           "min_dd": [], "min_dh": [], "actions": [], "commanded": []}
     faults = faults or {}
     while t < t_max:
         t = round(t + DT, 6)
@@ -101,6 +107,8 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
         if session.hand_visible(script_t):
             sup.set_hand(hp, t)
         for i in range(3):
+            if i == 0 and t >= faults.get("drone_gone_at", math.inf):
+                continue
             if "nan_drone_at" in faults and abs(t - faults["nan_drone_at"]) < DT / 2 and i == 0:
                 assert not sup.set_drone(i, [np.nan, 0, 0], t)
                 continue
@@ -113,6 +121,8 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
             log["actions"].append((t, a))
             if a.kind == DriverKind.TAKEOFF:
                 plant.takeoff(t)
+            elif a.kind == DriverKind.TAKEOFF_DRONE:
+                plant.takeoff(t, a.drone)
             elif a.kind == DriverKind.LAND:
                 plant.land(t)
             elif a.kind == DriverKind.LAND_DRONE:
@@ -127,7 +137,7 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
         if out.state is not log["states"][-1]:
             log["states"].append(out.state)
         log["t"].append(t); log["hand"].append(hp); log["drones"].append(plant.dyn.position.copy())
-        log["state"].append(out.state); log["error"].append(out.error)
+        log["state"].append(out.state); log["error"].append(out.error); log["commanded"].append(out.commanded)
         log["min_dd"].append(out.min_drone_separation_m); log["min_dh"].append(out.min_hand_separation_m)
         if clock.done and out.state is SwarmState.IDLE and len(log["states"]) > 1:
             break
@@ -251,6 +261,63 @@ def test_battery_critical_lands_that_drone_and_the_others_follow_on():
     assert log["states"][-1] is SwarmState.IDLE and not log["plant"].dyn.motors_on.any()
 
 
+def test_a_drone_landing_alone_moves_clear_of_the_hand_first():
+    """Found by the fault campaign: a drone landing alone (battery critical) came straight down past the
+    fingers (0.14 m from the hand). It is now streamed out of the hand's column first, then landed."""
+    def when(sup, t):
+        return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0
+
+    at = []
+
+    def do(sup, plant, t):
+        at.append(t)
+        sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), t)
+    log = run_session(faults={"fault": (when, do)})
+    acts = [(t, a) for t, a in log["actions"] if a.kind == DriverKind.LAND_DRONE]
+    assert len(acts) == 1 and acts[0][1].drone == 1
+    assert acts[0][0] - at[0] > 0.3                                    # streamed out first, then landed
+    t = np.array(log["t"])
+    i0 = int(np.searchsorted(t, at[0]))
+    i1 = int(np.searchsorted(t, acts[0][0]))
+    moved = log["drones"][i1][1, :2] - log["drones"][i0][1, :2]
+    away = log["drones"][i0][1, :2] - log["hand"][i0][:2]
+    assert np.dot(moved, away / np.linalg.norm(away)) > 0.1           # out of the hand's column, radially
+    after = t > acts[0][0]
+    dh = np.linalg.norm(log["drones"][after][:, 1] - log["hand"][after], axis=1)
+    assert dh.min() > 0.2
+
+
+def test_with_one_drone_s_mocap_gone_the_others_still_move_clear_before_landing():
+    """Found by the fault campaign: one stale drone made the land skip moving clear of the hand for all of
+    them, and the middle drone came straight down 0.148 m from the hand. Only the stale one holds now."""
+    log = run_session(faults={"drone_gone_at": 24.0}, script="hold", t_max=60.0)
+    S = SwarmState
+    assert log["states"][:6] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.HOLD, S.LAND]
+    st = np.array([s is S.LAND for s in log["state"]])
+    d, h = log["drones"][st][:, 1], log["hand"][st]
+    below = d[:, 2] < h[:, 2] + 0.1                      # drone 1 (middle) coming down past the hand's height
+    assert below.any()
+    assert np.linalg.norm(d[below][0, :2] - h[below][0, :2]) > 0.3
+    assert np.linalg.norm(d - h, axis=1).min() > 0.2
+
+
+def test_a_drone_sitting_the_session_out_is_not_taken_off():
+    """Found by the fault campaign: the takeoff went to the crazyflie node's swarm-wide service, which takes
+    off every drone, also one that sits the session out with a spent battery."""
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    sup.set_hand([-0.5, 0.0, 0.7], 0.0)
+    for i, p in enumerate(START):
+        sup.set_drone(i, p, 0.0)
+    sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), 0.0)
+    sup.tick(0.0)
+    out = sup.handle(Event(EventKind.TAKEOFF_REQUEST), 0.01)
+    assert [(a.kind, a.drone) for a in out.driver_actions] == [(DriverKind.TAKEOFF_DRONE, 0),
+                                                                (DriverKind.TAKEOFF_DRONE, 2)]
+    full = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    assert [a.kind for a in full.handle(Event(EventKind.TAKEOFF_REQUEST), 0.0).driver_actions] == \
+        [DriverKind.TAKEOFF]
+
+
 def test_link_lost_lands_the_swarm():
     def when(sup, t):
         return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0
@@ -261,6 +328,54 @@ def test_link_lost_lands_the_swarm():
     log = run_session(faults={"fault": (when, do)}, t_max=60.0)
     S = SwarmState
     assert log["states"][:5] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.LAND]
+
+
+def test_link_lost_with_land_drone_drops_that_drone_and_the_session_goes_on():
+    lost_at = []
+
+    def when(sup, t):
+        return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0
+
+    def do(sup, plant, t):
+        plant.link[1] = False
+        plant.motors_off_at[1] = t + 2.0          # the firmware: no setpoint for 2 s, motors off
+        lost_at.append(t)
+        sup.post(Event(EventKind.LINK_LOST, drone=1), t)
+    log = run_session(faults={"fault": (when, do)}, overrides={"machine": {"link_loss": "land_drone"}})
+    S = SwarmState
+    assert log["states"] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.LAND, S.IDLE]
+    acts = [a for _, a in log["actions"]]
+    assert [a.kind for a in acts] == [DriverKind.TAKEOFF, DriverKind.LAND_DRONE, DriverKind.LAND]
+    assert acts[1].drone == 1 and "link lost" in acts[1].reason
+    t = np.array(log["t"])
+    cmd = np.array(log["commanded"])
+    after = (t > lost_at[0]) & (np.array([s is S.FOLLOW for s in log["state"]]))
+    assert after.sum() > 500                                  # the session went on for seconds
+    assert not cmd[after, 1].any() and cmd[after][:, [0, 2]].all()
+
+
+def test_drones_out_of_the_swarm_are_obstacles_for_the_others():
+    """Found by the fault campaign: the setpoint rows of dropped drones were the controller's phantoms, so
+    the others flew into a lost drone drifting where it really was."""
+    params = SwarmParams.from_dict({}, "test")
+    sup = Supervisor(params, 3, now_s=0.0)
+    sup.machine = replace(sup.machine, active=frozenset({0, 2}))
+    sp = Setpoints(np.array([[0.0, 0.3, 1.0], [0.0, 0.0, 1.0], [0.0, -0.3, 1.0]]))
+    pos = np.array([[0.0, 0.3, 1.0], [0.0, 0.28, 1.0], [0.0, -0.3, 0.01]])   # drone 1 drifted under drone 0
+    out, fixed = sup._with_obstacles(sp, pos, np.array([0, 2]))
+    assert fixed.tolist() == [False, True, False] and np.allclose(out.position[1], pos[1])
+    filtered, _ = sup.safety.apply(out, pos, None, 0.01, fixed)
+    assert np.linalg.norm(filtered.position[0] - pos[1]) >= params.control.safety.min_drone_separation_m - 1e-9
+    pos[1, 2] = 0.01                                                          # on the floor: no obstacle
+    assert sup._with_obstacles(sp, pos, np.array([0, 2]))[1] is None
+
+
+def test_link_loss_policy_in_the_config():
+    assert SwarmParams.from_dict({}, "swarm.yaml").machine.link_loss == "land_swarm"
+    p = SwarmParams.from_dict({"machine": {"link_loss": "land_drone"}}, "swarm.yaml")
+    assert p.machine.link_loss == "land_drone"
+    with pytest.raises(ConfigError, match="machine.link_loss: must be one of land_swarm, land_drone"):
+        SwarmParams.from_dict({"machine": {"link_loss": "land"}}, "swarm.yaml")
 
 
 def test_emergency_stops_the_motors():

@@ -26,7 +26,8 @@ import numpy as np
 from dandelion.config import ConfigError, number, unknown_keys
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
-    Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState, step as machine_step)
+    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState,
+    step as machine_step)
 
 # ---------------------------------------------------------------------------------------------- parameters
 
@@ -93,8 +94,13 @@ class SwarmParams:
         la = sec("land", ("landed_height_m", "clear_radius_m", "clear_timeout_s", "clear_speed_mps"))
         dr = sec("driver", tuple(DRIVER_DEFAULTS))
         mk = sec("markers", tuple(MARKER_DEFAULTS))
-        machine = MachineParams(**{k: num("machine", ma, k, getattr(base.machine, k), positive=True)
-                                   for k in MachineParams.__dataclass_fields__})
+        link_loss = ma.get("link_loss", base.machine.link_loss)
+        if link_loss not in LINK_LOSS_POLICIES:
+            raise ConfigError(source, "machine.link_loss",
+                              f"must be one of {', '.join(LINK_LOSS_POLICIES)}, got {link_loss!r}")
+        machine = MachineParams(link_loss=link_loss,
+                                **{k: num("machine", ma, k, getattr(base.machine, k), positive=True)
+                                   for k in TIMER_FIELDS})
         topology = d.get("topology", base.topology)
         if not isinstance(topology, str) or not topology.strip():
             raise ConfigError(source, "topology", f"must be a controller or graph name, got {topology!r}")
@@ -133,6 +139,7 @@ DRIVER_DEFAULTS = {
     "land_service": "/crazyflie/land",
     "emergency_service": "/crazyflie/emergency",
     "drone_land_service": "/{name}/land",
+    "drone_takeoff_service": "/{name}/takeoff",
     "drone_health_topic": "/{name}/health",
 }
 MARKER_DEFAULTS = {"drone_diameter_m": 0.1, "hand_diameter_m": 0.08, "rate_hz": 20.0}
@@ -149,6 +156,7 @@ class MocapSample:
 
 class DriverKind:
     TAKEOFF = "takeoff"
+    TAKEOFF_DRONE = "takeoff_drone"
     LAND = "land"
     LAND_DRONE = "land_drone"
     EMERGENCY_STOP = "emergency_stop"
@@ -156,7 +164,7 @@ class DriverKind:
 
 @dataclass(frozen=True)
 class DriverAction:
-    """What the ROS shell must ask the crazyflie node to do. drone: index, for LAND_DRONE."""
+    """What the ROS shell must ask the crazyflie node to do. drone: index, for TAKEOFF_DRONE and LAND_DRONE."""
     kind: str
     reason: str
     drone: Optional[int] = None
@@ -218,6 +226,8 @@ class Supervisor:
         self.mocap_ok = True
         self.stale_subjects: List[str] = []
         self._clearing = None       # (t0, targets (N, 3), reason) while moving clear of the hand before a land
+        self._drone_clearing = {}   # drone -> (t0, target (3,), reason, setpoint (3,)): the same, one drone alone
+        self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
         self._clear_sp = None
 
     # -- inputs ----------------------------------------------------------------------------------------
@@ -252,17 +262,16 @@ class Supervisor:
         return True, f"follow controller is now {name}"
 
     # -- landing clear of the hand ---------------------------------------------------------------------
-    def _clear_targets(self, now_s: float) -> Optional[np.ndarray]:
-        """Where each drone goes before landing: drones above (or level with) the last known hand and within
-        land.clear_radius_m of it horizontally move radially out to that radius at their height; None when no
-        drone needs to (or mocap of an active drone is stale: then land where they are)."""
+    def _clear_targets(self, now_s: float, drones=None) -> Optional[np.ndarray]:
+        """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
+        last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
+        their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
+        (it is not moved blind); the others still move clear."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
-        active = sorted(self.machine.active)
-        if any(self.drones[i] is None or now_s - self.drones[i].t_s > p.mocap_timeout_s for i in active):
-            return None
+        active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
         h = self.hand.position
         targets = pos.copy()
         need = False
@@ -276,10 +285,14 @@ class Supervisor:
                 need = True
         return targets if need else None
 
+    def _fresh(self, i: int, now_s: float) -> bool:
+        d = self.drones[i]
+        return d is not None and now_s - d.t_s <= self.params.mocap_timeout_s
+
     def _clear_step(self, now_s: float, dt: float, out: TickResult) -> Optional[Setpoints]:
         t0, targets, reason = self._clearing
         pos = self._positions()
-        active = sorted(self.machine.active)
+        active = [i for i in sorted(self.machine.active) if self._fresh(i, now_s)]
         done = all(np.linalg.norm(pos[i, :2] - targets[i, :2]) < 0.04 for i in active)
         if done or now_s - t0 >= self.params.land_clear_timeout_s:
             self._clearing = None
@@ -310,6 +323,8 @@ class Supervisor:
                 self._drone_v[k - 1] = v
 
     def _fire(self, event: Event, now_s: float, out: TickResult) -> None:
+        if isinstance(event, Event) and event.kind in (EventKind.LINK_LOST, EventKind.LINK_UP):
+            (self._no_link.add if event.kind is EventKind.LINK_LOST else self._no_link.discard)(event.drone)
         before = self.machine.state
         self.machine, actions = machine_step(self.machine, event, now_s, self.params.machine)
         if self.machine.state is not before:
@@ -322,7 +337,13 @@ class Supervisor:
         if k is ActionKind.LOG:
             out.log.append(a.reason)
         elif k is ActionKind.TAKEOFF:
-            out.driver_actions.append(DriverAction(DriverKind.TAKEOFF, a.reason))
+            active = sorted(self.machine.active)
+            if len(active) == self.n:
+                out.driver_actions.append(DriverAction(DriverKind.TAKEOFF, a.reason))
+            else:
+                # The crazyflie node's takeoff service takes off every drone it flies: one drone sitting the
+                # session out (spent battery) would go up too. Its per-drone takeoff for each active one.
+                out.driver_actions.extend(DriverAction(DriverKind.TAKEOFF_DRONE, a.reason, i) for i in active)
         elif k is ActionKind.LAND:
             targets = self._clear_targets(now_s)
             if targets is None:
@@ -335,7 +356,15 @@ class Supervisor:
                 self.safety.reset()
                 out.log.append(f"moving clear of the hand before landing ({a.reason})")
         elif k is ActionKind.LAND_DRONE:
-            out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, a.reason, a.drone))
+            targets = (self._clear_targets(now_s, [a.drone])
+                       if self.machine.state in (SwarmState.APPROACH, SwarmState.FOLLOW, SwarmState.HOLD)
+                       and a.drone not in self._no_link else None)
+            if targets is None:
+                out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, a.reason, a.drone))
+            else:
+                # Landing alone is straight down too: out of the hand's column first, streamed with the others.
+                self._drone_clearing[a.drone] = (now_s, targets[a.drone], a.reason, self._positions()[a.drone])
+                out.log.append(f"moving {self.names[a.drone]} clear of the hand before it lands ({a.reason})")
         elif k is ActionKind.EMERGENCY_STOP:
             out.driver_actions.append(DriverAction(DriverKind.EMERGENCY_STOP, a.reason))
         elif k is ActionKind.HOVER:
@@ -350,6 +379,50 @@ class Supervisor:
         elif k is ActionKind.START_FOLLOW:
             hand = self.hand.position if self.hand is not None else np.full(3, np.nan)
             self.follow.reset(now_s, hand, self._positions())
+
+    def _drone_clear_step(self, now_s, dt, sp, pos, out):
+        """Advance the drones moving clear of the hand before landing alone: their rows of the setpoints step
+        toward their targets at land.clear_speed_mps; once there (or after land.clear_timeout_s, or when
+        nothing streams any more) their land goes to the driver. Returns (setpoints, drones still moving)."""
+        if not self._drone_clearing:
+            return sp, []
+        p = self.params
+        moving = []
+        if sp is not None:
+            sp = Setpoints(sp.position.copy(), sp.velocity.copy(), sp.acceleration.copy(), sp.mode, sp.yaw_deg)
+        for i, (t0, target, reason, spi) in list(self._drone_clearing.items()):
+            done = float(np.linalg.norm(pos[i, :2] - target[:2])) < 0.04
+            timeout = now_s - t0 >= p.land_clear_timeout_s
+            if sp is None or done or timeout:
+                del self._drone_clearing[i]
+                if self.machine.state is not SwarmState.EMERGENCY:
+                    out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, reason + (
+                        "" if done or sp is None else f"; not clear of the hand after {p.land_clear_timeout_s:g} s"),
+                        i))
+                continue
+            delta = target - spi
+            dist = float(np.linalg.norm(delta))
+            spi = spi + delta * min(1.0, p.land_clear_speed_mps * dt / max(dist, 1e-9))
+            self._drone_clearing[i] = (t0, target, reason, spi)
+            sp.position[i], sp.velocity[i], sp.acceleration[i] = spi, 0.0, 0.0
+            moving.append(i)
+        return sp, moving
+
+    def _with_obstacles(self, sp: Setpoints, pos: np.ndarray, active: np.ndarray):
+        """Drones out of the swarm that are still in the air (landing alone, or lost and drifting) are
+        obstacles at their measured positions: the safety filter keeps the others' setpoints clear of them.
+        Returns (setpoints, fixed mask or None)."""
+        if len(active) == self.n:
+            return sp, None
+        fixed = np.ones(self.n, bool)
+        fixed[active] = False
+        fixed &= np.all(np.isfinite(pos), axis=1)
+        fixed[fixed] = pos[fixed, 2] > self.params.landed_height_m
+        if not fixed.any():
+            return sp, None
+        position = sp.position.copy()
+        position[fixed] = pos[fixed]
+        return Setpoints(position, sp.velocity, sp.acceleration, sp.mode, sp.yaw_deg), fixed
 
     def handle(self, event: Event, now_s: float) -> TickResult:
         """Fire one external event now (a service call: the caller wants the answer at once). The result
@@ -430,9 +503,13 @@ class Supervisor:
             sp = self._clear_step(now_s, dt, out)
         if s is not SwarmState.LAND:
             self._clearing = None
+        sp, clearing = self._drone_clear_step(now_s, dt, sp, pos, out)
+        if clearing:
+            active = np.array(sorted(set(active.tolist()) | set(clearing)), dtype=int)
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
-            sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt)
+            sp, fixed = self._with_obstacles(sp, pos, active)
+            sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed)
             out.violations = list(violations)
             commanded = np.zeros(n, bool)
             commanded[active] = True

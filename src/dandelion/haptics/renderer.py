@@ -60,6 +60,35 @@ class HapticRenderer:
         self.latency = latency if latency is not None else LatencyModel(prior_s=0.0)
         self.aim_s = float(aim_s)
         self._predicted = {}        # finger -> (contact id, pattern name)
+        # Drones whose link is down: their fingers are left out of every pattern. A frozenset replaced on
+        # change, so the node's health callback and its contact callback never see it half-changed.
+        self.lost = frozenset()
+
+    def set_link(self, drone: str, up: bool) -> bool:
+        """A drone's link went down (up=False) or came back. While down its fingers are left out of new
+        patterns and what it was playing is cancelled once. Returns True when that changed anything."""
+        if up == (drone not in self.lost):
+            return False
+        if up:
+            self.lost = self.lost - {drone}
+        else:
+            self.lost = self.lost | {drone}
+            self.player.end([f.name for f in self.cfg.fingers if f.drone == drone])
+        return True
+
+    def _reachable(self, fingers: Optional[Sequence[str]]):
+        """The contact's fingers (all when none named) without those on lost drones; unknown names stay in
+        so that plan_pattern refuses them."""
+        lost = self.lost
+        if not lost:
+            return fingers
+        drone = {f.name: f.drone for f in self.cfg.fingers}
+        names = list(fingers) if fingers else list(drone)
+        kept = [n for n in names if drone.get(n) not in lost]
+        if not kept:
+            raise Refused(f"every finger of the contact ({', '.join(names)}) is on a drone whose link is down "
+                          f"({', '.join(sorted(lost))})")
+        return kept
 
     def begin(self, surface: str, direction: str = "", velocity_world=(0.0, 0.0, 0.0), q_hand=None,
               fingers: Optional[Sequence[str]] = None, fallback_velocity=None,
@@ -68,8 +97,8 @@ class HapticRenderer:
             if not (isinstance(time_to_contact_s, (int, float)) and math.isfinite(time_to_contact_s)
                     and time_to_contact_s >= 0):
                 raise Refused(f"time_to_contact_s must be a finite number >= 0, got {time_to_contact_s!r}")
-            plan = resolve_contact(self.cfg, surface, direction, velocity_world, q_hand, fingers,
-                                   fallback_velocity)
+            plan = resolve_contact(self.cfg, surface, direction, velocity_world, q_hand,
+                                   self._reachable(fingers), fallback_velocity)
         except Refused as exc:
             return Outcome(None, None, str(exc))
         now = self.player.now() if now is None else now

@@ -37,6 +37,7 @@ from dandelion.core.sentinels import finite_age, finite_or, finite_vec
 from dandelion.core.setpoint import SetpointMode
 from dandelion.core.state_machine import Event, EventKind, SwarmState
 from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
+from dandelion.drivers.base import LINK_DOWN
 from dandelion.msg import Contact, DroneCommand, DroneHealth, DroneState, SwarmState as SwarmStateMsg, \
     VibrationCommand
 from dandelion.ros import contract
@@ -47,9 +48,6 @@ from dandelion.srv import SetTopology, SetTopologyResponse
 PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 NODE_KEYS = ("crazyflies_yaml", "n_drones")     # this node's own params, next to swarm.yaml's
 DIRECTIONS = ("forward", "backward", "right", "left", "")
-LINK_DOWN = ("dead", "lost", "failed")
-
-
 
 
 def contact_problem(msg) -> str:
@@ -250,6 +248,8 @@ class SwarmNode:
             return drv["land_service"]
         if a.kind == DriverKind.EMERGENCY_STOP:
             return drv["emergency_service"]
+        if a.kind == DriverKind.TAKEOFF_DRONE:
+            return drv["drone_takeoff_service"].format(name=self.names[a.drone])
         return drv["drone_land_service"].format(name=self.names[a.drone])
 
     def call_driver(self, a, timeout_s=5.0) -> bool:
