@@ -2,8 +2,8 @@
 
 Runs `roslaunch dandelion sim.launch headless:=true script:=demo` on its own roscore (a free port, so it
 runs beside anything else), prints the swarm's state transitions, the contacts and the haptic patterns as
-they happen, waits for the session to end (the swarm back in IDLE after landing), stops every process it
-started, turns the session's rosbag into tables and plots (dandelion.experiment.bag2tables) and prints the
+they happen (dandelion.ros.session_watch, the only part that talks ROS), waits for the session to end (the
+swarm back in IDLE after landing), stops every process it started, turns the session's rosbag into tables and plots (dandelion.experiment.bag2tables) and prints the
 summary and where the files are.
 
     python -m dandelion.demo [--script demo|short|square|circle|hand_dropout] [--topology star] [--out out/demo]
@@ -25,48 +25,6 @@ def free_tcp_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-class Printer:
-    """Prints what happens, as it happens, from the contract topics."""
-
-    def __init__(self, t0):
-        import rospy
-        from dandelion.msg import Contact, HapticsPlayed, SwarmState
-        self.t0 = t0
-        self.sequence = []
-        self.last = None
-        self.contacts = 0
-        self.played = 0
-        rospy.Subscriber("/dandelion/state", SwarmState, self.on_state, queue_size=10)
-        rospy.Subscriber("/dandelion/contact", Contact, self.on_contact, queue_size=20)
-        rospy.Subscriber("/dandelion/haptics/played", HapticsPlayed, self.on_played, queue_size=20)
-
-    def t(self):
-        return time.monotonic() - self.t0
-
-    def on_state(self, m):
-        self.last = m
-        if not self.sequence or self.sequence[-1] != m.state:
-            self.sequence.append(m.state)
-            extra = f" ({m.last_event})" if m.last_event else ""
-            print(f"[{self.t():6.1f} s] state {m.state}{extra}", flush=True)
-
-    def on_contact(self, m):
-        self.contacts += 1
-        what = "BEGIN" if m.event == 0 else "END  "
-        print(f"[{self.t():6.1f} s]   contact {what} surface={m.surface} direction={m.direction or '(velocity)'}",
-              flush=True)
-
-    def on_played(self, m):
-        self.played += 1
-        onsets = ", ".join(f"{f}@{o:.2f}s" for f, o in zip(m.fingers, m.sent_onset_s))
-        print(f"[{self.t():6.1f} s]   haptics {m.pattern or '(refused)'}: {m.texture} {m.freq_hz:g} Hz, "
-              f"{m.direction}, {m.actuator_mode}; onsets {onsets}", flush=True)
-
-    def done(self):
-        s = self.sequence
-        return len(s) >= 3 and s[-1] == "IDLE" and "LAND" in s and s.index("LAND") > 0
 
 
 def stop(proc, timeout_s=30.0):
@@ -116,25 +74,15 @@ def main(argv=None):
     t0 = time.monotonic()
     ok = False
     try:
-        import rosgraph
-        while not rosgraph.is_master_online(env["ROS_MASTER_URI"]):
+        from dandelion.ros.session_watch import watch_session   # the ROS side: rospy only there
+        try:
+            ok, sequence = watch_session(env["ROS_MASTER_URI"], lambda: proc.poll() is None, t0, TIMEOUT_S)
+        except RuntimeError as exc:
             if proc.poll() is not None:
-                raise RuntimeError(f"roslaunch exited with {proc.returncode} (see {log.name})")
-            if time.monotonic() - t0 > 60:
-                raise RuntimeError("roscore did not come up in 60 s")
-            time.sleep(0.2)
-        import rospy
-        rospy.init_node("demo", anonymous=True, disable_signals=True)
-        p = Printer(t0)
-        while time.monotonic() - t0 < TIMEOUT_S:
-            if proc.poll() is not None:
-                raise RuntimeError(f"roslaunch exited with {proc.returncode} (see {log.name})")
-            if p.done():
-                ok = True
-                break
-            time.sleep(0.1)
+                raise RuntimeError(f"roslaunch exited with {proc.returncode} (see {log.name})") from exc
+            raise
         if not ok:
-            print(f"demo: the session did not end within {TIMEOUT_S:.0f} s (states {p.sequence})", file=sys.stderr)
+            print(f"demo: the session did not end within {TIMEOUT_S:.0f} s (states {sequence})", file=sys.stderr)
         time.sleep(1.0)       # the last health and state messages into the bag
     except KeyboardInterrupt:
         print("demo: interrupted", file=sys.stderr)
@@ -143,8 +91,8 @@ def main(argv=None):
     finally:
         print("demo: stopping the nodes ...", flush=True)
         try:
-            import rospy
-            rospy.signal_shutdown("demo done")
+            from dandelion.ros.session_watch import shutdown
+            shutdown("demo done")
         except Exception:
             pass
         stop(proc)

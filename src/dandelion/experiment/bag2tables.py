@@ -2,8 +2,9 @@
 
     python -m dandelion.experiment.bag2tables BAG --out DIR
 
-Reads /dandelion/state (what the swarm node saw every tick: state, hand and drone mocap, errors, separations),
-/dandelion/contact, /dandelion/haptics/played and /cf<i>/health from the bag. The FOLLOW part becomes a
+Reads the swarm state (what the swarm node saw every tick: state, hand and drone mocap, errors, separations),
+the contacts, the haptic patterns played and every drone's health from the bag (dandelion.ros.bag_reader,
+the contract's topics; the rest of this module is pure). The FOLLOW part becomes a
 RunLog and goes through the square experiment's metrics and report (dandelion.experiment.metrics/report):
 results.json and results.md hold Tables I–II for it, fig6_xy.png and fig7_speed.png its trajectories and
 speeds; session.json the state transitions, time per state, minimum separations, contacts and haptic
@@ -19,33 +20,12 @@ import numpy as np
 from dandelion.experiment import report
 from dandelion.experiment.metrics import RunLog, run_metrics
 
-STATE_TOPIC = "/dandelion/state"
-CONTACT_TOPIC = "/dandelion/contact"
-PLAYED_TOPIC = "/dandelion/haptics/played"
-
-
-def read_bag(path):
-    """(states [(t_s, msg)], contacts [(t_s, msg)], played [(t_s, msg)], health {name: last msg})."""
-    import rosbag
-    states, contacts, played, health = [], [], [], {}
-    with rosbag.Bag(path) as bag:
-        for topic, msg, t in bag.read_messages():
-            ts = t.to_sec()
-            if topic == STATE_TOPIC:
-                states.append((msg.header.stamp.to_sec() or ts, msg))
-            elif topic == CONTACT_TOPIC:
-                contacts.append((ts, msg))
-            elif topic == PLAYED_TOPIC:
-                played.append((ts, msg))
-            elif topic.endswith("/health"):
-                health[msg.name] = msg
-    states.sort(key=lambda x: x[0])
-    return states, contacts, played, health
+from dandelion.ros import contract
 
 
 def summarize(states, contacts, played, health) -> dict:
     if not states:
-        raise ValueError(f"the bag has no {STATE_TOPIC} messages")
+        raise ValueError(f"the bag has no {contract.STATE} messages")
     t0 = states[0][0]
     t = np.array([s for s, _ in states]) - t0
     names = [m.state for _, m in states]
@@ -153,6 +133,7 @@ def plot_session(path, states):
 
 def bag_to_tables(bag_path, out_dir, plots=True) -> dict:
     """Write session.json, results.json, results.md and the figures into out_dir; returns the summary."""
+    from dandelion.ros.bag_reader import read_bag   # rosbag only there
     states, contacts, played, health = read_bag(bag_path)
     summary = summarize(states, contacts, played, health)
     os.makedirs(out_dir, exist_ok=True)

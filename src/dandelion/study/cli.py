@@ -2,7 +2,8 @@
 
   run --participant ID --out DIR [--seed S] [--dry-run] [--no-demo] [--config haptics.yaml] [--sweeps K]
       the protocol: demonstration, then 24 blind trials; answers typed on stdin; resumable.
-      Patterns are played by publishing Contact BEGIN/END to the haptics node (ROS), or not at all
+      Patterns are played by publishing Contact BEGIN/END to the haptics node (ROS, through the presenter
+      factory that `python -m dandelion.study` passes in: dandelion.ros.study_presenter), or not at all
       with --dry-run.
   simulate --confusion FILE --participants N --seed S --out DIR [--prefix sim]
       synthetic participants whose answers follow a 12x12 row-stochastic matrix (JSON).
@@ -51,7 +52,9 @@ def _parser():
     return ap
 
 
-def main(argv=None) -> int:
+def main(argv=None, ros_presenter=None) -> int:
+    """ros_presenter(haptics_config, sweeps) -> Presenter plays the patterns for `run` without --dry-run
+    (this module stays pure; the entry point passes the ROS one in)."""
     args = _parser().parse_args(argv)
     try:
         if args.cmd == "run":
@@ -59,10 +62,11 @@ def main(argv=None) -> int:
                 raise StudyError(f"--sweeps must be >= 1, got {args.sweeps}")
             if args.dry_run:
                 presenter = DryRunPresenter()
+            elif ros_presenter is None:
+                raise StudyError("no presenter to play patterns with; use --dry-run or `python -m dandelion.study`")
             else:
                 from dandelion.haptics import load_config
-                from dandelion.ros.study_presenter import RosPresenter   # rospy only here
-                presenter = RosPresenter(load_config(args.config), sweeps=args.sweeps)
+                presenter = ros_presenter(load_config(args.config), args.sweeps)
             st = run_session(args.out, args.participant, presenter, _ask, print, seed=args.seed,
                              demo=not args.no_demo)
             return 0 if st.complete else 3

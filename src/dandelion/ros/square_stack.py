@@ -1,4 +1,4 @@
-"""``--stack ros``: the square experiment through the whole ROS stack, in real time.
+"""``--stack ros``: the square experiment through the whole ROS stack, in real time (rospy only when it flies).
 
 `python -m dandelion.experiment square --stack ros ...` runs sim.launch (software Crazyflies on UDP, the real
 cflib in the crazyflie node, simulated mocap, the swarm node) on a private roscore, and plays the Unity and
@@ -29,7 +29,8 @@ import numpy as np
 import yaml
 
 from dandelion.experiment.metrics import RunLog
-from dandelion.experiment.stacks import STACKS, SquareConfig, Stack
+from dandelion.experiment.stacks import SquareConfig, Stack
+from dandelion.ros import contract
 from dandelion.testing.roscore import private_roscore
 
 PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -103,7 +104,6 @@ class RosStack(Stack):
         from geometry_msgs.msg import TransformStamped
         from std_msgs.msg import Bool
         from dandelion.msg import DroneHealth, SwarmState
-        from dandelion.ros import contract
         if getattr(self, "_ros", False):
             return
         rospy.init_node("square_experiment", anonymous=True, disable_signals=True)
@@ -114,7 +114,7 @@ class RosStack(Stack):
         self._health = {}
         rospy.Subscriber(contract.STATE, SwarmState, self._on_state, queue_size=50)
         for i in range(1, 17):
-            rospy.Subscriber(f"/cf{i}/health", DroneHealth, self._on_health, queue_size=5)
+            rospy.Subscriber(contract.drone_health_topic(contract.drone_name(i)), DroneHealth, self._on_health, queue_size=5)
         self._ros = True
 
     def _on_state(self, msg):
@@ -165,7 +165,7 @@ class RosStack(Stack):
         m = TransformStamped()
         m.header.stamp = self._rospy.Time.now()
         m.header.frame_id = "world"
-        m.child_frame_id = "hand"
+        m.child_frame_id = contract.HAND_SUBJECT
         m.transform.translation.x, m.transform.translation.y, m.transform.translation.z = map(float, pos)
         m.transform.rotation.w = 1.0
         self._hand_pub.publish(m)
@@ -186,8 +186,8 @@ class RosStack(Stack):
         rospy = self._rospy
         traj = replace(config.trajectory, start_m=SQUARE_START_M)
         p0 = traj.sample(np.array([0.0]))[0][0]
-        rospy.wait_for_service("/dandelion/set_topology", timeout=10)
-        res = rospy.ServiceProxy("/dandelion/set_topology", SetTopology)(controller)
+        rospy.wait_for_service(contract.SET_TOPOLOGY, timeout=10)
+        res = rospy.ServiceProxy(contract.SET_TOPOLOGY, SetTopology)(controller)
         if not res.success:
             raise ValueError(f"ros stack: set_topology {controller}: {res.message}")
         if not self._hold_hand(p0, 30.0, until=lambda: self._state.state == "IDLE"):
@@ -231,6 +231,3 @@ class RosStack(Stack):
         offsets = formation_offsets(len(p.formation.offsets_m), p.formation)
         return RunLog(t, hand, drones, offsets, controller=controller, setpoint_mode=p.follow.setpoint_mode.value,
                       seed=seed, safety_counts={})
-
-
-STACKS["ros"] = RosStack

@@ -1,0 +1,25 @@
+"""A session's rosbag -> the messages dandelion.experiment.bag2tables summarizes (rosbag only here).
+
+read_bag(path) returns (states [(t_s, msg)], contacts [(t_s, msg)], played [(t_s, msg)], health {name: last
+msg}) from the contract's topics: the swarm state (stamped by its header, else by the bag's time), the
+Unity contacts, the haptic patterns played and every drone's health.
+"""
+from dandelion.ros import contract
+
+
+def read_bag(path):
+    import rosbag
+    states, contacts, played, health = [], [], [], {}
+    with rosbag.Bag(path) as bag:
+        for topic, msg, t in bag.read_messages():
+            ts = t.to_sec()
+            if topic == contract.STATE:
+                states.append((msg.header.stamp.to_sec() or ts, msg))
+            elif topic == contract.CONTACT:
+                contacts.append((ts, msg))
+            elif topic == contract.HAPTICS_PLAYED:
+                played.append((ts, msg))
+            elif topic == contract.drone_health_topic(getattr(msg, "name", "") or "?"):
+                health[msg.name] = msg   # a DroneHealth on its drone's own topic
+    states.sort(key=lambda x: x[0])
+    return states, contacts, played, health

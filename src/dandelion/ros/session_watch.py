@@ -1,0 +1,78 @@
+"""Follow a running session from the contract topics and print it as it happens (`python -m dandelion.demo`).
+
+watch_session(master_uri, alive, t0, timeout_s) waits for the master, joins it as an anonymous node, prints
+the swarm's state transitions, the contacts and the haptic patterns played, and returns once the session has
+ended (the swarm back in IDLE after a LAND) or timeout_s after t0 (time.monotonic()). alive() says whether
+the launch is still running; when it is not, RuntimeError. Returns (ended, the state sequence seen).
+"""
+import time
+
+from dandelion.ros import contract
+
+
+class Printer:
+    """Prints what happens, as it happens, from the contract topics."""
+
+    def __init__(self, t0):
+        import rospy
+        from dandelion.msg import Contact, HapticsPlayed, SwarmState
+        self.t0 = t0
+        self.sequence = []
+        self.last = None
+        self.contacts = 0
+        self.played = 0
+        rospy.Subscriber(contract.STATE, SwarmState, self.on_state, queue_size=10)
+        rospy.Subscriber(contract.CONTACT, Contact, self.on_contact, queue_size=20)
+        rospy.Subscriber(contract.HAPTICS_PLAYED, HapticsPlayed, self.on_played, queue_size=20)
+
+    def t(self):
+        return time.monotonic() - self.t0
+
+    def on_state(self, m):
+        self.last = m
+        if not self.sequence or self.sequence[-1] != m.state:
+            self.sequence.append(m.state)
+            extra = f" ({m.last_event})" if m.last_event else ""
+            print(f"[{self.t():6.1f} s] state {m.state}{extra}", flush=True)
+
+    def on_contact(self, m):
+        self.contacts += 1
+        what = "BEGIN" if m.event == 0 else "END  "
+        print(f"[{self.t():6.1f} s]   contact {what} surface={m.surface} direction={m.direction or '(velocity)'}",
+              flush=True)
+
+    def on_played(self, m):
+        self.played += 1
+        onsets = ", ".join(f"{f}@{o:.2f}s" for f, o in zip(m.fingers, m.sent_onset_s))
+        print(f"[{self.t():6.1f} s]   haptics {m.pattern or '(refused)'}: {m.texture} {m.freq_hz:g} Hz, "
+              f"{m.direction}, {m.actuator_mode}; onsets {onsets}", flush=True)
+
+    def done(self):
+        s = self.sequence
+        return len(s) >= 3 and s[-1] == "IDLE" and "LAND" in s and s.index("LAND") > 0
+
+
+def watch_session(master_uri, alive, t0, timeout_s, master_timeout_s=60.0):
+    import rosgraph
+    import rospy
+    while not rosgraph.is_master_online(master_uri):
+        if not alive():
+            raise RuntimeError("the launch exited before its master came up")
+        if time.monotonic() - t0 > master_timeout_s:
+            raise RuntimeError(f"roscore did not come up in {master_timeout_s:.0f} s")
+        time.sleep(0.2)
+    rospy.init_node("demo", anonymous=True, disable_signals=True)
+    p = Printer(t0)
+    while time.monotonic() - t0 < timeout_s:
+        if not alive():
+            raise RuntimeError("the launch exited during the session")
+        if p.done():
+            return True, p.sequence
+        time.sleep(0.1)
+    return False, p.sequence
+
+
+def shutdown(reason):
+    """Leave the master (if this process joined it)."""
+    import rospy
+    rospy.signal_shutdown(reason)
