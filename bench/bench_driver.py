@@ -199,6 +199,7 @@ def ros_latency(master, n, seconds):
     from geometry_msgs.msg import TransformStamped
     from std_srvs.srv import Trigger
     from dandelion.msg import DroneCommand
+    from dandelion.ros import contract
     from dandelion.ros.waits import wait_for_connections
     from dandelion.testing.processes import stop_process_group
     logdir = tempfile.mkdtemp(prefix=f"case{n}-", dir=master.logdir)
@@ -210,22 +211,22 @@ def ros_latency(master, n, seconds):
             yaml.safe_dump({"crazyflies": [{"id": i + 1, "channel": 80, "initialPosition": [0.6 * i, 0.0, 0.0],
                                             "uri": u, "finger": f"f{i}"} for i, u in enumerate(sim.uris)]}, f)
         procs.append(subprocess.Popen([sys.executable, os.path.join(HERE, "..", "nodes", "crazyflie"),
-                                       "__name:=crazyflie", "__ns:=/dandelion",
+                                       f"__name:={contract.CRAZYFLIE_NODE}",
                                        f"_crazyflies_yaml:={cfg}", "_takeoff_duration_s:=1.0"], env=master.env,
                                       stdout=open(os.path.join(logdir, "crazyflie.out"), "w"),
                                       stderr=subprocess.STDOUT, start_new_session=True))
         try:
-            rospy.wait_for_service("/dandelion/crazyflie/takeoff", timeout=60)
+            rospy.wait_for_service(contract.crazyflie_service("takeoff"), timeout=60)
         except rospy.ROSException:
             raise RuntimeError(f"the crazyflie node did not come up; see {logdir}/crazyflie.out") from None
-        names = [f"cf{i + 1}" for i in range(n)]
-        mocap = {nm: rospy.Publisher(f"/vicon/{nm}/{nm}", TransformStamped, queue_size=1, tcp_nodelay=True)
+        names = [contract.drone_name(i + 1) for i in range(n)]
+        mocap = {nm: rospy.Publisher(contract.vicon_topic(nm), TransformStamped, queue_size=1, tcp_nodelay=True)
                  for nm in names}
-        cmd = {nm: rospy.Publisher(f"/{nm}/cmd_full_state", DroneCommand, queue_size=1, tcp_nodelay=True)
-               for nm in names}
+        cmd = {nm: rospy.Publisher(contract.drone_cmd_topic(i + 1), DroneCommand, queue_size=1, tcp_nodelay=True)
+               for i, nm in enumerate(names)}
         if not wait_for_connections(list(mocap.values()) + list(cmd.values()), 20):
             raise RuntimeError("the crazyflie node did not subscribe")
-        res = rospy.ServiceProxy("/dandelion/crazyflie/takeoff", Trigger)()
+        res = rospy.ServiceProxy(contract.crazyflie_service("takeoff"), Trigger)()
         assert res.success, res.message
         time.sleep(1.5)
         sim.call("clear")
@@ -245,7 +246,7 @@ def ros_latency(master, n, seconds):
                 cmd[nm].publish(c)
         time.sleep(0.3)
         rec = sim.call("records")
-        rospy.ServiceProxy("/dandelion/crazyflie/land", Trigger)()
+        rospy.ServiceProxy(contract.crazyflie_service("land"), Trigger)()
         time.sleep(0.5)
     finally:
         for p in reversed(procs):

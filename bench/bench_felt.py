@@ -103,7 +103,7 @@ def run(label, kick_ms, brake_ms, predict, n, ahead_s):
         uris = rospy.get_param("/sim_crazyflies/uris")
         cf_yaml = write_crazyflies_yaml(os.path.join(tmp, "crazyflies.yaml"), uris, FINGERS)
         health = {}
-        subs = [rospy.Subscriber(f"/{d}/health", DroneHealth, lambda m: health.__setitem__(m.name, m.link_up))
+        subs = [rospy.Subscriber(contract.drone_health_topic(d), DroneHealth, lambda m: health.__setitem__(m.name, m.link_up))
                 for d in DRONES]
 
         def on_felt(m):

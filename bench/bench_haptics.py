@@ -225,7 +225,8 @@ def run_sim(n, firmware, scale=0.2):
         def on_health(m):
             health[m.name] = m.link_up
             actuator[m.name] = m.vibration_actuator
-        subs = [rospy.Subscriber(f"/cf{i}/health", DroneHealth, on_health) for i in (1, 2, 3)]
+        subs = [rospy.Subscriber(contract.drone_health_topic(contract.drone_name(i)), DroneHealth, on_health)
+                for i in (1, 2, 3)]
         subs.append(rospy.Subscriber(contract.SIM_VIBRATION, VibrationEdge, lambda m: edges.append(
             (m.header.stamp.to_sec(), m.drone, m.on)), queue_size=10000))
         got = threading.Semaphore(0)

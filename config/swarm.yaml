@@ -34,12 +34,10 @@ land:
   clear_timeout_s: 3.0
   clear_speed_mps: 0.5
 
-driver:                     # the crazyflie node (std_srvs/Trigger services, dandelion/DroneHealth topics)
-  takeoff_service: /crazyflie/takeoff
-  land_service: /crazyflie/land
-  emergency_service: /crazyflie/emergency
-  drone_land_service: /{name}/land
-  drone_health_topic: /{name}/health
+driver:                     # the crazyflie node's std_srvs/Trigger services the swarm node calls. Unset keys
+  {}                        # take the ROS contract's names (README "ROS interface"); set takeoff_service,
+                            # land_service, emergency_service or drone_land_service (with {name}) only to
+                            # drive another node. Health is always the contract's /<name>/health topic.
 
 markers:                    # RViz (/dandelion/markers)
   drone_diameter_m: 0.1

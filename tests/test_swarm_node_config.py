@@ -43,3 +43,12 @@ def test_unknown_key_and_topology(roscore):
     d["topology"] = "pentagram"
     p = run_node(roscore, d)
     assert p.returncode == 2 and "pentagram" in p.stdout, p.stdout
+
+
+def test_a_health_topic_key_left_in_the_yaml_stops_the_node_saying_what_to_do(roscore):
+    """The drones' health topics are the contract's for every node; an old swarm.yaml's key is refused."""
+    d = good()
+    d["driver"] = {"drone_health_topic": "/{name}/status"}
+    p = run_node(roscore, d)
+    assert p.returncode == 2, p.stdout
+    assert "driver.drone_health_topic: is no longer configurable" in p.stdout and "delete the key" in p.stdout

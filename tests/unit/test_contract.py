@@ -32,3 +32,25 @@ def test_pose_problem_rejects_nan_and_bad_quaternions():
     assert "non-finite" in pose_problem(Point(float("nan"), 0, 0), Quaternion(0, 0, 0, 1))
     assert "non-finite" in pose_problem(Point(0, 0, 0), Quaternion(0, 0, float("inf"), 1))
     assert "norm 2.000" in pose_problem(Point(0, 0, 0), Quaternion(0, 0, 0, 2))
+
+
+def test_crazyflie_node_names_follow_crazyswarm_and_the_launch_files():
+    import os
+    import xml.etree.ElementTree as ET
+    assert contract.drone_service("cf2", "land") == "/cf2/land"
+    assert contract.drone_pose_topic("cf2") == "/cf2/pose"
+    assert contract.drone_health_topic(contract.drone_name(2)) == "/cf2/health"
+    assert contract.DRIVER_SERVICES["drone_land_service"].format(name="cf2") == "/cf2/land"
+    assert contract.DRIVER_SERVICES["takeoff_service"] == contract.crazyflie_service("takeoff") == "/crazyflie/takeoff"
+    for bad in ("hover", ""):
+        with pytest.raises(ValueError):
+            contract.drone_service("cf1", bad)
+        with pytest.raises(ValueError):
+            contract.crazyflie_service(bad)
+    # The all-drone services are the node's private ~takeoff ...: the launch files must name it so, at the root.
+    launch = os.path.join(os.path.dirname(__file__), "..", "..", "launch")
+    for f in ("sim.launch", "lab.launch"):
+        root = ET.parse(os.path.join(launch, f)).getroot()
+        nodes = [n for n in root.iter("node") if n.get("type") == "crazyflie"]
+        assert [n.get("name") for n in nodes] == [contract.CRAZYFLIE_NODE], f
+        assert not any(g.get("ns") for g in root.iter("group") if nodes[0] in list(g.iter("node"))), f

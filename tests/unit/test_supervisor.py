@@ -300,3 +300,13 @@ def test_unknown_topology_in_config_is_refused_when_the_supervisor_is_built():
     params = SwarmParams.from_dict({"topology": "pentagram"}, "swarm.yaml")
     with pytest.raises(ValueError, match="pentagram"):
         Supervisor(params, 3)
+
+
+def test_driver_names_are_overrides_only_and_health_is_not_configurable():
+    """The core keeps no copy of the ROS names: an empty driver section means the contract's (filled in by the
+    swarm node); only the services may be overridden, never the health topic."""
+    assert SwarmParams.from_dict({}, "t.yaml").driver == {}
+    p = SwarmParams.from_dict({"driver": {"land_service": "/other/land"}}, "t.yaml")
+    assert p.driver == {"land_service": "/other/land"}
+    with pytest.raises(ConfigError, match=r"t.yaml.*driver.drone_health_topic: is no longer configurable.*delete"):
+        SwarmParams.from_dict({"driver": {"drone_health_topic": "/{name}/health"}}, "t.yaml")

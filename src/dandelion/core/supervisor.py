@@ -53,7 +53,7 @@ class SwarmParams:
     land_clear_radius_m: float = 0.35
     land_clear_timeout_s: float = 3.0
     land_clear_speed_mps: float = 0.5
-    driver: Dict[str, str] = field(default_factory=lambda: dict(DRIVER_DEFAULTS))
+    driver: Dict[str, str] = field(default_factory=dict)   # overrides of the ROS contract's driver services
     markers: Dict[str, float] = field(default_factory=lambda: dict(MARKER_DEFAULTS))
 
     @property
@@ -91,7 +91,10 @@ class SwarmParams:
         to = sec("takeoff", ("done_height_m", "settle_speed_mps"))
         ap = sec("approach", ("arrive_tol_m",))
         la = sec("land", ("landed_height_m", "clear_radius_m", "clear_timeout_s", "clear_speed_mps"))
-        dr = sec("driver", tuple(DRIVER_DEFAULTS))
+        if isinstance(d.get("driver"), dict) and "drone_health_topic" in d["driver"]:
+            raise ConfigError(source, "driver.drone_health_topic", "is no longer configurable: every node uses the "
+                              "drones' health topics of the ROS contract (dandelion.ros.contract); delete the key")
+        dr = sec("driver", DRIVER_KEYS)
         mk = sec("markers", tuple(MARKER_DEFAULTS))
         machine = MachineParams(**{k: num("machine", ma, k, getattr(base.machine, k), positive=True)
                                    for k in MachineParams.__dataclass_fields__})
@@ -101,7 +104,7 @@ class SwarmParams:
         subject = d.get("hand_subject", base.hand_subject)
         if not isinstance(subject, str) or not subject or "/" in subject:
             raise ConfigError(source, "hand_subject", f"must be a vicon subject name, got {subject!r}")
-        driver = dict(DRIVER_DEFAULTS)
+        driver = {}
         for k, v in dr.items():
             if not isinstance(v, str) or not v.startswith("/"):
                 raise ConfigError(source, f"driver.{k}", f"must be an absolute ROS name, got {v!r}")
@@ -127,14 +130,9 @@ class SwarmParams:
         return p
 
 
-# The crazyflie node's services (std_srvs/Trigger); {name} is the drone's Crazyswarm name cf<id>.
-DRIVER_DEFAULTS = {
-    "takeoff_service": "/crazyflie/takeoff",
-    "land_service": "/crazyflie/land",
-    "emergency_service": "/crazyflie/emergency",
-    "drone_land_service": "/{name}/land",
-    "drone_health_topic": "/{name}/health",
-}
+# The crazyflie node's services (std_srvs/Trigger) the swarm node calls; {name} in drone_land_service is the
+# drone's Crazyswarm name. The names themselves are the ROS contract's (the swarm node fills in what is unset).
+DRIVER_KEYS = ("takeoff_service", "land_service", "emergency_service", "drone_land_service")
 MARKER_DEFAULTS = {"drone_diameter_m": 0.1, "hand_diameter_m": 0.08, "rate_hz": 20.0}
 
 

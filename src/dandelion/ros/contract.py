@@ -49,6 +49,7 @@ def drone_cmd_topic(drone_id: int) -> str:
 SIM_VIBRATION = "/sim/vibration"          # dandelion/VibrationEdge: the motor pin's edges
 SIM_FELT = "/sim/felt"                    # dandelion/VibrationEdge: motor speed crossing the felt threshold (on = onset)
 SIM_VIBROMOTOR = "/sim/vibromotor"        # dandelion/VibromotorSpeed: every motor's speed, every physics tick
+SIM_FAULT = "/sim/fault"                  # std_msgs/String, in: "<drone> <action> [value]" (docs/sim.md)
 
 
 # Haptics node -> crazyflie node, per drone (dandelion/VibrationCommand).
@@ -60,6 +61,42 @@ def drone_vibration_topic(drone_id: int) -> str:
 def drone_health_topic(name: str) -> str:
     """/<name>/health for a Crazyswarm drone name (cf<id>)."""
     return f"/{name}/health"
+
+
+# Crazyflie node -> everyone, per drone (geometry_msgs/PoseStamped): the drone's own state estimate.
+def drone_pose_topic(name: str) -> str:
+    return f"/{name}/pose"
+
+
+# The crazyflie node's services (std_srvs/Trigger). Per drone, Crazyswarm's names /<name>/takeoff|land|emergency;
+# for all drones, the node's private ~takeoff|~land|~emergency, i.e. /crazyflie/... under the launch files'
+# node name `crazyflie` in the root namespace.
+DRONE_SERVICES = ("takeoff", "land", "emergency")
+CRAZYFLIE_NODE = "crazyflie"
+
+
+def drone_service(name: str, service: str) -> str:
+    """/<name>/<service> for a Crazyswarm drone name and one of DRONE_SERVICES; name may be the template
+    "{name}"."""
+    if service not in DRONE_SERVICES:
+        raise ValueError(f"unknown drone service {service!r} (known: {', '.join(DRONE_SERVICES)})")
+    return f"/{name}/{service}"
+
+
+def crazyflie_service(service: str) -> str:
+    """The crazyflie node's service for all drones: /crazyflie/<service>."""
+    if service not in DRONE_SERVICES:
+        raise ValueError(f"unknown crazyflie node service {service!r} (known: {', '.join(DRONE_SERVICES)})")
+    return f"/{CRAZYFLIE_NODE}/{service}"
+
+
+# The swarm node's driver section (swarm.yaml `driver:`, each key overridable there): the services it calls.
+DRIVER_SERVICES = {
+    "takeoff_service": crazyflie_service("takeoff"),
+    "land_service": crazyflie_service("land"),
+    "emergency_service": crazyflie_service("emergency"),
+    "drone_land_service": drone_service("{name}", "land"),   # {name}: the drone's Crazyswarm name
+}
 
 
 def vicon_child_frame(subject: str) -> str:

@@ -14,8 +14,8 @@ Params (private):
 Topics per drone cf<id>: in /cf<id>/cmd_full_state (dandelion/DroneCommand), /cf<id>/vibration
   (dandelion/VibrationCommand), /vicon/cf<id>/cf<id> (geometry_msgs/TransformStamped, forwarded as extpos);
   out /cf<id>/pose (geometry_msgs/PoseStamped, the drone's own estimate), /cf<id>/health (dandelion/DroneHealth).
-Services (std_srvs/Trigger): ~takeoff, ~land, ~emergency for all drones (/dandelion/crazyflie/... when the
-  node runs as `crazyflie` in namespace /dandelion), and Crazyswarm's per-drone names /cf<id>/takeoff,
+Services (std_srvs/Trigger): ~takeoff, ~land, ~emergency for all drones (/crazyflie/... as the launch files
+  name the node; the swarm node calls those, contract.DRIVER_SERVICES), and Crazyswarm's per-drone names /cf<id>/takeoff,
   /cf<id>/land, /cf<id>/emergency (Crazyswarm uses its own srv types there; these are Trigger).
 """
 import math
@@ -77,7 +77,7 @@ class CrazyflieNode:
         self._subs, self._srvs = [], []
         for c in self.config.crazyflies:
             n = c.name
-            self._pose_pubs[n] = rospy.Publisher(f"/{n}/pose", PoseStamped, queue_size=10)
+            self._pose_pubs[n] = rospy.Publisher(contract.drone_pose_topic(n), PoseStamped, queue_size=10)
             self._health_pubs[n] = rospy.Publisher(contract.drone_health_topic(n), DroneHealth, queue_size=10, latch=True)
         self._last_kind = {}
         self.swarm.add_listener(self.on_event)
@@ -98,9 +98,9 @@ class CrazyflieNode:
                                                self.on_vibration, callback_args=d, queue_size=10, tcp_nodelay=True))
             self._subs.append(rospy.Subscriber(contract.vicon_topic(n), TransformStamped, self.on_mocap,
                                                callback_args=d, queue_size=1, tcp_nodelay=True))
-            self._srvs.append(rospy.Service(f"/{n}/takeoff", Trigger, lambda r, n=n: self.do_takeoff([n])))
-            self._srvs.append(rospy.Service(f"/{n}/land", Trigger, lambda r, n=n: self.do_land([n])))
-            self._srvs.append(rospy.Service(f"/{n}/emergency", Trigger, lambda r, n=n: self.do_emergency([n])))
+            self._srvs.append(rospy.Service(contract.drone_service(n, "takeoff"), Trigger, lambda r, n=n: self.do_takeoff([n])))
+            self._srvs.append(rospy.Service(contract.drone_service(n, "land"), Trigger, lambda r, n=n: self.do_land([n])))
+            self._srvs.append(rospy.Service(contract.drone_service(n, "emergency"), Trigger, lambda r, n=n: self.do_emergency([n])))
         self._srvs.append(rospy.Service("~takeoff", Trigger, lambda r: self.do_takeoff(None)))
         self._srvs.append(rospy.Service("~land", Trigger, lambda r: self.do_land(None)))
         self._srvs.append(rospy.Service("~emergency", Trigger, lambda r: self.do_emergency(None)))

@@ -52,9 +52,6 @@ from dandelion.sim.vibromotor import FeltEdge, load_vibromotors
 DEFAULT_VIBROMOTORS = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                                     "..", "..", "..", "config", "vibromotors.yaml"))
 
-SIM_FAULT = "/sim/fault"      # std_msgs/String: "<drone> <action> [value]"
-
-
 def sim_layout(params: dict):
     """(ids, initial_positions, ports or None, base_port) from the node's params; ValueError names the
     problem. With ~config, crazyflies.yaml decides ids, positions and (for udp:// URIs) ports, unless
@@ -125,7 +122,7 @@ class SimNode:
         self.server.add_felt_listener(self.edges.put)
         self.speeds = queue.Queue()
         self.server.add_speed_listener(lambda t, sp: self.speeds.put((t, sp)))
-        self.fault_sub = rospy.Subscriber(SIM_FAULT, String, self.on_fault, queue_size=10)
+        self.fault_sub = rospy.Subscriber(contract.SIM_FAULT, String, self.on_fault, queue_size=10)
         self._stop = threading.Event()
         self.server.start()
         for nm, uri in zip(names, self.server.uris):
@@ -147,7 +144,7 @@ class SimNode:
             done = self.server.apply_fault_command(msg.data)
             rospy.loginfo(f"sim_crazyflies: fault {done}")
         except (ValueError, KeyError) as exc:
-            rospy.logwarn(f"sim_crazyflies: refused fault command on {SIM_FAULT}: {exc}")
+            rospy.logwarn(f"sim_crazyflies: refused fault command on {contract.SIM_FAULT}: {exc}")
 
     def _mocap_loop(self):
         period = 1.0 / self.rate_hz

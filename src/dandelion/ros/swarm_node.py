@@ -95,11 +95,11 @@ class SwarmNode:
         self.marker_pub = rospy.Publisher(contract.MARKERS, MarkerArray, queue_size=2)
         self.subs = [rospy.Subscriber(contract.vicon_topic(self.params.hand_subject), TransformStamped,
                                       self.on_hand, queue_size=5, tcp_nodelay=True)]
-        drv = self.params.driver
+        self.driver = dict(contract.DRIVER_SERVICES, **self.params.driver)   # swarm.yaml overrides the contract
         for i, c in enumerate(self.drones):
             self.subs.append(rospy.Subscriber(contract.vicon_topic(c.name), TransformStamped, self.on_drone,
                                               callback_args=i, queue_size=5, tcp_nodelay=True))
-            self.subs.append(rospy.Subscriber(drv["drone_health_topic"].format(name=c.name), DroneHealth,
+            self.subs.append(rospy.Subscriber(contract.drone_health_topic(c.name), DroneHealth,
                                               self.on_health, callback_args=i, queue_size=10))
             self.subs.append(rospy.Subscriber(contract.drone_vibration_topic(c.id), VibrationCommand,
                                               self.on_vibration, callback_args=i, queue_size=10))
@@ -242,7 +242,7 @@ class SwarmNode:
 
     # ---- the driver (crazyflie node services), off the control loop -------------------------------------
     def _service_name(self, a):
-        drv = self.params.driver
+        drv = self.driver
         if a.kind == DriverKind.TAKEOFF:
             return drv["takeoff_service"]
         if a.kind == DriverKind.LAND:
