@@ -1,0 +1,497 @@
+"""The cflib driver's own logic in stepped time: a fake Crazyflie link (made by the driver's factory) and a
+fake clock, no UDP, no sleeps. What is checked here is what the driver decides and sends: the extpos token
+bucket, the setpoint keep-alive, timeout, hold and land, the link watchdog, which commands a flight mode
+accepts, the vibromotor's interface choice, gate edges and refusals, and the swarm's isolation of a failing
+drone. tests/unit/test_driver_sim.py and test_driver_faults.py check the same paths end to end against the
+software Crazyflie through the real cflib.
+"""
+import math
+from types import SimpleNamespace
+
+import pytest
+
+from cflib.utils.callbacks import Caller
+from cflib.utils.encoding import compress_quaternion
+
+from dandelion.drivers.base import EventKind, FlightMode, LinkState
+from dandelion.drivers.cflib_drone import CflibDrone
+from dandelion.drivers.cflib_swarm import CflibSwarm
+from dandelion.drivers.config import ConfigError, DriverSettings, load_crazyflies
+from dandelion.drivers.scheduler import GatePlan, Scheduler
+from dandelion.drivers.vibration import VibrationActuator, VibrationMode
+
+TICK_S = 0.01   # the swarm's 100 Hz tick
+STOCK_PARAMS = ("stabilizer.estimator", "commander.enHighLevel", "sound.effect", "sound.freq")
+MODIFIED_PARAMS = STOCK_PARAMS + ("vibro.freq", "vibro.kick", "vibro.brake")
+LOG_VARS = ("stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.yaw",
+            "pm.vbat", "pm.state", "supervisor.info")
+
+
+class Clock:
+    def __init__(self, t_s=100.0):
+        self.t_s = t_s
+
+    def __call__(self):
+        return self.t_s
+
+
+class SteppedScheduler:
+    """The driver's scheduler interface (call_at, call_later) on the pure heap, run by step()."""
+
+    def __init__(self, clock):
+        self.clock, self.heap = clock, Scheduler()
+
+    def call_at(self, t_s, fn, *args):
+        return self.heap.call_at(t_s, fn, *args)
+
+    def call_later(self, delay_s, fn, *args):
+        return self.heap.call_at(self.clock() + delay_s, fn, *args)
+
+    def run_due(self):
+        for job in self.heap.pop_due(self.clock()):
+            job.fn(*job.args)
+
+
+class Toc:
+    """cflib's Toc shape as the driver reads it: toc[group][name]."""
+
+    def __init__(self, names):
+        self.toc = {}
+        for n in names:
+            group, _, var = n.partition(".")
+            self.toc.setdefault(group, {})[var] = object()
+
+
+class Recorder:
+    """Records every method call on it as (t_s, 'part.method', args) into the link's `sent`."""
+
+    def __init__(self, link, part):
+        self._link, self._part = link, part
+
+    def __getattr__(self, method):
+        def call(*args):
+            self._link.sent.append((self._link.clock(), f"{self._part}.{method}", args))
+        return call
+
+
+class FakeParam:
+    def __init__(self, link, names):
+        self.link, self.toc, self.values, self.callbacks = link, Toc(names), {}, {}
+        self.echo = True
+
+    def set_value(self, name, value):
+        self.values[name] = value
+        self.link.sent.append((self.link.clock(), "param", (name, value)))
+        if self.echo:   # the drone echoes the write (here on the caller's thread, at once)
+            for cb in list(self.callbacks.get(name, [])):
+                cb(name, str(value))
+
+    def add_update_callback(self, group, name, cb):
+        self.callbacks.setdefault(f"{group}.{name}", []).append(cb)
+
+    def remove_update_callback(self, group, name, cb):
+        self.callbacks[f"{group}.{name}"].remove(cb)
+
+
+class FakeLog:
+    def __init__(self, names):
+        self.toc, self.blocks = Toc(names), []
+
+    def add_config(self, lc):
+        lc.cf = SimpleNamespace(link=None)   # LogConfig.start then sends nothing
+        self.blocks.append(lc)
+
+    def deliver(self, block_name, data):
+        lc = next(b for b in self.blocks if b.name == block_name)
+        lc.data_received_cb.call(0, data, lc)
+
+
+class FakeCrazyflie:
+    """The part of cflib's Crazyflie the driver uses. open_link answers at once: `answer` = "ok" | "refuse"."""
+
+    def __init__(self, clock, params=STOCK_PARAMS, log_vars=LOG_VARS, answer="ok"):
+        self.clock, self.answer, self.sent, self.link, self.closed = clock, answer, [], None, 0
+        self.connected, self.fully_connected = Caller(), Caller()
+        self.connection_failed, self.connection_lost, self.packet_received = Caller(), Caller(), Caller()
+        self.param, self.log = FakeParam(self, params), FakeLog(log_vars)
+        for part in ("commander", "high_level_commander", "extpos", "supervisor"):
+            setattr(self, part, Recorder(self, part))
+
+    def open_link(self, uri):
+        if self.answer == "refuse":
+            self.connection_failed.call(uri, "Connection refused\nmore")
+            return
+        self.link = object()
+        self.connected.call(uri)
+        self.fully_connected.call(uri)
+
+    def close_link(self):
+        self.link, self.closed = None, self.closed + 1
+
+    def packet(self):
+        self.packet_received.call(SimpleNamespace())
+
+    def calls(self, what, since_s=-math.inf):
+        return [(t, args) for t, name, args in self.sent if name == what and t >= since_s]
+
+    def writes(self, param, since_s=-math.inf):
+        return [(t, args[1]) for t, args in self.calls("param", since_s) if args[0] == param]
+
+
+class Factory:
+    """The driver's factory idiom: construct(uri) -> a Crazyflie; here fakes, kept by uri."""
+
+    def __init__(self, clock, **per_uri):
+        self.clock, self.per_uri, self.made = clock, per_uri, {}
+
+    def construct(self, uri):
+        self.made[uri] = FakeCrazyflie(self.clock, **self.per_uri.get(uri, {}))
+        return self.made[uri]
+
+
+def config(n=1):
+    return load_crazyflies("test", data={"crazyflies": [
+        {"id": i + 1, "channel": 80, "initialPosition": [0.6 * i, 0, 0], "uri": f"udp://127.0.0.1:{19900 + i}"}
+        for i in range(n)]})
+
+
+class Rig:
+    """One CflibDrone on a fake link, a fake clock and a stepped scheduler; `events` collects its events."""
+
+    def __init__(self, connect=True, **kw):
+        fake = {k: kw.pop(k) for k in ("params", "log_vars", "answer") if k in kw}
+        self.clock = Clock()
+        self.sched = SteppedScheduler(self.clock)
+        self.events = []
+        cfg = config(1).crazyflies[0]
+        self.factory = Factory(self.clock, **{cfg.uri: fake})
+        self.drone = CflibDrone(cfg, DriverSettings(**kw), self.sched, self.events.append, self.clock, self.factory)
+        self.cf = self.factory.made[cfg.uri]
+        if connect:
+            assert self.drone.connect(), self.events
+
+    def step(self, duration_s, packets=True):
+        """Advance time in 10 ms ticks: scheduler jobs, then the drone's tick; the drone's log packets arrive
+        every tick unless packets=False (a hung peer)."""
+        end = self.clock.t_s + duration_s - 1e-9
+        while self.clock.t_s < end:
+            self.clock.t_s = round(self.clock.t_s + TICK_S, 9)
+            if packets and self.cf.link is not None:
+                self.cf.packet()
+            self.sched.run_due()
+            self.drone.tick(self.clock.t_s)
+
+    def kinds(self):
+        return [e.kind for e in self.events]
+
+    def take_off(self):
+        assert self.drone.takeoff(0.5, 1.0)
+        self.step(1.0)
+        assert self.drone.mode is FlightMode.HOVER
+
+
+# ------------------------------------------------------------------ connect
+def test_connect_sets_kalman_and_hl_commander_confirmed_and_starts_both_log_blocks():
+    r = Rig()
+    assert r.cf.param.values["stabilizer.estimator"] == 2 and r.cf.param.values["commander.enHighLevel"] == 1
+    blocks = {lc.name: [v.name for v in lc.variables] + list(lc.default_fetch_as) for lc in r.cf.log.blocks}
+    assert blocks["dandelion_pose"] == ["stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.yaw"]
+    assert blocks["dandelion_status"] == ["pm.vbat", "pm.state", "supervisor.info"]
+    assert r.kinds() == [EventKind.CONNECTED] and r.drone.monitor.link_state is LinkState.UP
+    assert r.drone.health().vibration_actuator == "stock"
+
+
+def test_a_refused_link_fails_with_its_reason_and_is_closed():
+    r = Rig(connect=False, answer="refuse")
+    assert r.drone.connect() is False
+    assert r.drone.monitor.link_state is LinkState.FAILED and r.cf.closed == 1
+    assert r.kinds() == [EventKind.CONNECT_FAILED] and r.events[0].message.endswith("Connection refused")
+
+
+def test_a_param_write_without_echo_fails_within_its_timeout_and_the_connect_still_completes():
+    r = Rig(connect=False, param_set_timeout_s=0.01)
+    r.cf.param.echo = False
+    assert r.drone.connect()
+    failed = [e.message for e in r.events if e.kind is EventKind.COMMAND_FAILED]
+    assert any("stabilizer.estimator=2: no echo" in m for m in failed), failed
+
+
+def test_pose_log_gives_position_and_yaw_and_decodes_the_compressed_quaternion():
+    r = Rig()
+    r.cf.log.deliver("dandelion_pose", {"stateEstimate.x": 1.0, "stateEstimate.y": 2.0, "stateEstimate.z": 0.5,
+                                        "stateEstimate.yaw": 90.0})
+    p = r.drone.pose()
+    assert p.position_m == (1.0, 2.0, 0.5) and p.quaternion == pytest.approx((0, 0, math.sqrt(0.5), math.sqrt(0.5)))
+    q = (0.1, -0.2, 0.3, math.sqrt(1 - 0.14))
+    r.cf.log.deliver("dandelion_pose", {"stateEstimate.x": 0.0, "stateEstimate.y": 0.0, "stateEstimate.z": 0.0,
+                                        "stateEstimateZ.quat": compress_quaternion(q)})
+    assert r.drone.pose().quaternion == pytest.approx(q, abs=0.01)
+
+
+# ------------------------------------------------------------------ extpos token bucket
+def test_extpos_bucket_passes_a_jittery_mocap_at_the_rate_at_once():
+    r = Rig(extpos_rate_hz=100.0)
+    sent = 0
+    for k in range(100):   # 100 Hz on average, alternately 5 ms early and late
+        r.clock.t_s += 0.005 if k % 2 else 0.015
+        assert r.drone.send_extpose((0.1, 0.2, 0.3), (0, 0, 0, 1))
+        sent = len(r.cf.calls("extpos.send_extpose"))
+        assert sent == k + 1, k       # each one out in the call itself, none held
+    assert r.drone.counters["extpos"] == 100
+
+
+def test_extpos_bucket_thins_a_faster_mocap_and_the_held_pose_goes_out_on_the_next_tick():
+    r = Rig(extpos_rate_hz=100.0)
+    t0 = r.clock.t_s
+    for k in range(300):   # 300 Hz for 1 s
+        r.clock.t_s = t0 + k / 300.0
+        r.drone.send_extpose((k, 0, 0), (0, 0, 0, 1))
+        if k % 3 == 2:
+            r.drone.tick(r.clock.t_s)
+    out = r.cf.calls("extpos.send_extpose")
+    # At most rate x elapsed + the 2-token bucket; and the rate is used (within a tick of it).
+    assert 98 <= len(out) <= 100 * 1.0 + 2, len(out)
+    # The last pose offered is held, not lost: the next tick after a token is free sends it.
+    r.clock.t_s += 0.02
+    r.drone.tick(r.clock.t_s)
+    assert r.cf.calls("extpos.send_extpose")[-1][1][0] == 299
+
+
+def test_extpos_drops_and_counts_nan_and_non_unit_quaternions_and_normalises_near_unit_ones():
+    r = Rig()
+    assert not r.drone.send_extpose((math.nan, 0, 0), (0, 0, 0, 1))
+    assert not r.drone.send_extpose((0, 0, 0), (0, 0, 0, 3.0))
+    assert not r.drone.send_extpose((0, 0), (0, 0, 0, 1))
+    assert r.drone.counters["extpos_dropped"] == 3 and not r.cf.calls("extpos.send_extpose")
+    assert r.drone.send_extpose((0, 0, 0), (0, 0, 0, 1.02))
+    assert r.cf.calls("extpos.send_extpose")[0][1][3:] == pytest.approx((0, 0, 0, 1.0))
+
+
+# ------------------------------------------------------------------ setpoints: gating, keep-alive, timeout
+def test_streams_are_refused_until_takeoff_while_landing_and_after_an_emergency_stop():
+    r = Rig()
+    assert r.drone.send_setpoint((0, 0, 0.5)) is False                     # idle on the ground
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, 0.5)) and r.drone.mode is FlightMode.STREAMING
+    assert r.drone.land(1.0)
+    # Streaming was in control: notify-setpoint-stop goes out before the HL land.
+    assert [n for _, n, _ in r.cf.sent[-2:]] == ["commander.send_notify_setpoint_stop", "high_level_commander.land"]
+    assert r.drone.send_setpoint((0, 0, 0.5)) is False and r.drone.mode is FlightMode.LANDING
+    r.step(1.0)
+    assert r.drone.mode is FlightMode.IDLE
+    r.take_off()
+    r.drone.emergency_stop()
+    assert [n for _, n, _ in r.cf.sent[-3:]] == ["supervisor.send_emergency_stop", "commander.send_stop_setpoint",
+                                                 "high_level_commander.stop"]
+    assert r.drone.mode is FlightMode.STOPPED and r.drone.send_setpoint((0, 0, 0.5)) is False
+    assert EventKind.EMERGENCY_STOP in r.kinds()
+
+
+def test_malformed_and_out_of_range_setpoints_are_refused_with_an_event():
+    r = Rig()
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, math.inf)) is False
+    assert r.drone.send_setpoint((0, 0)) is False
+    assert r.drone.send_setpoint("abc") is False
+    assert r.drone.send_setpoint((0, 0, 0.5), (33.0, 0, 0), mode="full_state") is False   # int16 mm/s would wrap
+    assert r.kinds().count(EventKind.COMMAND_FAILED) == 4
+    assert r.drone.takeoff(-1, 1.0) is False and r.drone.land(0.0) is False
+    assert r.drone.send_setpoint((0, 0, 0.5), (31.0, 0, 0), mode="full_state")
+    assert r.cf.calls("commander.send_full_state_setpoint")[-1][1][1] == (31.0, 0, 0)
+
+
+def test_keepalive_resends_the_latest_setpoint_only_when_none_went_out():
+    r = Rig(setpoint_rate_hz=100.0, setpoint_timeout_s=0.5)
+    r.take_off()
+    # The caller streams at 100 Hz, between the ticks: every tick finds a fresh send, the keep-alive adds nothing.
+    for _ in range(50):
+        r.clock.t_s += TICK_S / 2
+        r.drone.send_setpoint((0.1, 0, 0.5))
+        r.clock.t_s += TICK_S / 2
+        r.drone.tick(r.clock.t_s)
+    assert r.drone.counters["keepalive"] == 0
+    # The caller slows to 10 Hz: the tick re-sends the latest at 100 Hz in between, so the firmware's 0.5 s
+    # setpoint watchdog never starves.
+    t0 = r.clock.t_s
+    for _ in range(4):
+        r.drone.send_setpoint((0.2, 0, 0.5))
+        r.step(0.1)
+    sent = r.cf.calls("commander.send_position_setpoint", since_s=t0)
+    # 4 from the caller, and the keep-alive on each of the 40 ticks (each 10 ms after the previous send).
+    assert len(sent) == 44 and r.drone.counters["keepalive"] == 40
+    assert {args for _, args in sent} == {(0.2, 0, 0.5, 0.0)}
+    gaps = [b[0] - a[0] for a, b in zip(sent, sent[1:])]
+    assert max(gaps) == pytest.approx(TICK_S, abs=1e-6)
+
+
+def test_setpoints_stop_hold_at_the_last_one_then_land():
+    r = Rig(setpoint_timeout_s=0.3, hold_land_timeout_s=1.0, land_duration_s=2.0)
+    r.take_off()
+    r.drone.send_setpoint((0.4, -0.2, 0.6), yaw_deg=90.0)
+    t_last = r.clock.t_s
+    r.step(0.3)
+    assert r.drone.mode is FlightMode.STREAMING            # not before the timeout
+    r.step(TICK_S)
+    ev = r.events[-1]
+    assert ev.kind is EventKind.SETPOINT_TIMEOUT and ev.t_s - t_last == pytest.approx(0.31)
+    assert r.drone.mode is FlightMode.HOLD
+    goto = r.cf.sent[-1][2]
+    assert [n for _, n, _ in r.cf.sent[-2:]] == ["commander.send_notify_setpoint_stop", "high_level_commander.go_to"]
+    assert goto == pytest.approx((0.4, -0.2, 0.6, math.pi / 2, 1.0))        # hover where it was told to be
+    r.step(1.0)
+    assert r.drone.mode is FlightMode.HOLD
+    r.step(TICK_S)
+    assert r.kinds()[-1] is EventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
+    assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 2.0)
+    assert r.kinds().count(EventKind.AUTO_LAND) == 1
+
+
+def test_battery_critical_lands_from_the_scheduler_not_from_cflibs_thread():
+    r = Rig(land_duration_s=1.5)
+    r.take_off()
+    for _ in range(3):   # three consecutive samples below battery_critical_v
+        r.cf.log.deliver("dandelion_status", {"pm.vbat": 3.0, "pm.state": 0, "supervisor.info": 0})
+    assert EventKind.BATTERY_CRITICAL in r.kinds() and not r.cf.calls("high_level_commander.land")
+    r.step(TICK_S)
+    assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 1.5)
+    assert r.kinds()[-1] is EventKind.AUTO_LAND
+
+
+# ------------------------------------------------------------------ the link watchdog
+def test_watchdog_declares_a_silent_link_dead_restores_it_and_a_lost_link_forgets_the_stream():
+    r = Rig(link_timeout_s=0.5)
+    r.take_off()
+    r.step(1.0)
+    assert r.drone.monitor.link_state is LinkState.UP
+    t_quiet = r.clock.t_s
+    r.step(0.5, packets=False)
+    assert EventKind.LINK_DEAD not in r.kinds()
+    r.step(TICK_S, packets=False)
+    dead = [e for e in r.events if e.kind is EventKind.LINK_DEAD]
+    assert len(dead) == 1 and dead[0].t_s - t_quiet == pytest.approx(0.51)
+    r.step(1.0, packets=False)
+    assert r.kinds().count(EventKind.LINK_DEAD) == 1                       # reported once, not every tick
+    assert r.drone.usable                                                  # a dead link is still open
+    r.step(TICK_S)
+    assert r.kinds()[-1] is EventKind.LINK_RESTORED and r.drone.monitor.link_state is LinkState.UP
+    r.drone.send_setpoint((0, 0, 0.5))
+    r.cf.connection_lost.call(r.drone.uri, "Connection refused")
+    assert r.kinds()[-1] is EventKind.LINK_LOST and r.drone.mode is FlightMode.IDLE
+    n = len(r.cf.sent)
+    r.step(1.0, packets=False)
+    assert len(r.cf.sent) == n and EventKind.SETPOINT_TIMEOUT not in r.kinds()   # nothing sent on a lost link
+
+
+# ------------------------------------------------------------------ the vibromotor
+def effect_edges(r, since_s):
+    return [(round(t - since_s, 6), v == 12) for t, v in r.cf.writes("sound.effect", since_s)]
+
+
+def test_stock_firmware_tone_from_5_hz_with_a_timed_off():
+    r = Rig()
+    t0 = r.clock.t_s
+    assert r.drone.set_vibration(True, 100.0, 0.3) == "firmware"
+    assert r.cf.writes("sound.freq", t0) == [(t0, 100)] and effect_edges(r, t0) == [(0.0, True)]
+    assert r.drone.health().vibration_mode == "firmware"
+    r.step(0.3)
+    assert effect_edges(r, t0) == [(0.0, True), (0.3, False)] and r.drone.vibration_mode is VibrationMode.OFF
+    assert r.drone.set_vibration(True, 5.0) == "firmware"
+    assert r.drone.set_vibration(True, 70000.0) == "refused"
+
+
+def test_stock_gate_edges_at_t0_plus_k_over_2f_on_the_carrier_and_a_new_command_cancels():
+    r = Rig()
+    t0 = r.clock.t_s
+    assert r.drone.set_vibration(True, 3.3, 1.0) == "gated"
+    assert r.cf.writes("sound.freq", t0) == [(t0, 4000)]
+    r.step(1.2)
+    plan = [(round(t - t0, 6), on) for t, on in GatePlan(t0, 3.3, 1.0).edges()]
+    assert [on for _, on in plan] == [True, False] * 4 and plan[-1][0] == pytest.approx(1.0)
+    got = effect_edges(r, t0)
+    assert [on for _, on in got] == [on for _, on in plan]
+    # Each edge on the first 10 ms tick at or after its planned time (absolute times: no drift).
+    assert all(0 <= t - tp < TICK_S + 1e-9 for (t, _), (tp, _) in zip(got, plan)), (got, plan)
+    assert [on for _, on, _ in r.drone.vibration_sent] == [on for _, on in plan]
+    assert r.drone.vibration_mode is VibrationMode.OFF
+    t1 = r.clock.t_s
+    assert r.drone.set_vibration(True, 2.0) == "gated"
+    r.step(0.1)
+    assert r.drone.set_vibration(False) == "off"
+    r.step(1.0)
+    # The gate's first edge is a scheduler job (here: the next 10 ms tick); nothing of the 2 Hz gate after off.
+    assert effect_edges(r, t1) == [(0.01, True), (0.1, False)]
+
+
+def test_modified_firmware_one_write_per_switch_its_range_and_its_drive_shaping():
+    r = Rig(params=MODIFIED_PARAMS, vibration_kick_ms=0, vibration_brake_ms=25)
+    assert r.drone.vibration_actuator is VibrationActuator.MODIFIED
+    assert (r.cf.param.values["vibro.kick"], r.cf.param.values["vibro.brake"]) == (0, 25)
+    assert "vibro.kick=0 ms, vibro.brake=25 ms" in r.events[0].message
+    t0 = r.clock.t_s
+    assert r.drone.set_vibration(True, 3.3, 0.4) == "modified"
+    r.step(0.5)
+    assert r.cf.writes("vibro.freq", t0) == [(t0, 3.3), (pytest.approx(t0 + 0.4), 0.0)]
+    assert not r.cf.writes("sound.effect") and not r.cf.writes("sound.freq")
+    for bad in (0.2, 600.0, math.nan, -1.0):
+        assert r.drone.set_vibration(True, bad, 0.2) == "refused", bad
+    assert len(r.cf.writes("vibro.freq")) == 2
+    assert any("0.2 Hz outside the modified firmware's 0.5..500 Hz" in e.message for e in r.events)
+    with pytest.raises(ConfigError, match="vibration_kick_ms"):
+        DriverSettings.from_dict("t", {"vibration_kick_ms": 1500})
+
+
+def test_vibration_actuator_setting_forces_stock_or_requires_modified():
+    r = Rig(params=MODIFIED_PARAMS, vibration_actuator="stock")
+    assert r.drone.health().vibration_actuator == "stock" and "forced by vibration_actuator=stock" in r.events[0].message
+    assert "vibro.kick" not in r.cf.param.values                             # stock: nothing to shape
+    assert r.drone.set_vibration(True, 3.3) == "gated" and not r.cf.writes("vibro.freq")
+    r = Rig(params=STOCK_PARAMS, vibration_actuator="modified")
+    assert r.drone.health().vibration_actuator == "none"
+    assert any("vibro.freq is not in the param TOC" in e.message for e in r.events)
+    n = len(r.cf.sent)
+    assert r.drone.set_vibration(True, 8.0) == "unavailable" and len(r.cf.sent) == n
+    r = Rig(params=STOCK_PARAMS[:2])
+    assert r.drone.health().vibration_actuator == "none" and r.drone.set_vibration(True, 8.0) == "unavailable"
+
+
+def test_emergency_stop_cancels_the_gate_and_switches_the_motor_off_from_the_scheduler():
+    r = Rig()
+    t0 = r.clock.t_s
+    r.drone.set_vibration(True, 3.3)
+    r.step(0.05)
+    r.drone.emergency_stop()
+    assert effect_edges(r, t0) == [(0.01, True)]                          # not from the caller's thread
+    r.step(1.0)
+    assert effect_edges(r, t0) == [(0.01, True), (0.06, False)] and r.drone.vibration_mode is VibrationMode.OFF
+
+
+def test_vibration_without_a_link_and_bad_arguments():
+    r = Rig(connect=False)
+    assert r.drone.set_vibration(True, 8.0) == "unavailable"
+    r = Rig()
+    assert r.drone.set_vibration(True, "fast") == "refused"
+    assert r.drone.set_vibration(True, 5.0, -1) == "refused" and r.drone.set_vibration(True, 0.0) == "refused"
+    assert f"{VibrationMode.GATED}" == "gated" and str(VibrationMode.REFUSED) == "refused"
+
+
+# ------------------------------------------------------------------ the swarm
+def test_swarm_connects_through_the_factory_and_one_refused_drone_does_not_stop_the_others():
+    clock = Clock()
+    cfg = config(3)
+    factory = Factory(clock, **{cfg.crazyflies[1].uri: {"answer": "refuse"}})
+    swarm = CflibSwarm(cfg, DriverSettings(), clock, factory=factory)
+    try:
+        events = []
+        swarm.add_listener(lambda ev: 1 / 0)          # a failing listener is logged, not fatal
+        swarm.add_listener(events.append)
+        assert swarm.connect() == {"cf1": True, "cf2": False, "cf3": True}
+        assert sorted((e.drone, e.kind) for e in events) == [
+            ("cf1", EventKind.CONNECTED), ("cf2", EventKind.CONNECT_FAILED), ("cf3", EventKind.CONNECTED)]
+        assert swarm.events.qsize() == 3
+        factory.made[cfg.crazyflies[1].uri].answer = "ok"
+        assert swarm.reconnect() == {"cf2": True}
+        assert set(swarm.takeoff(0.5, 1.0).values()) == {True}
+        assert all(f.calls("high_level_commander.takeoff") == [(clock.t_s, (0.5, 1.0))] for f in factory.made.values())
+    finally:
+        swarm.close()
+    assert all(f.closed for f in factory.made.values())
