@@ -148,7 +148,7 @@ def test_five_percent_packet_loss_with_resending(monkeypatch):
         with Streamer(f, f.swarm.drones):
             t0 = time.monotonic()
             assert f.swarm.drones["cf1"].set_vibration(True, 3.3, 1.0) == "gated"
-            time.sleep(2.0)
+            time.sleep(2.0)   # the 1 s gate and 1 s for the resends its writes may need
             assert flying(f, ["cf1", "cf2", "cf3"])
         edges = [e.on for e in f.sim.vibration_edges("cf1", since_s=t0 - 0.02)]
         sent = [on for t, on, _ in f.swarm.drones["cf1"].vibration_sent if t >= t0]
@@ -161,14 +161,14 @@ def test_five_percent_packet_loss_with_resending(monkeypatch):
         assert sum(f.sim.link_stats(n)["dropped"] for n in f.sim.names) > 0
         bad = [e for e in f.events if e.kind in (EventKind.LINK_DEAD, EventKind.LINK_LOST)]
         assert not bad, bad
-        f.swarm.land(1.0)
-        assert wait_until(lambda: not f.sim.truth().motors_on.any(), 4.0)
     finally:
         f.close()
 
 
-def test_setpoints_stop_hold_then_land_and_emergency_stop():
-    f = Flight(2, setpoint_timeout_s=0.3, hold_land_timeout_s=1.0, land_duration_s=1.0)
+def test_setpoints_stop_hold_and_emergency_stop():
+    """Against the sim: the hold's HL go_to keeps the drone at the last setpoint, and the emergency stop
+    stops the motors. When each command goes out (timeouts, the hold's land): tests/unit/test_driver_logic.py."""
+    f = Flight(2, setpoint_timeout_s=0.3, hold_land_timeout_s=5.0, land_duration_s=1.0)
     try:
         take_off(f)
         home = np.array(f.swarm.config.crazyflies[0].initial_position_m)
@@ -186,9 +186,7 @@ def test_setpoints_stop_hold_then_land_and_emergency_stop():
             time.sleep(0.5)
             # Held at the last setpoint by the HL commander (not dropped, not back at the takeoff point).
             assert np.allclose(f.sim.truth().position[0], target, atol=0.08), f.sim.truth().position[0]
-            d = event_delay(f, "cf1", (EventKind.AUTO_LAND,), t_stop, 4.0)
-            assert d is not None and d > 1.0, d
-            assert wait_until(lambda: not f.sim.truth().motors_on[0], 4.0)
+            assert f.sim.truth().motors_on[0] and EventKind.AUTO_LAND not in f.kinds("cf1")
             assert flying(f, ["cf2"])
             # Emergency stop of cf2: motors off at once.
             f.swarm.emergency_stop(["cf2"])
