@@ -432,9 +432,13 @@ def test_modified_firmware_one_write_per_switch_its_range_and_its_drive_shaping(
     r.step(0.5)
     assert r.cf.writes("vibro.freq", t0) == [(t0, 3.3), (pytest.approx(t0 + 0.4), 0.0)]
     assert not r.cf.writes("sound.effect") and not r.cf.writes("sound.freq")
+    t1 = r.clock.t_s
+    assert r.drone.set_vibration(True, 8.0) == "modified" and r.drone.health().vibration_freq_hz == 8.0
+    assert r.drone.set_vibration(False) == "off" and r.drone.health().vibration_mode == "off"
+    assert r.cf.writes("vibro.freq", t1) == [(t1, 8.0), (t1, 0.0)]
     for bad in (0.2, 600.0, math.nan, -1.0):
         assert r.drone.set_vibration(True, bad, 0.2) == "refused", bad
-    assert len(r.cf.writes("vibro.freq")) == 2
+    assert len(r.cf.writes("vibro.freq")) == 4
     assert any("0.2 Hz outside the modified firmware's 0.5..500 Hz" in e.message for e in r.events)
     with pytest.raises(ConfigError, match="vibration_kick_ms"):
         DriverSettings.from_dict("t", {"vibration_kick_ms": 1500})
