@@ -205,11 +205,12 @@ def test_mocap_reaches_the_estimator_as_extpos(flight3):
     assert np.allclose(fw.extpos, truth.position[0] + offset, atol=0.01)
     assert np.allclose(truth.estimate[0], truth.position[0] + offset, atol=0.02)
     assert np.allclose(d.pose().position_m, truth.position[0] + offset, atol=0.03)
-    # Every pose the driver counts as sent reached the firmware, and the bucket thinned the 200 Hz to at
-    # most its 100 Hz (the bucket's arithmetic: tests/unit/test_driver_logic.py).
+    # Every pose the driver counts as sent reached the firmware, and never more than the bucket allows
+    # (100 Hz x elapsed + 2 tokens + the held pose; its arithmetic: tests/unit/test_driver_logic.py). On a
+    # loaded machine this loop may offer less than 100 Hz, so thinning itself is not asserted here.
     forwarded = fw.extpos_count - count0
     assert forwarded == d.counters["extpos"]
-    assert 0 < forwarded <= 100.0 * elapsed + 3 and forwarded < n_sent, (forwarded, n_sent, elapsed)
+    assert 0 < forwarded <= min(n_sent, 100.0 * elapsed + 3), (forwarded, n_sent, elapsed)
 
 
 # The sim's sound task runs on a 10 ms grid (firmware), a param write takes one UDP round trip, and the
