@@ -26,6 +26,7 @@ class BridgeConfig:
     direct_write: bool = True         # an idle client's frame is written by the thread that made it
     direct_read: bool = True          # a client's message is handled as it is read, not via a task
     cpu_affinity: str = "auto"        # "auto" = one CPU (the last one allowed), "2" or "2,3" = those, "off" = any
+    web: bool = True                  # plain HTTP GETs on the port get the browser lab (docs/browser.md)
     replay_window_s: float = 1.0      # a new topic's first messages reach ROS subscribers connecting this late
 
     def validate(self, source="unity_bridge"):
@@ -60,7 +61,7 @@ class BridgeConfig:
             if not all(isinstance(p, str) for p in v):
                 bad(key, f"must be a list of glob strings, got {v!r}")
             setattr(self, key, tuple(v))
-        for key in ("tcp_quickack", "direct_write", "direct_read"):
+        for key in ("tcp_quickack", "direct_write", "direct_read", "web"):
             if not isinstance(getattr(self, key), bool):
                 bad(key, f"must be true or false, got {getattr(self, key)!r}")
         try:

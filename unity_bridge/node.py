@@ -48,6 +48,7 @@ OPTIONS = [  # (name, type, help)
                            "event loop (lower latency; true/false)"),
     ("direct_read", flag, "handle a client's message as it is read, without waking a task for it "
                           "(lower latency; true/false)"),
+    ("web", flag, "serve the browser lab page to plain HTTP GETs on the same port (true/false)"),
     ("replay_window_s", float, "a new topic's messages of its first N seconds also reach ROS subscribers "
                                "that connect within them (0 = off)"),
     ("cpu_affinity", str, "CPUs the bridge runs on: auto (one: the last allowed), ids like 3 or 2,3, or off "

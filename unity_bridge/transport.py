@@ -21,6 +21,7 @@ from websockets.frames import Frame, Opcode
 from websockets.protocol import State
 
 from .protocol.outbox import Outbox
+from .static_files import StaticFiles
 
 log = logging.getLogger("unity_bridge")
 
@@ -182,6 +183,7 @@ class WebsocketServer:
         self.config = config
         self.server = None
         self.port = None
+        self.static = StaticFiles() if config.web else None
 
     async def start(self):
         cfg = self.config
@@ -201,11 +203,30 @@ class WebsocketServer:
         return self
 
     def _process_request(self, connection, request):
+        if "websocket" not in request.headers.get("Upgrade", "").lower():
+            return self._serve_file(connection, request)
         if self.bridge.client_count() >= self.config.max_clients:
             log.warning("refusing a client: %d clients connected (max_clients)", self.config.max_clients)
             return connection.respond(http.HTTPStatus.SERVICE_UNAVAILABLE,
                                       f"unity_bridge: max_clients ({self.config.max_clients}) reached\n")
         return None
+
+    def _serve_file(self, connection, request):
+        """A plain HTTP GET (no websocket upgrade): the browser lab's files (static_files.py), or 404 when
+        ``web`` is off. websockets answers and closes the connection; no client session is opened."""
+        if self.static is None:
+            status, ctype, body = (http.HTTPStatus.NOT_FOUND, "text/plain; charset=utf-8",
+                                   b"unity_bridge: this is a websocket endpoint (web is off)\n")
+        else:
+            status, ctype, body = self.static.response(request.path)
+        response = connection.respond(status, "")
+        response.body = body
+        for key, value in (("Content-Type", ctype), ("Content-Length", str(len(body))),
+                           ("Cache-Control", "no-cache"), ("X-Content-Type-Options", "nosniff")):
+            if key in response.headers:
+                del response.headers[key]
+            response.headers[key] = value
+        return response
 
     async def _handle(self, ws):
         loop = asyncio.get_running_loop()

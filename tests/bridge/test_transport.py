@@ -42,7 +42,7 @@ def test_every_read_is_acknowledged_at_once():
     assert 0 in plain, "this kernel never delays ACKs here: the contrast the option exists for is gone"
 
 
-@pytest.mark.parametrize("key", ["tcp_quickack", "direct_write", "direct_read"])
+@pytest.mark.parametrize("key", ["tcp_quickack", "direct_write", "direct_read", "web"])
 def test_boolean_options_from_cli_params_and_validation(key):
     opt = "--" + key.replace("_", "-")
     assert getattr(build_config(parse_args([]), lambda name, d: d), key) is True

@@ -1,0 +1,97 @@
+// The virtual environment: the page plays the Unity side. A virtual hand (keyboard, or the scripted demo)
+// is published on /dandelion/hand as HandPosePublisher.cs does (geometry_msgs/PoseStamped, frame "world",
+// at a physics rate of 50 Hz); objects named after surfaces in config/haptics.yaml give proximity
+// (std_msgs/Bool on change, as trigger volumes do) and contact BEGIN/END (dandelion/Contact, direction ""
+// and the hand's velocity, as ContactPublisher.cs sends on collision enter/exit).
+export const TICK_HZ = 50;
+export const PROXIMITY_M = 0.2;     // a trigger volume this far around each object
+export const HAND_START_M = [-0.85, 0.0, 0.7];
+export const OBJECTS = [            // surface (haptics.yaml `surfaces`) -> texture
+  { surface: 'sponge', texture: 'soft', center_m: [-0.5, 0.3, 0.7], size_m: [0.16, 0.16, 0.06] },
+  { surface: 'rubber', texture: 'elastic', center_m: [-0.5, 0.0, 0.7], size_m: [0.16, 0.16, 0.06] },
+  { surface: 'wood', texture: 'rigid', center_m: [-0.5, -0.3, 0.7], size_m: [0.16, 0.16, 0.06] },
+];
+const KEYS = { w: [1, 0, 0], s: [-1, 0, 0], a: [0, 1, 0], d: [0, -1, 0], r: [0, 0, 1], f: [0, 0, -1] };
+
+export function stampNow(nowMs = Date.now()) {
+  return { secs: Math.floor(nowMs / 1000), nsecs: Math.round((nowMs % 1000) * 1e6) };
+}
+
+// Distance from point p to the object's box (0 inside).
+export function boxDistance(o, p) {
+  let d2 = 0;
+  for (let i = 0; i < 3; i++) {
+    const e = Math.max(Math.abs(p[i] - o.center_m[i]) - o.size_m[i] / 2, 0);
+    d2 += e * e;
+  }
+  return Math.sqrt(d2);
+}
+
+export class VirtualEnv {
+  // publish: {hand(msg), proximity(msg), contact(msg)}, each a no-op while disconnected.
+  constructor(publish, onEvent = () => {}) {
+    this.publish = publish;
+    this.onEvent = onEvent;
+    this.pos = HAND_START_M.slice();
+    this.prev = this.pos.slice();
+    this.vel = [0, 0, 0];
+    this.keys = new Set();
+    this.fast = false;
+    this.target = null;          // a point the hand moves to (mouse), or null
+    this.scripted = null;        // (dt) => position, while the demo plays
+    this.near = false;
+    this.touching = null;        // the object in contact, or null
+    this.publishHand = true;
+    this.events = [];            // what was sent: {kind, ...}
+    this.timer = setInterval(() => this.tick(1 / TICK_HZ), 1000 / TICK_HZ);
+  }
+
+  keyDown(k, shift) { if (KEYS[k]) { this.keys.add(k); this.fast = shift; this.target = null; return true; } return false; }
+  keyUp(k) { this.keys.delete(k); }
+  moveTo(p) { this.target = p.slice(); }
+
+  tick(dt) {
+    if (this.scripted) {
+      this.pos = this.scripted(dt);
+    } else if (this.keys.size) {
+      const v = this.fast ? 0.5 : 0.2;
+      for (const k of this.keys) for (let i = 0; i < 3; i++) this.pos[i] += KEYS[k][i] * v * dt;
+    } else if (this.target) {
+      const d = this.target.map((t, i) => t - this.pos[i]), n = Math.hypot(...d), step = 0.2 * dt;
+      if (n <= step) { this.pos = this.target; this.target = null; } else for (let i = 0; i < 3; i++) this.pos[i] += d[i] / n * step;
+    }
+    this.pos[2] = Math.min(Math.max(this.pos[2], 0.2), 1.8);
+    this.vel = this.pos.map((p, i) => (p - this.prev[i]) / dt);
+    this.prev = this.pos.slice();
+    const stamp = stampNow();
+    if (this.publishHand) {
+      this.publish.hand({ header: { stamp, frame_id: 'world' },
+        pose: { position: { x: this.pos[0], y: this.pos[1], z: this.pos[2] }, orientation: { x: 0, y: 0, z: 0, w: 1 } } });
+    }
+    const near = OBJECTS.some((o) => boxDistance(o, this.pos) <= PROXIMITY_M);
+    if (near !== this.near) { this.near = near; this.sendProximity(); }
+    const inside = OBJECTS.find((o) => boxDistance(o, this.pos) === 0) || null;
+    if (inside !== this.touching) {
+      if (this.touching) this.sendContact(1, this.touching, stamp);
+      if (inside) this.sendContact(0, inside, stamp);
+      this.touching = inside;
+    }
+  }
+
+  sendProximity() {
+    this.publish.proximity({ data: this.near });
+    this.events.push({ kind: 'proximity', value: this.near });
+    this.onEvent(`proximity ${this.near}`);
+  }
+
+  // After a reconnection: Unity's trigger state is re-sent so the swarm node knows it.
+  resend() { if (this.near) this.sendProximity(); }
+
+  sendContact(event, o, stamp) {
+    const v = this.vel;
+    this.publish.contact({ header: { stamp, frame_id: 'world' }, event, surface: o.surface, direction: '',
+      hand_velocity: { x: v[0], y: v[1], z: v[2] }, fingers: [] });
+    this.events.push({ kind: 'contact', event, surface: o.surface });
+    this.onEvent(`contact ${event === 0 ? 'BEGIN' : 'END'} ${o.surface} v=(${v.map((x) => x.toFixed(2)).join(', ')})`);
+  }
+}
