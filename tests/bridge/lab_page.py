@@ -1,0 +1,48 @@
+"""A Python handle on lab_page_driver.mjs: the browser lab page in headless Chromium, one command at a time."""
+import json
+import os
+import shutil
+import subprocess
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+NODE = shutil.which("node") or "/usr/bin/node"
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+
+
+class LabPage:
+    def __init__(self, profile_dir):
+        self.proc = subprocess.Popen([NODE, os.path.join(HERE, "lab_page_driver.mjs"), str(profile_dir)], cwd=HERE,
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     env={**os.environ, "CHROMIUM": CHROMIUM})
+
+    def do(self, op, **kw):
+        """Run one command; its value, or AssertionError with the driver's error and the page's console."""
+        self.proc.stdin.write(json.dumps({"op": op, **kw}) + "\n")
+        self.proc.stdin.flush()
+        while True:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise AssertionError(f"the page driver exited: {self.proc.stderr.read()[-3000:]}")
+            if line.startswith("{"):
+                break
+        out = json.loads(line)
+        if not out["ok"]:
+            raise AssertionError(f"{op} {kw}: {out['error']}\nconsole:\n" + "\n".join(out.get("console", [])))
+        return out["value"]
+
+    def text(self, testid):
+        return self.do("eval", js=f"document.querySelector('[data-testid=\"{testid}\"]').textContent")
+
+    def wait_text(self, testid, text, timeout_s=30):
+        return self.do("wait", js=f"document.querySelector('[data-testid=\"{testid}\"]').textContent === "
+                                  f"{json.dumps(text)}", timeout_s=timeout_s)
+
+    def close(self):
+        if self.proc.poll() is None:
+            try:
+                self.proc.stdin.write(json.dumps({"op": "quit"}) + "\n")
+                self.proc.stdin.flush()
+                self.proc.wait(20)
+            except (BrokenPipeError, subprocess.TimeoutExpired):
+                self.proc.kill()
+                self.proc.wait()
