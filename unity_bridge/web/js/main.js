@@ -3,15 +3,13 @@ import * as THREE from 'three';
 import { Connection, bridgeUrl } from './connection.js';
 import { View3D } from './view3d.js';
 import { Panels } from './panels.js';
-import { VirtualEnv, OBJECTS } from './virtual_env.js';
-import { Demo } from './demo.js';
+import { OBJECTS } from './virtual_env.js';
 
 const $ = (id) => document.getElementById(id);
 const view = new View3D($('view3d'));
 const panels = new Panels();
 view.addObjects(OBJECTS);
 
-let pubs = null;            // the publishers of the current connection
 let lastState = null;
 const healthSubs = new Map();
 
@@ -19,6 +17,7 @@ function onUp(ros) {
   healthSubs.clear();
   const conn = lab.conn;
   conn.topic('/dandelion/state', 'dandelion/SwarmState', { queue_length: 1 }).subscribe((m) => {
+    if (!lastState || lastState.state !== m.state) hand.postMessage({ kind: 'state', state: m.state });
     lastState = m;
     panels.onState(m);
     view.updateState(m);
@@ -34,29 +33,31 @@ function onUp(ros) {
   conn.topic('/dandelion/markers', 'visualization_msgs/MarkerArray', { queue_length: 1, throttle_rate: 100 })
     .subscribe((m) => view.updateMarkers(m));
   conn.topic('/dandelion/haptics/played', 'dandelion/HapticsPlayed').subscribe((m) => panels.onHapticsPlayed(m));
-  const hand = conn.topic('/dandelion/hand', 'geometry_msgs/PoseStamped');
-  const proximity = conn.topic('/dandelion/proximity', 'std_msgs/Bool');
-  const contact = conn.topic('/dandelion/contact', 'dandelion/Contact');
-  for (const t of [hand, proximity, contact]) t.advertise();
-  pubs = { hand, proximity, contact };
-  env.resend();
 }
 
 function onStatus(up) {
   const el = $('connection');
   el.textContent = up ? 'connected' : 'disconnected';
   el.classList.toggle('connected', up);
-  if (!up) pubs = null;
 }
 
-const env = new VirtualEnv({
-  hand: (m) => pubs && pubs.hand.publish(m),
-  proximity: (m) => pubs && pubs.proximity.publish(m),
-  contact: (m) => pubs && pubs.contact.publish(m),
-}, (text) => { $('hand-info').textContent = text; });
-const demo = new Demo(env, () => (lastState ? lastState.state : null), () => { $('run-demo').textContent = 'run demo'; });
-const lab = { view, panels, env, demo, conn: null };
+// The virtual hand and objects run in a worker with their own connection (hand_worker.js).
+const hand = new Worker('/js/hand_worker.js', { type: 'module' });
+const lab = { view, panels, conn: null, hand, demoRunning: false, handPos: null, handMaxGapMs: 0 };
 window.lab = lab;
+hand.onmessage = (e) => {
+  const m = e.data;
+  if (m.kind === 'event') $('hand-info').textContent = m.text;
+  else if (m.kind === 'demo') {
+    lab.demoRunning = m.running;
+    $('run-demo').textContent = m.running ? 'stop demo' : 'run demo';
+  } else if (m.kind === 'hand') {
+    lab.handPos = m.pos;
+    lab.handMaxGapMs = m.maxGapMs;
+    view.setVirtualHand(m.pos);
+  }
+};
+hand.postMessage({ kind: 'connect', url: bridgeUrl() });
 lab.conn = new Connection(bridgeUrl(), onUp, onStatus);
 
 // ------------------------------------------------------------------ controls (std_srvs/Trigger services)
@@ -67,7 +68,7 @@ function call(name, type = 'std_srvs/Trigger', req = {}) {
     .catch((e) => { out.textContent = `${name}: ${e.message}`; });
 }
 function emergency() {
-  if (demo.running) demo.stop();
+  hand.postMessage({ kind: 'demo', run: false });
   return call('/dandelion/emergency');
 }
 $('takeoff').onclick = () => call('/dandelion/takeoff');
@@ -75,12 +76,8 @@ $('land').onclick = () => call('/dandelion/land');
 $('reset').onclick = () => call('/dandelion/reset');
 $('emergency').onclick = emergency;
 $('topology').onchange = (e) => call('/dandelion/set_topology', 'dandelion/SetTopology', { topology: e.target.value });
-$('run-demo').onclick = () => {
-  if (demo.running) { demo.stop(); return; }
-  demo.start();
-  $('run-demo').textContent = 'stop demo';
-};
-$('publish-hand').onchange = (e) => { env.publishHand = e.target.checked; };
+$('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning });
+$('publish-hand').onchange = (e) => hand.postMessage({ kind: 'publishHand', on: e.target.checked });
 
 function syncTopology(name) {
   const sel = $('topology');
@@ -92,9 +89,9 @@ function syncTopology(name) {
 document.addEventListener('keydown', (e) => {
   if (e.key === 'Escape') { e.preventDefault(); emergency(); return; }
   if (e.target.tagName === 'SELECT' || e.target.tagName === 'INPUT') return;
-  if (env.keyDown(e.key.toLowerCase(), e.shiftKey)) e.preventDefault();
+  hand.postMessage({ kind: 'keydown', key: e.key.toLowerCase(), shift: e.shiftKey });
 });
-document.addEventListener('keyup', (e) => env.keyUp(e.key.toLowerCase()));
+document.addEventListener('keyup', (e) => hand.postMessage({ kind: 'keyup', key: e.key.toLowerCase() }));
 
 // Double-click in the view: the hand moves there, at its height.
 view.renderer.domElement.addEventListener('dblclick', (e) => {
@@ -103,7 +100,10 @@ view.renderer.domElement.addEventListener('dblclick', (e) => {
   const ray = new THREE.Raycaster();
   ray.setFromCamera(ndc, view.camera);
   const hit = new THREE.Vector3();
-  if (ray.ray.intersectPlane(new THREE.Plane(new THREE.Vector3(0, 0, 1), -env.pos[2]), hit)) env.moveTo([hit.x, hit.y, env.pos[2]]);
+  const z = lab.handPos ? lab.handPos[2] : 0.7;
+  if (ray.ray.intersectPlane(new THREE.Plane(new THREE.Vector3(0, 0, 1), -z), hit)) {
+    hand.postMessage({ kind: 'moveTo', pos: [hit.x, hit.y, z] });
+  }
 });
 
-setInterval(() => { panels.drawPlot(); view.setVirtualHand(env.pos); }, 100);
+setInterval(() => panels.drawPlot(), 200);

@@ -103,7 +103,7 @@ export class Panels {
     const planned = msg.planned_onset_s.map(fmt).join(' ');
     const sent = msg.sent_onset_s.map(fmt).join(' ');
     li.dataset.pattern = msg.pattern;
-    li.textContent = `${msg.pattern || '(refused)'} ${msg.texture}/${msg.direction} ${msg.freq_hz} Hz ` +
+    li.textContent = `${msg.pattern || '(refused)'} ${msg.texture}/${msg.direction} ${+msg.freq_hz.toPrecision(3)} Hz ` +
       `[${msg.fingers.join(',')}] planned ${planned} sent ${sent}`;
     this.hapticsLog.appendChild(li);
     this.hapticsLog.scrollTop = this.hapticsLog.scrollHeight;

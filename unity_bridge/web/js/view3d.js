@@ -30,7 +30,8 @@ function setLabel(sprite, text) {
 export class View3D {
   constructor(el) {
     this.el = el;
-    this.renderer = new THREE.WebGLRenderer({ antialias: true });
+    this.renderer = new THREE.WebGLRenderer({ antialias: false });
+    this.renderer.setPixelRatio(1);
     el.appendChild(this.renderer.domElement);
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0x15181c);
@@ -65,7 +66,18 @@ export class View3D {
     this.frames = 0;
     window.addEventListener('resize', () => this.resize());
     this.resize();
-    const loop = () => { this.render(); requestAnimationFrame(loop); };
+    // Rendering takes at most a third of the main thread: software WebGL (headless, no GPU) can need
+    // 100+ ms a frame on a loaded machine, and the topics and controls must stay responsive meanwhile.
+    this.nextRenderMs = 0;
+    this.renderMs = 0;
+    const loop = (now) => {
+      requestAnimationFrame(loop);
+      if (now < this.nextRenderMs) return;
+      const t0 = performance.now();
+      this.render();
+      this.renderMs = performance.now() - t0;
+      this.nextRenderMs = t0 + 3 * this.renderMs;
+    };
     requestAnimationFrame(loop);
   }
 

@@ -51,6 +51,9 @@ export class VirtualEnv {
   moveTo(p) { this.target = p.slice(); }
 
   tick(dt) {
+    const nowMs = performance.now();
+    if (this.lastTickMs !== undefined) this.maxGapMs = Math.max(this.maxGapMs || 0, nowMs - this.lastTickMs);
+    this.lastTickMs = nowMs;
     if (this.scripted) {
       this.pos = this.scripted(dt);
     } else if (this.keys.size) {
