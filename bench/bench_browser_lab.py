@@ -1,0 +1,188 @@
+"""Browser lab benchmark: the page's frame rate in headless Chromium with 10 drones in /dandelion/state at
+100 Hz, and a ROS#-style client's ping-pong round trip through the bridge with and without the page
+connected. Prints measured figures and ratios; never fails on time.
+
+  1. fps: frames the page's three.js view rendered per second of wall time (window.lab.view.frames), and
+     /dandelion/state messages it received per second, over --window-s, with a ROS node publishing a
+     10-drone SwarmState at 100 Hz (plus /dandelion/markers at 10 Hz);
+  2. ping-pong: a websockets client sending ROS#'s frames (binary JSON) publishes /bench/ping, a rospy
+     node echoes it on /bench/pong, p50/p99 over --pings, in alternating batches without the page, with
+     the page connected (its subscriptions and its 50 Hz hand stream), and without it again.
+Targets (the issue): >= 30 frames/s; p99 with the page no more than 0.2 ms above without.
+Software WebGL (no GPU) renders on the CPU: on a shared 2-core machine the fps mostly measures the load.
+
+Usage: python bench/bench_browser_lab.py [--pings 3000] [--batches 3] [--window-s 10]
+(starts its own roscore, publisher/echo node and bridge on free ports, stops them afterwards)
+"""
+import argparse
+import asyncio
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, "tests", "bridge"))
+TARGET = {"fps": 30.0, "p99_rise_ms": 0.2}
+
+
+def ros_side():
+    """The ROS side, in a subprocess: SwarmState with 10 drones at 100 Hz, markers at 10 Hz, ping echo."""
+    import rospy
+    from std_msgs.msg import String
+    from visualization_msgs.msg import Marker, MarkerArray
+    from geometry_msgs.msg import Point
+    from dandelion.msg import DroneState, SwarmState
+    import math
+    rospy.init_node("bench_browser_lab_ros")
+    pong = rospy.Publisher("/bench/pong", String, queue_size=100, tcp_nodelay=True)
+    rospy.Subscriber("/bench/ping", String, pong.publish, queue_size=100, tcp_nodelay=True)
+    state = rospy.Publisher("/dandelion/state", SwarmState, queue_size=10)
+    markers = rospy.Publisher("/dandelion/markers", MarkerArray, queue_size=2)
+    rate, k = rospy.Rate(100), 0
+    print("ros side ready", flush=True)
+    while not rospy.is_shutdown():
+        t = k / 100.0
+        m = SwarmState(state="FOLLOW", topology="star", last_event="approach_done", hand_valid=True)
+        m.header.stamp = rospy.Time.now()
+        m.hand.position.x, m.hand.position.y, m.hand.position.z = -0.5, 0.1 * math.sin(t), 0.7
+        m.hand.orientation.w = 1.0
+        for i in range(10):
+            a = 2 * math.pi * i / 10 + 0.2 * t
+            d = DroneState(name=f"cf{i + 1}", id=i + 1, finger=f"f{i}", link_up=True, vibrating=(k // 50 + i) % 3 == 0,
+                           vibration_freq_hz=8.0)
+            d.position.x, d.position.y, d.position.z = -0.5 + 0.4 * math.cos(a), 0.4 * math.sin(a), 0.9
+            d.setpoint = d.position
+            d.error.x = 0.01 * math.sin(t + i)
+            m.drones.append(d)
+        state.publish(m)
+        if k % 10 == 0:
+            links = Marker(ns="links", type=Marker.LINE_LIST)
+            for d in m.drones:
+                links.points += [Point(-0.5, 0.0, 0.7), d.position]
+            markers.publish(MarkerArray(markers=[links]))
+        k += 1
+        rate.sleep()
+
+
+class Proc:
+    def __init__(self, args, env, ready=None):
+        self.p = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                  text=True, start_new_session=True)
+        self.lines = []
+        while ready:
+            line = self.p.stdout.readline()
+            if not line:
+                raise RuntimeError(f"{args} exited before it was ready: {''.join(self.lines)}")
+            self.lines.append(line)
+            if ready in line:
+                break
+
+    def stop(self):
+        from dandelion.testing.processes import stop_process_group
+        if self.p.poll() is None:
+            stop_process_group(self.p, timeout_s=10)
+
+
+async def pings(port, n):
+    from websockets.asyncio.client import connect
+    ws = await connect(f"ws://127.0.0.1:{port}", compression=None)
+    send = lambda f: ws.send(json.dumps(f).encode("ascii"))  # ROS#: ASCII JSON in binary messages
+    await send({"op": "subscribe", "id": None, "topic": "/bench/pong", "type": "std_msgs/String"})
+    await send({"op": "advertise", "id": None, "topic": "/bench/ping", "type": "std_msgs/String"})
+    await asyncio.sleep(1.0)
+    rtts = []
+    for i in range(n + 50):
+        t0 = time.perf_counter()
+        await send({"op": "publish", "id": None, "topic": "/bench/ping", "msg": {"data": f"p{i}"}})
+        while True:
+            try:
+                m = json.loads(await asyncio.wait_for(ws.recv(), 1.0))
+            except asyncio.TimeoutError:
+                break
+            if m.get("msg", {}).get("data") == f"p{i}":
+                if i >= 50:
+                    rtts.append((time.perf_counter() - t0) * 1e3)
+                break
+    await ws.close()
+    rtts.sort()
+    return rtts
+
+
+def pct(rtts, q):
+    return rtts[min(len(rtts) - 1, int(q * len(rtts)))] if rtts else float("nan")
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--pings", type=int, default=3000, help="pings per batch")
+    p.add_argument("--batches", type=int, default=3, help="batches per condition (alternating)")
+    p.add_argument("--window-s", type=float, default=10.0, help="seconds over which fps is measured")
+    p.add_argument("--ros-side", action="store_true", help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.ros_side:
+        ros_side()
+        return 0
+    from dandelion.testing.processes import free_port
+    from lab_page import LabPage
+    env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{free_port()}")
+    procs = [Proc(["roscore", "-p", env["ROS_MASTER_URI"].rsplit(":", 1)[1]], env)]
+    time.sleep(3)
+    profile = tempfile.TemporaryDirectory()
+    page = None
+    try:
+        procs.append(Proc([sys.executable, __file__, "--ros-side"], env, "ros side ready"))
+        bridge = Proc([sys.executable, "-m", "unity_bridge", "--port", "0"], env, "listening on ws://")
+        procs.append(bridge)
+        port = int(re.search(r"ws://[0-9.]+:([0-9]+)", bridge.lines[-1]).group(1))
+        results = {"without": [], "with": []}
+
+        def open_page():
+            pg = LabPage(profile.name)
+            pg.do("goto", url=f"http://127.0.0.1:{port}/")
+            pg.wait_text("connection", "connected")
+            pg.do("wait", js="window.lab.panels.lastState === 'FOLLOW'", timeout_s=30)
+            return pg
+
+        page = open_page()
+        f0 = page.do("eval", js="({f: window.lab.view.frames, t: performance.now(), n: window.lab.panels.errors.get('cf1').length})")
+        time.sleep(args.window_s)
+        f1 = page.do("eval", js="({f: window.lab.view.frames, t: performance.now(), n: window.lab.panels.errors.get('cf1').length})")
+        fps = (f1["f"] - f0["f"]) / ((f1["t"] - f0["t"]) / 1e3)
+        states_hz = (f1["n"] - f0["n"]) / ((f1["t"] - f0["t"]) / 1e3)  # cf1's error samples: one per state
+        drones = page.do("eval", js="window.lab.view.drones.size")
+        render_ms = page.do("eval", js="window.lab.view.renderMs")
+        page.close()
+        page = None
+        for b in range(args.batches):
+            results["without"] += asyncio.run(pings(port, args.pings))
+            page = open_page()
+            results["with"] += asyncio.run(pings(port, args.pings))
+            page.close()
+            page = None
+        results["without"] += asyncio.run(pings(port, args.pings))
+    finally:
+        if page is not None:
+            page.close()
+        for pr in reversed(procs):
+            pr.stop()
+        profile.cleanup()
+    load = os.getloadavg()
+    print(f"browser lab benchmark (load average {load[0]:.1f} on {os.cpu_count()} CPUs)")
+    print(f"  page with {drones} drones at 100 Hz: {fps:.1f} frames/s (target >= {TARGET['fps']:.0f}; "
+          f"ratio {fps / TARGET['fps']:.2f}), {states_hz:.0f} states/s received, last render call {render_ms:.1f} ms "
+          "(CPU side)")
+    w, wo = sorted(results["with"]), sorted(results["without"])
+    rise = pct(w, 0.99) - pct(wo, 0.99)
+    print(f"  ROS#-style ping-pong without the page: p50 {pct(wo, 0.5):.3f} ms, p99 {pct(wo, 0.99):.3f} ms ({len(wo)} pings)")
+    print(f"  ROS#-style ping-pong with the page:    p50 {pct(w, 0.5):.3f} ms, p99 {pct(w, 0.99):.3f} ms ({len(w)} pings)")
+    print(f"  p99 rise {rise:+.3f} ms (target <= {TARGET['p99_rise_ms']} ms; ratio {rise / TARGET['p99_rise_ms']:.2f})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
