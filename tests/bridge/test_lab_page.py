@@ -1,7 +1,8 @@
 """The browser lab page (unity_bridge/web/) in real headless Chromium, served by a standalone bridge, with
 raw websocket clients playing the ROS side: no request leaves this machine, the state and the haptics log
 follow what is published, the virtual hand is published as HandPosePublisher.cs does, the emergency stop
-calls the service from the button and from Escape, and the page survives the bridge restarting.
+calls the service from the button and from Escape, takeoff, land, reset and the topology select call theirs,
+and the page survives the bridge restarting.
 The whole simulated session from the page is tests/ros/browser_lab.test."""
 import asyncio
 import json
@@ -96,13 +97,31 @@ def test_the_page_against_a_bridge(roscore, page):
                 await raw.send({"op": "service_response", "id": call.get("id"), "service": call["service"],
                                 "values": {"success": True, "message": f"stopped by {how}"}, "result": True})
                 page.do("wait", js=f"document.getElementById('service-result').textContent.includes('{how}')")
+            # takeoff, land, reset (std_srvs/Trigger) and the topology select (dandelion/SetTopology).
+            for name in ("takeoff", "land", "reset"):
+                await raw.send({"op": "advertise_service", "service": f"/dandelion/{name}", "type": "std_srvs/Trigger"})
+            await raw.send({"op": "advertise_service", "service": "/dandelion/set_topology",
+                            "type": "dandelion/SetTopology"})
+            await asyncio.sleep(0.5)
+            for name in ("takeoff", "land", "reset", "topology"):
+                if name == "topology":
+                    page.do("select", testid="topology", value="ring")
+                else:
+                    page.do("click", testid=name)
+                call, _ = await raw.recv_until(lambda f: f.get("op") == "call_service", 10)
+                calls.append((call["service"], call.get("args") or {}))
+                await raw.send({"op": "service_response", "id": call.get("id"), "service": call["service"],
+                                "values": {"success": True, "message": f"did {name}"}, "result": True})
+                page.do("wait", js=f"document.getElementById('service-result').textContent.includes('did {name}')")
             await raw.ws.close()
             return first, later, calls
 
         first, later, calls = asyncio.run(ros_side())
         assert first["msg"]["header"]["frame_id"] == "world"
         assert later["msg"]["pose"]["position"]["x"] > first["msg"]["pose"]["position"]["x"] + 0.1
-        assert calls == ["/dandelion/emergency", "/dandelion/emergency"]
+        assert calls == ["/dandelion/emergency", "/dandelion/emergency", ("/dandelion/takeoff", {}),
+                         ("/dandelion/land", {}), ("/dandelion/reset", {}),
+                         ("/dandelion/set_topology", {"topology": "ring"})]
         page.do("wait", js="document.querySelector('[data-testid=haptics-log]').children.length === 2")
         patterns = page.do("eval", js="[...document.querySelector('[data-testid=haptics-log]').children]"
                                       ".map((li) => li.dataset.pattern)")
