@@ -58,3 +58,8 @@ def drone_vibration_topic(drone_id: int) -> str:
 def drone_health_topic(name: str) -> str:
     """/<name>/health for a Crazyswarm drone name (cf<id>)."""
     return f"/{name}/health"
+
+
+# The study from the browser lab (dandelion.ros.study_web_node), std_msgs/String carrying JSON.
+STUDY_COMMAND = NAMESPACE + "/study/command"   # in: {"op": "start", "participant", "seed"?, "demo"?} | {"op": "answer", "text"}
+STUDY_STATUS = NAMESPACE + "/study/status"     # out, latched: participant, prompt, waiting, answered, lines

@@ -4,10 +4,15 @@ import { Connection, bridgeUrl } from './connection.js';
 import { View3D } from './view3d.js';
 import { Panels } from './panels.js';
 import { OBJECTS } from './virtual_env.js';
+import { StudyPanel } from './study.js';
 
 const $ = (id) => document.getElementById(id);
 const view = new View3D($('view3d'));
 const panels = new Panels();
+let studyCommand = null;
+const study = new StudyPanel(document.getElementById('study'), (cmd) => {
+  if (studyCommand) studyCommand.publish({ data: JSON.stringify(cmd) });
+});
 view.addObjects(OBJECTS);
 
 let lastState = null;
@@ -32,6 +37,11 @@ function onUp(ros) {
   });
   conn.topic('/dandelion/markers', 'visualization_msgs/MarkerArray', { queue_length: 1, throttle_rate: 100 })
     .subscribe((m) => view.updateMarkers(m));
+  studyCommand = conn.topic('/dandelion/study/command', 'std_msgs/String');
+  studyCommand.advertise();
+  conn.topic('/dandelion/study/status', 'std_msgs/String').subscribe((m) => {
+    try { study.onStatus(JSON.parse(m.data)); } catch (e) { console.warn('study status: ' + e); }
+  });
   conn.topic('/dandelion/haptics/played', 'dandelion/HapticsPlayed').subscribe((m) => panels.onHapticsPlayed(m));
 }
 
@@ -43,7 +53,7 @@ function onStatus(up) {
 
 // The virtual hand and objects run in a worker with their own connection (hand_worker.js).
 const hand = new Worker('/js/hand_worker.js', { type: 'module' });
-const lab = { view, panels, conn: null, hand, demoRunning: false, handPos: null, handMaxGapMs: 0 };
+const lab = { view, panels, study, conn: null, hand, demoRunning: false, handPos: null, handMaxGapMs: 0 };
 window.lab = lab;
 hand.onmessage = (e) => {
   const m = e.data;
