@@ -30,6 +30,7 @@ class StaticFiles:
     def __init__(self, root=WEB_DIR):
         self.root = os.path.realpath(root)
         self.vendor = os.path.join(self.root, "node_modules")
+        self._cache = {}  # path -> (mtime_ns, size, bytes): answered on the event loop, so read once
 
     def resolve(self, url_path):
         """The file for a request path (query and fragment ignored), or None when it must not be served."""
@@ -62,8 +63,14 @@ class StaticFiles:
         if full is None:
             return http.HTTPStatus.NOT_FOUND, "text/plain; charset=utf-8", b"unity_bridge: not found\n"
         try:
-            with open(full, "rb") as f:
-                body = f.read()
+            st = os.stat(full)
+            hit = self._cache.get(full)
+            if hit is not None and hit[:2] == (st.st_mtime_ns, st.st_size):
+                body = hit[2]
+            else:
+                with open(full, "rb") as f:
+                    body = f.read()
+                self._cache[full] = (st.st_mtime_ns, st.st_size, body)
         except OSError:
             return http.HTTPStatus.NOT_FOUND, "text/plain; charset=utf-8", b"unity_bridge: not found\n"
         return http.HTTPStatus.OK, TYPES[os.path.splitext(full)[1]], body

@@ -65,6 +65,9 @@ def test_static_files_refuse_a_symlink_out_of_the_root(tmp_path):
     assert files.response("/")[0] == 200 and files.response("/")[2] == b"<html></html>"
     assert files.resolve("/leak.js") is None
     assert files.response("/leak.js")[0] == 404
+    # Files are read once and re-read when they change (the page can be edited while the bridge runs).
+    (tmp_path / "web" / "index.html").write_text("<html>edited, longer</html>")
+    assert files.response("/")[2] == b"<html>edited, longer</html>"
 
 
 def test_websocket_clients_on_the_same_port_are_unaffected(bridge):
