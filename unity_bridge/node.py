@@ -50,6 +50,7 @@ OPTIONS = [  # (name, type, help)
                            "event loop (lower latency; true/false)"),
     ("direct_read", flag, "handle a client's message as it is read, without waking a task for it "
                           "(lower latency; true/false)"),
+    ("web", flag, "serve the browser lab page to plain HTTP GETs on the same port (true/false)"),
     ("replay_window_s", float, "a new topic's messages of its first N seconds also reach ROS subscribers "
                                "that connect within them (0 = off)"),
     ("tcp_endpoint_port", int, "also serve Unity's ROS-TCP-Connector on this TCP port (its default: 10000; "

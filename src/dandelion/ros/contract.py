@@ -105,3 +105,8 @@ def vicon_child_frame(subject: str) -> str:
     """vicon_bridge's child_frame_id for a subject: vicon/<subject>/<segment>, the segment being the subject
     for a Vicon Tracker object (the topic without its leading slash)."""
     return vicon_topic(subject)[1:]
+
+
+# The study from the browser lab (dandelion.ros.study_web_node), std_msgs/String carrying JSON.
+STUDY_COMMAND = NAMESPACE + "/study/command"   # in: {"op": "start", "participant", "seed"?, "demo"?} | {"op": "answer", "text"}
+STUDY_STATUS = NAMESPACE + "/study/status"     # out, latched: participant, prompt, waiting, answered, lines

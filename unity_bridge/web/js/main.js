@@ -1,0 +1,119 @@
+// The browser lab: wires the connection, the 3-D view, the panels, the controls and the virtual environment.
+import * as THREE from 'three';
+import { Connection, bridgeUrl } from './connection.js';
+import { View3D } from './view3d.js';
+import { Panels } from './panels.js';
+import { OBJECTS } from './virtual_env.js';
+import { StudyPanel } from './study.js';
+
+const $ = (id) => document.getElementById(id);
+const view = new View3D($('view3d'));
+const panels = new Panels();
+let studyCommand = null;
+const study = new StudyPanel(document.getElementById('study'), (cmd) => {
+  if (studyCommand) studyCommand.publish({ data: JSON.stringify(cmd) });
+});
+view.addObjects(OBJECTS);
+
+let lastState = null;
+const healthSubs = new Map();
+
+function onUp(ros) {
+  healthSubs.clear();
+  const conn = lab.conn;
+  conn.topic('/dandelion/state', 'dandelion/SwarmState', { queue_length: 1 }).subscribe((m) => {
+    if (!lastState || lastState.state !== m.state) hand.postMessage({ kind: 'state', state: m.state });
+    lastState = m;
+    panels.onState(m);
+    view.updateState(m);
+    syncTopology(m.topology);
+    for (const d of m.drones) {
+      if (!healthSubs.has(d.name)) {
+        const t = conn.topic(`/${d.name}/health`, 'dandelion/DroneHealth');
+        t.subscribe((h) => panels.onHealth(h));
+        healthSubs.set(d.name, t);
+      }
+    }
+  });
+  conn.topic('/dandelion/markers', 'visualization_msgs/MarkerArray', { queue_length: 1, throttle_rate: 100 })
+    .subscribe((m) => view.updateMarkers(m));
+  studyCommand = conn.topic('/dandelion/study/command', 'std_msgs/String');
+  studyCommand.advertise();
+  conn.topic('/dandelion/study/status', 'std_msgs/String').subscribe((m) => {
+    try { study.onStatus(JSON.parse(m.data)); } catch (e) { console.warn('study status: ' + e); }
+  });
+  conn.topic('/dandelion/haptics/played', 'dandelion/HapticsPlayed').subscribe((m) => panels.onHapticsPlayed(m));
+}
+
+function onStatus(up) {
+  const el = $('connection');
+  el.textContent = up ? 'connected' : 'disconnected';
+  el.classList.toggle('connected', up);
+}
+
+// The virtual hand and objects run in a worker with their own connection (hand_worker.js).
+const hand = new Worker('/js/hand_worker.js', { type: 'module' });
+const lab = { view, panels, study, conn: null, hand, demoRunning: false, handPos: null, handMaxGapMs: 0 };
+window.lab = lab;
+hand.onmessage = (e) => {
+  const m = e.data;
+  if (m.kind === 'event') $('hand-info').textContent = m.text;
+  else if (m.kind === 'demo') {
+    lab.demoRunning = m.running;
+    $('run-demo').textContent = m.running ? 'stop demo' : 'run demo';
+  } else if (m.kind === 'hand') {
+    lab.handPos = m.pos;
+    lab.handMaxGapMs = m.maxGapMs;
+    view.setVirtualHand(m.pos);
+  }
+};
+hand.postMessage({ kind: 'connect', url: bridgeUrl() });
+lab.conn = new Connection(bridgeUrl(), onUp, onStatus);
+
+// ------------------------------------------------------------------ controls (std_srvs/Trigger services)
+function call(name, type = 'std_srvs/Trigger', req = {}) {
+  const out = $('service-result');
+  return lab.conn.call(name, type, req)
+    .then((r) => { out.textContent = `${name}: ${r.success ? 'ok' : 'refused'} ${r.message || ''}`; return r; })
+    .catch((e) => { out.textContent = `${name}: ${e.message}`; });
+}
+function emergency() {
+  hand.postMessage({ kind: 'demo', run: false });
+  return call('/dandelion/emergency');
+}
+$('takeoff').onclick = () => call('/dandelion/takeoff');
+$('land').onclick = () => call('/dandelion/land');
+$('reset').onclick = () => call('/dandelion/reset');
+$('emergency').onclick = emergency;
+$('topology').onchange = (e) => call('/dandelion/set_topology', 'dandelion/SetTopology', { topology: e.target.value });
+$('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning });
+$('publish-hand').onchange = (e) => hand.postMessage({ kind: 'publishHand', on: e.target.checked });
+
+function syncTopology(name) {
+  const sel = $('topology');
+  if (document.activeElement === sel || sel.value === name || !name) return;
+  if (![...sel.options].some((o) => o.value === name)) sel.add(new Option(name));
+  sel.value = name;
+}
+
+document.addEventListener('keydown', (e) => {
+  if (e.key === 'Escape') { e.preventDefault(); emergency(); return; }
+  if (e.target.tagName === 'SELECT' || e.target.tagName === 'INPUT') return;
+  hand.postMessage({ kind: 'keydown', key: e.key.toLowerCase(), shift: e.shiftKey });
+});
+document.addEventListener('keyup', (e) => hand.postMessage({ kind: 'keyup', key: e.key.toLowerCase() }));
+
+// Double-click in the view: the hand moves there, at its height.
+view.renderer.domElement.addEventListener('dblclick', (e) => {
+  const r = view.renderer.domElement.getBoundingClientRect();
+  const ndc = new THREE.Vector2(((e.clientX - r.left) / r.width) * 2 - 1, -((e.clientY - r.top) / r.height) * 2 + 1);
+  const ray = new THREE.Raycaster();
+  ray.setFromCamera(ndc, view.camera);
+  const hit = new THREE.Vector3();
+  const z = lab.handPos ? lab.handPos[2] : 0.7;
+  if (ray.ray.intersectPlane(new THREE.Plane(new THREE.Vector3(0, 0, 1), -z), hit)) {
+    hand.postMessage({ kind: 'moveTo', pos: [hit.x, hit.y, z] });
+  }
+});
+
+setInterval(() => panels.drawPlot(), 200);
