@@ -37,12 +37,13 @@ def ros_side():
     from visualization_msgs.msg import Marker, MarkerArray
     from geometry_msgs.msg import Point
     from dandelion.msg import DroneState, SwarmState
+    from dandelion.ros import contract
     import math
     rospy.init_node("bench_browser_lab_ros")
     pong = rospy.Publisher("/bench/pong", String, queue_size=100, tcp_nodelay=True)
     rospy.Subscriber("/bench/ping", String, pong.publish, queue_size=100, tcp_nodelay=True)
-    state = rospy.Publisher("/dandelion/state", SwarmState, queue_size=10)
-    markers = rospy.Publisher("/dandelion/markers", MarkerArray, queue_size=2)
+    state = rospy.Publisher(contract.STATE, SwarmState, queue_size=10)
+    markers = rospy.Publisher(contract.MARKERS, MarkerArray, queue_size=2)
     rate, k = rospy.Rate(100), 0
     print("ros side ready", flush=True)
     while not rospy.is_shutdown():

@@ -155,8 +155,10 @@ def test_a_client_that_stops_reading_is_bounded_and_dropped(hbridge):
     try:
         run(main())
         out = hbridge.output()
-        assert re.search(r"client \d+ \(\S+\) stopped reading: its socket has not drained", out), out[-3000:]
-        line = left_lines(hbridge)[-1]
+        stalled = re.search(r"client (\d+) \(\S+\) stopped reading: its socket has not drained", out)
+        assert stalled, out[-3000:]
+        # The stalled client's own "left" line (the bystander and the publisher leave after it).
+        line = [x for x in left_lines(hbridge) if x.startswith(f"client {stalled.group(1)} (")][-1]
         m = re.search(r"it had (\d+) frames dropped, at most (\d+) queued", line)
         assert m, line
         dropped, peak = map(int, m.groups())
