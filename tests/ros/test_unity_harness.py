@@ -2,7 +2,8 @@
 """rostest: the Unity package's non-Unity logic (connection watch, contact rules, Contact messages, stamps
 for both ROS# builds, the message classes deserialized with Newtonsoft.Json) built with Mono's mcs into
 tests/unity/harness/Harness.cs and run with mono against the simulated system's live bridge: its
-proximity and contacts reach the ROS side (and the haptics node plays the surface), and every
+proximity and contacts reach the ROS side (and the haptics node plays the surface), a predicted BEGIN
+(ContactPredictor) is played led by its time to contact and a cancelled one sends nothing, and every
 /dandelion/state frame deserializes, with the stamp read in the form of the build."""
 import glob
 import os
@@ -59,7 +60,8 @@ class UnityHarnessTest(unittest.TestCase):
         self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
         return r.stdout.splitlines()
 
-    def check_run(self, lines, n_before):
+    def check_run(self, lines, run):
+        n_before, p_before = 9 * run, 6 * run  # contacts and proximity messages per run
         links = [ln for ln in lines if ln.startswith("LINK")]
         self.assertEqual(links, ["LINK up generation=1 polls_before=" + links[0].rsplit("=", 1)[1],
                                  "LINK Down", "LINK up generation=2"], lines)
@@ -67,14 +69,27 @@ class UnityHarnessTest(unittest.TestCase):
         self.assertEqual(tracks, ["TRACK ProximityOn ", "TRACK Begin sponge", "TRACK None ", "TRACK None ",
                                   "TRACK End sponge", "TRACK ProximityOff ", "TRACK None ",
                                   "TRACK Begin wood", "TRACK End wood"])
-        self.inbox.wait(lambda: len(self.contacts) >= n_before + 4 and len(self.proximity) >= n_before // 2 + 2, 10)
+        # the predictor's rules: one predicted BEGIN per approach; the touch then leaving: no cancel;
+        # leaving untouched: END
+        predicts = [ln for ln in lines if ln.startswith("PREDICT")]
+        self.assertEqual(predicts, [
+            "PREDICT ProximityOn  0.000", "PREDICT None  0.000", "PREDICT Begin sponge 0.750", "PREDICT None  0.000",
+            "PREDICT Begin sponge 0.000", "PREDICT End sponge 0.000", "PREDICT ProximityOff  0.000",
+            "PREDICT None  0.000",
+            "PREDICT ProximityOn  0.000", "PREDICT None  0.000", "PREDICT Begin sponge 2.500", "PREDICT None  0.000",
+            "PREDICT ProximityOff  0.000", "PREDICT End sponge 0.000"], lines)
+        self.inbox.wait(lambda: len(self.contacts) >= n_before + 9 and len(self.proximity) >= p_before + 6, 10)
         with self.inbox.cv:
-            got = [(c.event, c.surface, round(c.hand_velocity.x, 3)) for c in self.contacts[n_before:]]
-            prox = self.proximity[n_before // 2:]
-        # the last two came over the second connection, re-advertised
-        self.assertEqual(got, [(Contact.BEGIN, "sponge", 0.3), (Contact.END, "sponge", 0.3),
-                               (Contact.BEGIN, "wood", 0.3), (Contact.END, "wood", 0.3)], lines)
-        self.assertEqual(prox, [True, False], lines)
+            got = [(c.event, c.surface, round(c.hand_velocity.x, 3), round(c.time_to_contact_s, 3))
+                   for c in self.contacts[n_before:]]
+            prox = self.proximity[p_before:]
+        # the last seven came over the second connection, re-advertised
+        self.assertEqual(got, [(Contact.BEGIN, "sponge", 0.3, 0.0), (Contact.END, "sponge", 0.3, 0.0),
+                               (Contact.BEGIN, "wood", 0.3, 0.0), (Contact.END, "wood", 0.3, 0.0),
+                               (Contact.BEGIN, "sponge", 0.3, 0.75), (Contact.BEGIN, "sponge", 0.3, 0.0),
+                               (Contact.END, "sponge", 0.3, 0.0),
+                               (Contact.BEGIN, "sponge", 0.3, 2.5), (Contact.END, "sponge", 0.3, 0.0)], lines)
+        self.assertEqual(prox, [True, False, True, False, True, False], lines)
         done = [ln for ln in lines if ln.startswith("DONE")][0]
         states = int(re.search(r"states=(\d+)", done).group(1))
         self.assertGreater(states, 0, lines)
@@ -93,12 +108,23 @@ class UnityHarnessTest(unittest.TestCase):
             # ROS 1 build, the bridge's default (null for NaN): the nodes' sentinels keep it finite
             self.check_run(self.run_harness(ros1, ""), 0)
             # ROS 2 build (pkg/msg/Type names, {sec, nanosec} stamps), with ?nonfinite=finite
-            self.check_run(self.run_harness(ros2, "?nonfinite=finite"), 4)
-        self.inbox.wait(lambda: len(self.played) >= 4, 15)
+            self.check_run(self.run_harness(ros2, "?nonfinite=finite"), 1)
+        self.inbox.wait(lambda: len(self.played) >= 8, 15)
         with self.inbox.cv:
-            played = [(p.surface, p.texture) for p in self.played]
-        self.assertEqual(played, [("sponge", "soft"), ("wood", "rigid")] * 2)
-
+            played = list(self.played)
+        self.assertEqual([(p.surface, p.texture) for p in played],
+                         [("sponge", "soft"), ("wood", "rigid"), ("sponge", "soft"), ("sponge", "soft")] * 2)
+        for run in (0, 1):
+            plain, predicted, cancelled = played[4 * run], played[4 * run + 2], played[4 * run + 3]
+            # planned onsets are s after the BEGIN was received: a plain contact starts at once; the predicted
+            # one is led by 0.75 s less the felt latency (at most the 214 ms spin-up of a slow texture)
+            self.assertEqual(min(plain.planned_onset_s), 0.0, plain)
+            self.assertGreater(min(predicted.planned_onset_s), 0.75 - 0.25, predicted)
+            # played (the real BEGIN corrected it): every finger's command went out
+            self.assertTrue(all(s >= 0 for s in predicted.sent_onset_s), predicted)
+            # the cancel came ~2 s before the first command was due: nothing went out (-1 = cancelled)
+            self.assertGreater(min(cancelled.planned_onset_s), 2.5 - 0.25, cancelled)
+            self.assertEqual(list(cancelled.sent_onset_s), [-1.0] * len(cancelled.sent_onset_s), cancelled)
 
 if __name__ == "__main__":
     rospy.init_node("test_unity_harness")

@@ -1,5 +1,5 @@
-// Behaviour harness: the Unity package's non-Unity logic (LinkWatch, ContactTracker, ContactMessages,
-// Stamps, the message classes) run under Mono against a live bridge, with Mono's System.Net.WebSockets
+// Behaviour harness: the Unity package's non-Unity logic (LinkWatch, ContactTracker, ContactPredictor,
+// ContactMessages, Stamps, the message classes) run under Mono against a live bridge, with Mono's System.Net.WebSockets
 // client and Newtonsoft.Json (one of ROS#'s two serializers), framing as ROS# does (ASCII JSON in binary
 // messages of 1024-byte frames). It prints one line per observation; the test reads them.
 //   mono Harness.exe <ws url> <seconds to watch /dandelion/state>
@@ -49,6 +49,20 @@ public static class Harness
     private static void Publish(string topic, object msg)
     {
         Send(new { op = "publish", id = (string)null, topic = topic, msg = msg });
+    }
+
+    // One contact change to the live bridge, as ContactPublisher.Send does, told to the predictor as the
+    // component does; printed as PREDICT <kind> <surface> <time_to_contact_s>.
+    private static void Step(ContactChange c, ContactPredictor predictor)
+    {
+        predictor.Observe(c);
+        Console.WriteLine(string.Format(System.Globalization.CultureInfo.InvariantCulture,
+            "PREDICT {0} {1} {2:F3}", c.Kind, c.Surface, c.TimeToContactS));
+        if (c.Kind == ContactKind.ProximityOn || c.Kind == ContactKind.ProximityOff)
+            Publish("/dandelion/proximity", new Msgs.Std.Bool(c.Kind == ContactKind.ProximityOn));
+        else if (c.Kind == ContactKind.Begin || c.Kind == ContactKind.End)
+            Publish("/dandelion/contact", ContactMessages.Build(c, 0.3, 0.0, 0.0, new string[0], DateTime.UtcNow));
+        if (c.Kind != ContactKind.None) Thread.Sleep(300);  // a hand's pace, not a test threshold
     }
 
     public static int Main(string[] args)
@@ -104,12 +118,33 @@ public static class Harness
         Send(new { op = "subscribe", id = (string)null, topic = "/dandelion/state",
                    type = Msgs.Dandelion.SwarmState.RosMessageName, throttle_rate = 0, queue_length = 1,
                    fragment_size = int.MaxValue, compression = "none" });
+        Send(new { op = "advertise", id = (string)null, topic = "/dandelion/proximity", type = ContactMessages.BoolType });
         Send(new { op = "advertise", id = (string)null, topic = "/dandelion/contact", type = Msgs.Dandelion.Contact.RosMessageName });
         foreach (ContactChange c in new[] { tracker.Enter(4, false, "wood"), tracker.Exit(4) })
         {
             Console.WriteLine("TRACK " + c.Kind + " " + c.Surface);
             Publish("/dandelion/contact", ContactMessages.Build(c, 0.3, 0.0, 0.0, new string[0], DateTime.UtcNow));
             Thread.Sleep(300);
+        }
+
+        // Predicted contacts, as ContactPublisher drives ContactPredictor (a sweep result stands in for
+        // Rigidbody.SweepTest): volume 5 around the sponge's collider 6, the hand at 0.4 m/s.
+        // Approach 1: predicted 0.75 s ahead (0.3 m), once; the touch comes, then leaves: no cancel.
+        // Approach 2: predicted 2.5 s ahead (1.0 m), the hand turns away and leaves the volume: END = cancel.
+        var predictor = new ContactPredictor(3.0f, 0.05f);
+        foreach (double distanceM in new[] { 0.3, 1.0 })
+        {
+            Step(tracker.Enter(5, true, ""), predictor);
+            Step(predictor.Near(5, 6, "sponge"), predictor);
+            Step(predictor.Swept(0.4f, 6, (float)distanceM), predictor);
+            Step(predictor.Swept(0.4f, 6, (float)distanceM * 0.5f), predictor);  // once per approach: None
+            if (distanceM < 0.5)
+            {
+                Step(tracker.Enter(6, false, "sponge"), predictor);
+                Step(tracker.Exit(6), predictor);
+            }
+            Step(tracker.Exit(5), predictor);
+            Step(predictor.Far(5), predictor);
         }
 
         // Watch /dandelion/state: each frame deserialized into the package's class as ROS# would.

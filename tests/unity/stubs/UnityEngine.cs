@@ -40,6 +40,7 @@ namespace UnityEngine
         public Vector3 position { get; set; }
         public Quaternion rotation { get; set; }
         public Vector3 localScale { get; set; }
+        public Transform parent { get; set; }
     }
 
     public class Collider : Component
@@ -50,6 +51,21 @@ namespace UnityEngine
     public class Rigidbody : Component
     {
         public bool isKinematic { get; set; }
+        public bool SweepTest(Vector3 direction, out RaycastHit hitInfo, float maxDistance = float.PositiveInfinity,
+                              QueryTriggerInteraction queryTriggerInteraction = QueryTriggerInteraction.UseGlobal)
+        {
+            hitInfo = default(RaycastHit);
+            return false;
+        }
+    }
+
+    public enum QueryTriggerInteraction { UseGlobal = 0, Ignore = 1, Collide = 2 }
+
+    public struct RaycastHit
+    {
+        public Collider collider { get { return null; } }
+        public float distance { get; set; }
+        public Vector3 point { get; set; }
     }
 
     public class TextMesh : Component
@@ -62,6 +78,7 @@ namespace UnityEngine
         public float x, y, z;
         public Vector3(float x, float y, float z) { this.x = x; this.y = y; this.z = z; }
         public static Vector3 one { get { return new Vector3(1, 1, 1); } }
+        public float magnitude { get { return (float)System.Math.Sqrt(x * x + y * y + z * z); } }
         public static Vector3 operator -(Vector3 a, Vector3 b) { return new Vector3(a.x - b.x, a.y - b.y, a.z - b.z); }
         public static Vector3 operator *(Vector3 a, float d) { return new Vector3(a.x * d, a.y * d, a.z * d); }
         public static Vector3 operator /(Vector3 a, float d) { return new Vector3(a.x / d, a.y / d, a.z / d); }

@@ -2,6 +2,10 @@
 // Entering a trigger volume around an interactive object gives /dandelion/proximity (std_msgs/Bool);
 // entering a solid collider gives /dandelion/contact (dandelion/Contact BEGIN/END), the surface named by the
 // touched collider's tag (mapped to a texture in config/haptics.yaml). Rules: ContactTracker.
+// Predictions (rules: ContactPredictor): inside an object's proximity volume (a trigger that is a child of the
+// object's collider), a sweep of the hand's Rigidbody along its velocity that hits that collider sooner than
+// PredictAheadS sends one BEGIN with time_to_contact_s > 0 per approach; the touch then sends the BEGIN with 0,
+// and leaving the volume untouched sends END (cancel).
 using RosSharp;
 using RosSharp.RosBridgeClient;
 using UnityEngine;
@@ -16,9 +20,13 @@ namespace Dandelion.Unity
         public string ProximityTopic = "/dandelion/proximity";
         public string ContactTopic = "/dandelion/contact";
         public string[] Fingers = new string[0];          // empty: all fingers
+        public float PredictAheadS = 0.15f;                // predict a contact this close in time (s); 0: never
+        public float MinApproachSpeed = 0.05f;             // m/s along the velocity, below which nothing is predicted
         private RosLink link;
+        private Rigidbody body;
         private string proximityId, contactId;
         private readonly ContactTracker tracker = new ContactTracker();
+        private readonly ContactPredictor predictor = new ContactPredictor();
         private Vector3 lastPosition;
         private Vector3 velocity;                          // Unity frame, m/s
 
@@ -26,9 +34,14 @@ namespace Dandelion.Unity
         {
             link = new RosLink(this, Connector);
             lastPosition = transform.position;
-            Rigidbody body = GetComponent<Rigidbody>();
+            body = GetComponent<Rigidbody>();
             if (!body.isKinematic)
                 Debug.LogWarning(name + " (ContactPublisher): the hand's Rigidbody should be kinematic (it follows tracking)");
+            if (float.IsNaN(PredictAheadS) || PredictAheadS < 0)
+            {
+                Debug.LogWarning(name + " (ContactPublisher): PredictAheadS " + PredictAheadS + " must be >= 0; predictions off");
+                PredictAheadS = 0;
+            }
         }
 
         private void FixedUpdate()
@@ -41,14 +54,51 @@ namespace Dandelion.Unity
                 proximityId = link.Socket.Advertise<Msgs.Std.Bool>(ProximityTopic);
                 contactId = link.Socket.Advertise<Msgs.Dandelion.Contact>(ContactTopic);
             }
+            Predict();
         }
 
-        private void OnTriggerEnter(Collider other) => Send(tracker.Enter(other.GetInstanceID(), other.isTrigger, other.tag));
-        private void OnTriggerExit(Collider other) => Send(tracker.Exit(other.GetInstanceID()));
+        private void Predict()
+        {
+            predictor.PredictAheadS = PredictAheadS;
+            predictor.MinApproachSpeed = MinApproachSpeed;
+            float speed = velocity.magnitude;
+            if (!predictor.WantsSweep(speed)) return;
+            int hitId = ContactPredictor.NoTarget;
+            float distance = 0;
+            // The hand's own colliders swept along its velocity; proximity volumes (triggers) are not surfaces.
+            if (body.SweepTest(velocity / speed, out RaycastHit hit, predictor.SweepDistanceM(speed),
+                               QueryTriggerInteraction.Ignore) && hit.collider != null)
+            {
+                hitId = hit.collider.GetInstanceID();
+                distance = hit.distance;
+            }
+            Send(predictor.Swept(speed, hitId, distance));
+        }
+
+        private void OnTriggerEnter(Collider other)
+        {
+            ContactChange c = tracker.Enter(other.GetInstanceID(), other.isTrigger, other.tag);
+            predictor.Observe(c);
+            Send(c);
+            if (!other.isTrigger) return;
+            // The proximity volume is a child of the touchable object; the object's own collider is the surface.
+            Collider target = other.transform.parent != null ? other.transform.parent.GetComponent<Collider>() : null;
+            Send(target != null ? predictor.Near(other.GetInstanceID(), target.GetInstanceID(), target.tag)
+                                : predictor.Near(other.GetInstanceID(), ContactPredictor.NoTarget, ""));
+        }
+
+        private void OnTriggerExit(Collider other)
+        {
+            ContactChange c = tracker.Exit(other.GetInstanceID());
+            predictor.Observe(c);
+            Send(c);
+            Send(predictor.Far(other.GetInstanceID()));
+        }
 
         private void OnDisable()
         {
             foreach (ContactChange c in tracker.Clear()) Send(c);
+            Send(predictor.Clear());
         }
 
         private void Send(ContactChange change)

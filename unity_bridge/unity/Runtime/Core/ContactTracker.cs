@@ -15,11 +15,13 @@ namespace Dandelion.Unity
     {
         public ContactKind Kind;
         public string Surface;  // for Begin/End
+        public float TimeToContactS;  // Begin: > 0 = predicted this many s ahead (ContactPredictor); 0 = now
 
-        public ContactChange(ContactKind kind, string surface)
+        public ContactChange(ContactKind kind, string surface, float timeToContactS = 0f)
         {
             Kind = kind;
             Surface = surface;
+            TimeToContactS = timeToContactS;
         }
     }
 
@@ -32,6 +34,7 @@ namespace Dandelion.Unity
         private readonly Dictionary<string, int> perSurface = new Dictionary<string, int>();
 
         public bool Near => proximity.Count > 0;
+        public bool Touches(string surface) => perSurface.ContainsKey(surface ?? "");
 
         public static string SurfaceName(string tag) => string.IsNullOrEmpty(tag) || tag == UntaggedTag ? "" : tag;
 
