@@ -1,0 +1,51 @@
+"""The Unity package's prediction rules (Runtime/Core/ContactPredictor.cs) and the predicted Contact message,
+built with Mono's mcs together with Core, the message classes and the stubs (both ROS# builds), run with mono
+(tests/unity/core/PredictorChecks.cs prints one line per case)."""
+import glob
+import os
+import shutil
+import subprocess
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+PKG = os.path.join(ROOT, "unity_bridge", "unity", "Runtime")
+needs_mono = pytest.mark.skipif(shutil.which("mcs") is None or shutil.which("mono") is None,
+                                reason="mono-mcs and mono-runtime are needed: `make apt`")
+
+EXPECTED = {
+    "slow": "False None//0.000 True",
+    "too_far_then_close": "0.06 None//0.000 Begin/sponge/0.100",   # 0.08 m at 0.4 m/s = 0.2 s > 0.15 s
+    "once_per_approach": "False None//0.000",
+    "other_collider_or_none": "None//0.000 None//0.000",
+    "overlapping_or_bad": "None//0.000 None//0.000 None//0.000 None//0.000 None//0.000",
+    "volume_without_target": "False None//0.000",
+    "not_near": "False None//0.000",
+    "predict_ahead_zero": "False",
+    "untagged_target": "Begin//0.050",
+    "left_untouched_cancels": "None//0.000 True End/sponge/0.000 False None//0.000",
+    "own_prediction_or_other_surface_no_touch": "End/sponge/0.000",
+    "touched_no_cancel": "False None//0.000",
+    "new_approach_after_touch": "True Begin/sponge/0.050 End/sponge/0.000",
+    "already_touching": "False None//0.000",
+    "other_volume_cancels": "End/sponge/0.000 Begin/wood/0.050 None//0.000 End/wood/0.000",
+    "clear": "End/sponge/0.000 None//0.000 False",
+    "reenter_volume": "Begin/sponge/0.100 End/sponge/0.000 None//0.000 Begin/sponge/0.100",
+    "message": "0 0.1 1 0 refused refused refused",
+}
+
+
+@needs_mono
+@pytest.mark.parametrize("define", ["ROS1", "ROS2"])
+def test_prediction_rules(tmp_path, define):
+    sources = sorted(glob.glob(os.path.join(PKG, "Core", "*.cs")) + glob.glob(os.path.join(PKG, "Messages", "*.cs"))
+                     + glob.glob(os.path.join(ROOT, "tests", "unity", "stubs", "*.cs")))
+    exe = str(tmp_path / "PredictorChecks.exe")
+    r = subprocess.run(["mcs", "-nologo", "-warnaserror+", f"-define:{define}", f"-out:{exe}", *sources,
+                        os.path.join(ROOT, "tests", "unity", "core", "PredictorChecks.cs")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = subprocess.run(["mono", exe], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stdout + r.stderr
+    got = dict(line.split(": ", 1) for line in r.stdout.splitlines())
+    assert got == EXPECTED
