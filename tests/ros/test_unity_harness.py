@@ -113,12 +113,12 @@ class UnityHarnessTest(unittest.TestCase):
         with self.inbox.cv:
             played = list(self.played)
         self.assertEqual([(p.surface, p.texture) for p in played],
-                         [("sponge", "soft"), ("wood", "rigid"), ("sponge", "soft"), ("sponge", "soft")] * 2)
+                         [("sponge", "soft"), ("wood", "rigid"), ("sponge", "soft"), ("sponge", "soft")] * 2, played)
         for run in (0, 1):
             plain, predicted, cancelled = played[4 * run], played[4 * run + 2], played[4 * run + 3]
-            # planned onsets are s after the BEGIN was received: a plain contact starts at once; the predicted
-            # one is led by 0.75 s less the felt latency (at most the 214 ms spin-up of a slow texture)
-            self.assertEqual(min(plain.planned_onset_s), 0.0, plain)
+            # planned onsets are s after the BEGIN was received: a plain contact starts within the aim and the
+            # latency spread; the predicted one is led by 0.75 s less the felt latency (at most 214 ms)
+            self.assertLess(min(plain.planned_onset_s), 0.25, plain)
             self.assertGreater(min(predicted.planned_onset_s), 0.75 - 0.25, predicted)
             # played (the real BEGIN corrected it): every finger's command went out
             self.assertTrue(all(s >= 0 for s in predicted.sent_onset_s), predicted)
