@@ -6,14 +6,14 @@ mocap sample per subject (with the receive time on its clock), forwards Unity an
 the crazyflie node) and publishes what the tick returns. Everything here takes ``now_s``, so a test drives
 the whole loop against the drone model faster than real time.
 
-Per state (DESIGN.md "Swarm states"):
+Per state (docs/swarm.md "What the node does per state"):
 - IDLE, LAND, EMERGENCY: no setpoints are streamed (on the ground, or the drones' high-level commander lands).
 - TAKEOFF: the crazyflie node's takeoff (the drones' high-level commander); done when every active drone is
   above ``takeoff.done_height_m`` and slower than ``takeoff.settle_speed_mps``.
-- APPROACH: the APF approach (spec control §3) from where the drones are to the points above the fingers,
+- APPROACH: the APF approach (docs/control.md "Potential field") from where the drones are to the points above the fingers,
   with the other drones and the hand as obstacles; done when every active drone is within
   ``approach.arrive_tol_m`` of its point.
-- FOLLOW: the follow controller of the current topology (spec control §1–2), switchable at run time.
+- FOLLOW: the follow controller of the current topology (docs/control.md "Impedance link", "Cascade rule"), switchable at run time.
 - HOLD: the positions at the moment mocap went stale, zero velocity.
 Every streamed setpoint goes through the safety filter (geofence, separation, speed).
 """
@@ -538,7 +538,7 @@ def min_pairwise(pos: np.ndarray) -> float:
 
 
 class ControlFactory:
-    """Builds the control core's objects (spec control; branch control's promised interface)."""
+    """Builds the control core's objects (dandelion.core's public interface, docs/control.md "Using it")."""
 
     def offsets(self, n, control):
         from dandelion.core.formation import formation_offsets
