@@ -1,6 +1,6 @@
 """crazyflies.yaml (Crazyswarm's keys plus `uri` and `finger`) and the driver's settings, as typed dataclasses.
 
-Loaded once and validated once (STYLE.md 5): every error is a dandelion.config.ConfigError that names the
+Loaded once and validated once (docs/design.md "Configuration"): every error is a dandelion.config.ConfigError that names the
 file and the key, e.g. ``crazyflies.yaml: crazyflies[1].channel: must be <= 125, got 130``.
 """
 import re
@@ -12,7 +12,7 @@ from dandelion.config import ConfigError, load_yaml, number, unknown_keys, vecto
 
 # Crazyswarm builds radio URIs from the channel and the id (pycrazyswarm: "radio://0/{channel}/2M/E7E7E7E7{id:02X}").
 RADIO_URI_TEMPLATE = "radio://0/{channel}/2M/E7E7E7E7{id:02X}"
-# The software Crazyflies listen on one UDP port per drone, from cflib's scan base (crtp.md "Transport").
+# The software Crazyflies listen on one UDP port per drone, from cflib's scan base (docs/crtp.md "Transport").
 SIM_URI_TEMPLATE = "udp://127.0.0.1:{port}"
 SIM_BASE_PORT = 19850
 # base_port 0: the software Crazyflies bind free UDP ports, and only the sim node knows which (its ~uris).
@@ -204,10 +204,10 @@ class DriverSettings:
     battery_low_v: float = 3.4
     battery_critical_v: float = 3.1
     land_on_battery_critical: bool = True
-    vibration_min_firmware_hz: float = 5.0  # lowest frequency the buzzer deck renders itself (crtp.md)
+    vibration_min_firmware_hz: float = 5.0  # lowest frequency the buzzer deck renders itself (docs/crtp.md)
     vibration_gate_carrier_hz: int = 4000   # sound.freq while a gated pulse is on (firmware default)
-    vibration_effect: int = 12              # sound.effect of the constant tone (crtp.md: 12, not 11)
-    # Which vibromotor interface to use (specs/crtp.md: "support both and say which it uses"): auto = the
+    vibration_effect: int = 12              # sound.effect of the constant tone (docs/crtp.md: 12, not 11)
+    # Which vibromotor interface to use (docs/crtp.md "The buzzer deck"; the driver reports which one a drone uses): auto = the
     # modified firmware's vibro.freq when the drone's param TOC has it, else the stock buzzer deck; stock =
     # always sound.* (+ host gating); modified = vibro.freq or no vibration (an event says why).
     vibration_actuator: str = "auto"
@@ -262,6 +262,6 @@ class DriverSettings:
                                                                f"got {getattr(s, name)}")
         for name in ("pose_log_period_s", "status_log_period_s"):
             v = getattr(s, name)
-            if not 0.01 <= v <= 2.54:  # crtp.md "Log blocks": periods 10 ms .. 2.54 s
+            if not 0.01 <= v <= 2.54:  # docs/crtp.md "Log blocks": periods 10 ms .. 2.54 s
                 raise ConfigError(source, f"{section}.{name}", f"must be within 0.01..2.54 s, got {v}")
         return s
