@@ -1,4 +1,4 @@
-"""The player: executes PatternPlans on a monotonic clock through an Actuator (specs/haptics.md "Timing").
+"""The player: executes PatternPlans on a monotonic clock through an Actuator (docs/haptics.md "The player").
 
 Deadline scheduling: every switch-on and switch-off is an event with an absolute due time (s, on the
 injected clock) in one heap; one scheduler thread waits on a condition until the earliest due time and
@@ -64,7 +64,7 @@ class ActuatorCommand:
 
 class RecordingActuator(Actuator):
     """Keeps every command with the clock time it arrived; frequencies below firmware_min_freq_hz are
-    reported as 'gated' (crtp.md: the buzzer deck's prescaler bottoms out at about 5 Hz)."""
+    reported as 'gated' (docs/crtp.md "The buzzer deck": its prescaler bottoms out at about 5 Hz)."""
 
     def __init__(self, clock: Clock = time.monotonic, firmware_min_freq_hz: float = 5.0):
         self.clock = clock
