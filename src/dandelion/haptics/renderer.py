@@ -1,4 +1,4 @@
-"""Contact events -> pattern plans -> the player (specs/haptics.md), with the refusal rules.
+"""Contact events -> pattern plans -> the player (docs/haptics.md "The pattern model"), with the refusal rules.
 
 The haptics node is a thin wrapper around `HapticRenderer`: it converts the ROS message to the
 arguments below and publishes what comes back.
