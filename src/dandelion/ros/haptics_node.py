@@ -1,4 +1,4 @@
-"""Haptics node: contact events from Unity -> vibration patterns on the drones' motors (specs/haptics.md).
+"""Haptics node: contact events from Unity -> vibration patterns on the drones' motors (docs/haptics.md).
 
 In:  /dandelion/contact (dandelion/Contact); /vicon/<hand>/<hand> (TransformStamped, optional: the hand
      orientation defines the hand frame, identity without it; its finite-difference velocity is used
