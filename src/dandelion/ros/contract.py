@@ -1,4 +1,4 @@
-"""The ROS interface of dandelion, named once (DESIGN.md "The ROS interface is a contract").
+"""The ROS interface of dandelion, named once (docs/design.md "The ROS contract").
 
 Every node, launch file and test takes its names from here; the README documents the same table.
 Names are relative to the node's namespace only where noted; defaults are absolute so that Unity
