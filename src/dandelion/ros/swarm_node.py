@@ -1,6 +1,6 @@
 """The swarm node: the ROS shell around dandelion.core.supervisor.Supervisor (state machine + controllers).
 
-Inputs (DESIGN.md "The ROS interface is a contract", names from dandelion.ros.contract):
+Inputs (docs/design.md "The ROS contract", names from dandelion.ros.contract):
   /vicon/<hand>/<hand>, /vicon/cf<i>/cf<i>   geometry_msgs/TransformStamped (vicon_bridge or the simulated mocap)
   /dandelion/proximity                        std_msgs/Bool      (Unity: a session starts / ends after a grace)
   /dandelion/contact                          dandelion/Contact  (validated and logged; the haptics node plays it)
