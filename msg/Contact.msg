@@ -1,5 +1,5 @@
 # A contact event from Unity: the hand begins or ends touching a virtual surface.
-# (specs/haptics.md) The surface selects the texture through config/haptics.yaml; the direction
+# (docs/haptics.md "The pattern model") The surface selects the texture through config/haptics.yaml; the direction
 # selects the finger order. An empty direction means "take it from hand_velocity".
 uint8 BEGIN=0
 uint8 END=1
