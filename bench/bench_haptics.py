@@ -1,6 +1,6 @@
 """Haptics player timing: onset error = sent - planned (ms) over 1,000 patterns (docs/haptics.md).
 
-Targets (issue 8): p99 under 2 ms for the sent onsets; under 5 ms for the onsets the simulated motor
+Targets (docs/haptics.md "Measured"): p99 under 2 ms for the sent onsets; under 5 ms for the onsets the simulated motor
 renders (that part runs only when the software Crazyflie and the crazyflie node are present).
 
 Runs:
