@@ -1,4 +1,4 @@
-"""Message conversion both ways (specs/rosbridge.md "Message conversion") on real genpy classes: the
+"""Message conversion both ways (docs/rosbridge-protocol.md "Message conversion") on real genpy classes: the
 installed ROS packages plus types generated at run time by genpy for the field kinds they lack."""
 import base64
 import json
