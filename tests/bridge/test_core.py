@@ -1,6 +1,6 @@
 """The protocol core on its own (no sockets, no master): ops, status frames, fragments, queues, cleanup,
-and a hypothesis fuzz over frames. Clients' real frames come from /work/shared/fixtures via the same
-fixture file the real-socket replay uses."""
+and a hypothesis fuzz over frames. Clients' real frames come from the recorded
+client-frames.jsonl (directory $DANDELION_FIXTURES), the same file the real-socket replay uses."""
 import base64
 import hashlib
 import json
