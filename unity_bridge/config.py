@@ -1,4 +1,4 @@
-"""The bridge's options, validated once (STYLE.md rule 5). Shared by ``python -m unity_bridge`` and the
+"""The bridge's options, validated once (docs/design.md "Configuration"). Shared by ``python -m unity_bridge`` and the
 rospy node (``~address``, ``~port``, ...). No ROS imports."""
 import dataclasses
 import ipaddress
