@@ -1,10 +1,10 @@
-"""ROS message <-> JSON conversion for the rosbridge v2 protocol (specs/rosbridge.md "Message conversion").
+"""ROS message <-> JSON conversion for the rosbridge v2 protocol (docs/rosbridge-protocol.md "Message conversion").
 
 Works on genpy message classes through their ``__slots__`` and ``_slot_types`` only, so it needs no rospy
 (genpy is ROS's pure-Python message runtime). One converter pair is generated per message type and cached:
 the per-frame path is a single call into straight-line generated code, no type-string parsing.
 
-Rules (as rosbridge_library does, plus the fixes the spec asks for):
+Rules (as rosbridge_library does, plus the fixes listed in docs/bridge.md "Differences from rosbridge_suite"):
 - ``time``/``duration`` <-> ``{"secs": int, "nsecs": int}`` (ROS 2's ``sec``/``nanosec`` and ``"now"`` are
   accepted inbound).
 - ``uint8[]``, ``uint8[N]``, ``char[]`` (and ``char[N]``) -> base64 text; inbound base64 text or a list of
