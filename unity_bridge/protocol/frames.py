@@ -1,4 +1,4 @@
-"""Frame decoding/encoding and the protocol-level ``fragment`` op (specs/rosbridge.md "Ops", "fragment").
+"""Frame decoding/encoding and the protocol-level ``fragment`` op (docs/rosbridge-protocol.md "Frames", "Ops").
 
 No I/O: bytes or text in, dicts out; dicts out, text out.
 """
