@@ -1,5 +1,5 @@
 """Service ops: call_service (client -> ROS, and /rosapi answered here), advertise_service,
-service_response, unadvertise_service (specs/rosbridge.md "Ops").
+service_response, unadvertise_service (docs/rosbridge-protocol.md "Ops").
 
 A client-advertised service is a ROS service whose calls are forwarded to the client as ``call_service``
 with a fresh id; the ROS caller waits at most ``client_service_timeout_s``; ``result: false`` is a failure
