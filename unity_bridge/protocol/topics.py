@@ -1,5 +1,5 @@
 """Topic ops: advertise, unadvertise, publish (client -> ROS), subscribe, unsubscribe, and the fan-out of ROS
-messages to subscribed clients (specs/rosbridge.md "Ops").
+messages to subscribed clients (docs/rosbridge-protocol.md "Ops").
 
 One ROS publisher and one ROS subscriber per topic, shared by all clients. A client's several
 subscriptions to one topic (different ids) are merged, as rosbridge does: one message per client, the
@@ -185,7 +185,7 @@ def op_publish(session, frame):
     bridge = session.bridge
     entry = bridge.publishers.get(topic)
     if entry is None:
-        # Implicit advertise, for a topic whose type the frame or the master gives (spec "publish").
+        # Implicit advertise, for a topic whose type the frame or the master gives (docs/rosbridge-protocol.md "Ops", publish).
         type_name = _type(frame) if frame.get("type") else bridge.graph.topic_type(topic)
         if not type_name:
             raise OpError(f"publish: {raw} is not advertised and its type is unknown; send 'advertise' first")
