@@ -4,7 +4,8 @@ Works on genpy message classes through their ``__slots__`` and ``_slot_types`` o
 (genpy is ROS's pure-Python message runtime). One converter pair is generated per message type and cached:
 the per-frame path is a single call into straight-line generated code, no type-string parsing.
 
-Rules (as rosbridge_library does, plus range checks, errors that name the field, and docs/bridge.md "Non-finite floats"):
+Rules (as rosbridge_library does, plus range checks, errors that name the field, and the choices of
+docs/bridge.md "Non-finite floats"):
 - ``time``/``duration`` <-> ``{"secs": int, "nsecs": int}`` (ROS 2's ``sec``/``nanosec`` and ``"now"`` are
   accepted inbound).
 - ``uint8[]``, ``uint8[N]``, ``char[]`` (and ``char[N]``) -> base64 text; inbound base64 text or a list of
