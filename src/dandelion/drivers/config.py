@@ -1,7 +1,7 @@
 """crazyflies.yaml (Crazyswarm's keys plus `uri` and `finger`) and the driver's settings, as typed dataclasses.
 
-Loaded once and validated once (docs/design.md "Configuration"): every error is a
-dandelion.config.ConfigError that names the file and the key, e.g. ``crazyflies.yaml: crazyflies[1].channel: must be <= 125, got 130``.
+Loaded once and validated once (docs/design.md "Configuration"): every error is a dandelion.config.ConfigError
+that names the file and the key, e.g. ``crazyflies.yaml: crazyflies[1].channel: must be <= 125, got 130``.
 """
 import re
 import string
@@ -208,8 +208,9 @@ class DriverSettings:
     vibration_gate_carrier_hz: int = 4000   # sound.freq while a gated pulse is on (firmware default)
     vibration_effect: int = 12              # sound.effect of the constant tone (docs/crtp.md: 12, not 11)
     # Which vibromotor interface to use (docs/crtp.md "The buzzer deck"; the driver reports which one a
-    # drone uses): auto = the modified firmware's vibro.freq when the drone's param TOC has it, else the stock buzzer deck; stock =
-    # always sound.* (+ host gating); modified = vibro.freq or no vibration (an event says why).
+    # drone uses): auto = the modified firmware's vibro.freq when the drone's param TOC has it, else the
+    # stock buzzer deck; stock = always sound.* (+ host gating); modified = vibro.freq or no vibration (an
+    # event says why).
     vibration_actuator: str = "auto"
     vibration_modified_min_hz: float = 0.5  # vibro.freq range of the dandelion firmware (docs/sim.md)
     vibration_modified_max_hz: float = 500.0
