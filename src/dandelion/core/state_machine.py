@@ -1,4 +1,5 @@
-"""The swarm's state machine (docs/swarm.md "The state machine"): a pure function (machine, event, now_s) → (machine, actions).
+"""The swarm's state machine (docs/swarm.md "The state machine"): a pure function
+(machine, event, now_s) → (machine, actions).
 
     IDLE → TAKEOFF → APPROACH → FOLLOW → LAND → IDLE,  HOLD (mocap stale),  EMERGENCY (from any state)
 
