@@ -10,10 +10,11 @@ Per state (docs/swarm.md "What the node does per state"):
 - IDLE, LAND, EMERGENCY: no setpoints are streamed (on the ground, or the drones' high-level commander lands).
 - TAKEOFF: the crazyflie node's takeoff (the drones' high-level commander); done when every active drone is
   above ``takeoff.done_height_m`` and slower than ``takeoff.settle_speed_mps``.
-- APPROACH: the APF approach (docs/control.md "Potential field") from where the drones are to the points above the fingers,
-  with the other drones and the hand as obstacles; done when every active drone is within
-  ``approach.arrive_tol_m`` of its point.
-- FOLLOW: the follow controller of the current topology (docs/control.md "Impedance link", "Cascade rule"), switchable at run time.
+- APPROACH: the APF approach (docs/control.md "Potential field") from where the drones are to the points
+  above the fingers, with the other drones and the hand as obstacles; done when every active drone is
+  within ``approach.arrive_tol_m`` of its point.
+- FOLLOW: the follow controller of the current topology (docs/control.md "Impedance link", "Cascade rule"),
+  switchable at run time.
 - HOLD: the positions at the moment mocap went stale, zero velocity.
 Every streamed setpoint goes through the safety filter (geofence, separation, speed).
 """
