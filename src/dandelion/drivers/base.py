@@ -1,7 +1,8 @@
 """The drone-link interface (one drone, one swarm) and the health and event types the nodes see.
 
-One interface for real and simulated drones alike (the simulation runs the real stack, only the drones are software): the cflib implementation (cflib_swarm.py,
-cflib_drone.py) talks radio:// to real Crazyflies and udp:// to the software Crazyflies with the same code.
+One interface for real and simulated drones alike (the simulation runs the real stack; only the drones are
+software): the cflib implementation (cflib_swarm.py, cflib_drone.py) talks radio:// to real Crazyflies and
+udp:// to the software Crazyflies with the same code.
 Frames and units: positions in m in the mocap/world frame, velocities in m/s, accelerations in m/s²,
 quaternions as (x, y, z, w), yaw in degrees where named _deg, times in s on the monotonic clock.
 """
