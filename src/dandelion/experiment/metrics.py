@@ -1,4 +1,5 @@
-"""Metrics of the square-following experiment from logged time series, whatever produced them (docs/control.md "Square experiment").
+"""Metrics of the square-following experiment from logged time series, whatever produced them
+(docs/control.md "Square experiment").
 
 A RunLog holds what any stack (the headless plant, or ROS with software Crazyflies) can record: sample times
 t (T,) s, the hand's positions (T, 3) m and the drones' positions (T, N, 3) m as the mocap saw them, and the
