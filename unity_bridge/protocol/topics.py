@@ -185,7 +185,8 @@ def op_publish(session, frame):
     bridge = session.bridge
     entry = bridge.publishers.get(topic)
     if entry is None:
-        # Implicit advertise, for a topic whose type the frame or the master gives (docs/rosbridge-protocol.md "Ops", publish).
+        # Implicit advertise, for a topic whose type the frame or the master gives
+        # (docs/rosbridge-protocol.md "Ops", publish).
         type_name = _type(frame) if frame.get("type") else bridge.graph.topic_type(topic)
         if not type_name:
             raise OpError(f"publish: {raw} is not advertised and its type is unknown; send 'advertise' first")
