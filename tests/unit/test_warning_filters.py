@@ -45,3 +45,21 @@ def test_import_cflib_keeps_the_filters():
 def test_install_is_idempotent():
     run("import warnings\nfrom dandelion import warning_filters as w\nw.install()\nn = len(warnings.filters)\n"
         "w.install(); w.install()\nassert len(warnings.filters) == n, (n, len(warnings.filters))\n")
+
+
+def test_a_node_writes_each_line_at_once_into_a_pipe():
+    """Without PYTHONUNBUFFERED a pipe is block-buffered: a node's first log line would wait for kilobytes
+    more or for the exit. After importing dandelion.ros the line arrives while the process still runs."""
+    import os
+    import select
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    proc = subprocess.Popen([sys.executable, "-c", "import dandelion.ros, time; print('first line'); "
+                             "time.sleep(60)"], stdout=subprocess.PIPE, env=env)
+    try:
+        ready, _, _ = select.select([proc.stdout], [], [], 60)
+        assert ready, "nothing arrived"
+        assert proc.stdout.readline() == b"first line\n"
+        assert proc.poll() is None      # it came while the process was running, not at its exit
+    finally:
+        proc.kill()
+        proc.wait()
