@@ -33,7 +33,10 @@ $(VENV)/.installed: $(ROOT)/requirements.txt $(ROOT)/constraints.txt $(ROOT)/too
 	@[ -x $(PY) ] || { echo "venv: creating $(VENV) from $(SYSPY) --system-site-packages"; \
 	  $(SYSPY) -m venv --system-site-packages $(VENV); }
 	@echo "venv: installing the pinned PyPI set"
-	@$(PY) -m pip install -q --disable-pip-version-check -r $(ROOT)/requirements.txt -c $(ROOT)/constraints.txt
+	@# --ignore-installed: the venv sees Debian's dist-packages, and pip would otherwise take a Debian package
+	@# of the pinned version (python3-hyperlink, python3-sortedcontainers, ...) as installed, leaving the venv
+	@# without its own copy.
+	@$(PY) -m pip install -q --disable-pip-version-check --ignore-installed -r $(ROOT)/requirements.txt -c $(ROOT)/constraints.txt
 	@if $(PY) -m pip list --local 2>/dev/null | grep -qi '^empy '; then \
 	  echo "venv: empy was pip-installed into the venv; removing it (catkin needs Debian's empy 3)"; \
 	  $(PY) -m pip uninstall -y -q empy; fi

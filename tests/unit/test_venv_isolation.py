@@ -85,6 +85,8 @@ def test_every_pinned_package_imports_from_the_venv():
     assert sys.prefix != sys.base_prefix, "the tests must run on the project's venv"
     problems = []
     for dist, rec in sorted(report.items()):
+        if not os.path.realpath(rec["meta"]).startswith(venv):
+            problems.append(f"{dist}: installed outside the venv ({rec['meta']}), not by make setup")
         if rec["version"] != pins[dist]:
             problems.append(f"{dist}: metadata says {rec['version']} (from {rec['meta']}), pinned {pins[dist]}")
         if not rec["modules"]:
