@@ -1,6 +1,7 @@
 """The protocol core on its own (no sockets, no master): ops, status frames, fragments, queues, cleanup,
 and a hypothesis fuzz over frames. Clients' real frames come from the recorded
-client-frames.jsonl (directory $DANDELION_FIXTURES), the same file the real-socket replay uses."""
+tests/bridge/fixtures/client-frames.jsonl ($DANDELION_FIXTURES overrides the directory), the same file the
+real-socket replay uses."""
 import base64
 import hashlib
 import json
@@ -22,7 +23,8 @@ from unity_bridge.protocol.outbox import Outbox
 
 from loopback import LoopbackGraph
 
-FIXTURES = os.environ.get("DANDELION_FIXTURES", "/work/shared/fixtures")
+FIXTURES = os.environ.get("DANDELION_FIXTURES",
+                          os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures"))
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 

@@ -15,7 +15,8 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from bridge_support import Raw, run, start_bridge, thread_cpus
 
-FIXTURES = os.environ.get("DANDELION_FIXTURES", "/work/shared/fixtures")
+FIXTURES = os.environ.get("DANDELION_FIXTURES",
+                          os.path.join(os.path.dirname(os.path.abspath(__file__)), "fixtures"))
 ROWS = [json.loads(line) for line in open(os.path.join(FIXTURES, "client-frames.jsonl"))]
 ROSSHARP = [r["frame"] for r in ROWS if r["client"] == "ros#"]
 
