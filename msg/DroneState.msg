@@ -6,6 +6,7 @@ uint8 BATTERY_CRITICAL=2
 string name                           # Crazyswarm name, cf<id>
 uint8 id
 string finger                         # the fingertip this drone serves
+string hand                           # the hand it serves (config/hands.yaml name)
 geometry_msgs/Point position          # measured (mocap) position
 geometry_msgs/Vector3 velocity        # measured velocity
 geometry_msgs/Point setpoint          # position setpoint sent this tick (after the safety filter)

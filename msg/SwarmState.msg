@@ -10,3 +10,7 @@ geometry_msgs/Vector3 hand_velocity
 DroneState[] drones
 float32 min_drone_separation_m        # smallest drone-drone distance this tick; -1 = fewer than two drones
 float32 min_hand_separation_m         # smallest drone-hand distance this tick; -1 = no hand
+# Every hand's session (config/hands.yaml), the default hand first. The fields above describe the default hand
+# (state, hand, topology, ...), except the separations, which are over all drones and all hands; a one-hand
+# client can ignore this list.
+HandState[] hands

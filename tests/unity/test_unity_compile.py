@@ -56,7 +56,7 @@ def _msg_fields(path):
     return fields
 
 
-@pytest.mark.parametrize("name", ["Contact", "DroneState", "HapticsPlayed", "SwarmState"])
+@pytest.mark.parametrize("name", ["Contact", "DroneState", "HandState", "HapticsPlayed", "SwarmState"])
 def test_message_classes_match_msg_files(name):
     cs = open(os.path.join(PKG, "Runtime", "Messages", f"{name}.cs")).read()
     props = re.findall(r"public\s+[\w.\[\]]+\s+@?(\w+)\s*\{\s*get;\s*set;\s*\}", cs)

@@ -1,4 +1,4 @@
-"""crazyflies.yaml (Crazyswarm's keys plus `uri` and `finger`) and the driver's settings, as typed dataclasses.
+"""crazyflies.yaml (Crazyswarm's keys plus `uri`, `finger` and `hand`) and the driver's settings, as typed dataclasses.
 
 Loaded once and validated once (docs/design.md "Configuration"): every error is a dandelion.config.ConfigError
 that names the file and the key, e.g. ``crazyflies.yaml: crazyflies[1].channel: must be <= 125, got 130``.
@@ -11,28 +11,35 @@ from typing import Dict, List, Optional, Tuple
 from dandelion.config import ConfigError, load_yaml, number, unknown_keys, vector3
 
 # Crazyswarm builds radio URIs from the channel and the id (pycrazyswarm: "radio://0/{channel}/2M/E7E7E7E7{id:02X}").
-RADIO_URI_TEMPLATE = "radio://0/{channel}/2M/E7E7E7E7{id:02X}"
+# With several channels, Crazyswarm gives each channel its own Crazyradio: {radio} is the channel's rank among the
+# file's distinct channels in order of first appearance (0 for a single-channel swarm).
+RADIO_URI_TEMPLATE = "radio://{radio}/{channel}/2M/E7E7E7E7{id:02X}"
 # The software Crazyflies listen on one UDP port per drone, from cflib's scan base (docs/crtp.md "Transport").
 SIM_URI_TEMPLATE = "udp://127.0.0.1:{port}"
 SIM_BASE_PORT = 19850
 # base_port 0: the software Crazyflies bind free UDP ports, and only the sim node knows which (its ~uris).
 FREE_PORTS = 0
 URI_SCHEMES = ("radio", "udp", "usb", "serial", "tcp")
-TEMPLATE_FIELDS = {"id", "channel", "index", "port"}
-DRONE_KEYS = ("id", "channel", "initialPosition", "type", "finger", "uri")
+TEMPLATE_FIELDS = {"id", "channel", "index", "port", "radio"}
+DRONE_KEYS = ("id", "channel", "initialPosition", "type", "finger", "hand", "uri")
 TOP_KEYS = ("crazyflies", "uri_template", "base_port", "crazyflieTypes")
 VIBRATION_ACTUATORS = ("auto", "stock", "modified")
 
 
 @dataclass(frozen=True)
 class CrazyflieConfig:
-    """One drone. initial_position_m is in the world frame (m); uri is the resolved cflib URI."""
+    """One drone. initial_position_m is in the world frame (m); uri is the resolved cflib URI.
+
+    hand: the hand (config/hands.yaml) whose `finger` this drone serves; "" = the first (default) hand.
+    radio: the Crazyradio the drone shares with the others of its channel (0, 1, ... by first appearance)."""
     id: int
     channel: int
     initial_position_m: Tuple[float, float, float]
     type: str
     finger: str
     uri: str
+    hand: str = ""
+    radio: int = 0
 
     @property
     def name(self) -> str:
@@ -57,6 +64,19 @@ class SwarmConfig:
 
     def by_name(self) -> Dict[str, CrazyflieConfig]:
         return {c.name: c for c in self.crazyflies}
+
+    @property
+    def radios(self) -> Tuple[int, ...]:
+        """The radios the drones use, in order (0 .. number of distinct channels - 1)."""
+        return tuple(sorted({c.radio for c in self.crazyflies}))
+
+    def on_radio(self, radio: int) -> "SwarmConfig":
+        """The same file restricted to the drones of one radio (one crazyflie node process per radio)."""
+        drones = tuple(c for c in self.crazyflies if c.radio == radio)
+        if not drones:
+            raise ConfigError(self.source, "radio", f"no drone uses radio {radio} (radios: "
+                                                    f"{', '.join(map(str, self.radios))})")
+        return replace(self, crazyflies=drones)
 
 
 def _integer(source, key, value, lo=None, hi=None) -> int:
@@ -121,7 +141,7 @@ def load_crazyflies(path: str, uri_template: Optional[str] = None, base_port: Op
                           uri_template if uri_template is not None else data.get("uri_template", RADIO_URI_TEMPLATE))
     port0 = _integer(src, "base_port", base_port if base_port is not None else data.get("base_port", SIM_BASE_PORT),
                      lo=1, hi=65535)
-    drones, seen_ids, seen_uris = [], {}, {}
+    drones, seen_ids, seen_uris, radios = [], {}, {}, {}
     for i, item in enumerate(items):
         k = f"crazyflies[{i}]"
         if not isinstance(item, dict):
@@ -139,22 +159,25 @@ def load_crazyflies(path: str, uri_template: Optional[str] = None, base_port: Op
         pos = vector3(src, f"{k}.initialPosition", item["initialPosition"])
         typ = _text(src, f"{k}.type", item.get("type", "default"))
         finger = _text(src, f"{k}.finger", item.get("finger", f"cf{cf_id}"))
+        hand = _text(src, f"{k}.hand", item["hand"]) if "hand" in item else ""
+        radio = radios.setdefault(channel, len(radios))
         if "uri" in item:
             uri = check_uri(src, f"{k}.uri", item["uri"])
         else:
             try:
-                uri = tmpl.format(id=cf_id, channel=channel, index=i, port=port0 + i)
+                uri = tmpl.format(id=cf_id, channel=channel, index=i, port=port0 + i, radio=radio)
             except (ValueError, IndexError, KeyError) as exc:
                 raise ConfigError(src, "uri_template", f"cannot format {tmpl!r}: {exc}") from None
             uri = check_uri(src, f"{k}.uri (from uri_template)", uri)
         if uri in seen_uris:
             raise ConfigError(src, f"{k}.uri", f"duplicate URI {uri} (also crazyflies[{seen_uris[uri]}])")
         seen_uris[uri] = i
-        drones.append(CrazyflieConfig(cf_id, channel, pos, typ, finger, uri))
-    fingers = [d.finger for d in drones]
-    for i, f in enumerate(fingers):
-        if fingers.index(f) != i:
-            raise ConfigError(src, f"crazyflies[{i}].finger", f"finger {f!r} is served by two drones")
+        drones.append(CrazyflieConfig(cf_id, channel, pos, typ, finger, uri, hand, radio))
+    served = [(d.hand, d.finger) for d in drones]
+    for i, hf in enumerate(served):
+        if served.index(hf) != i:
+            of = f" of hand {hf[0]!r}" if hf[0] else ""
+            raise ConfigError(src, f"crazyflies[{i}].finger", f"finger {hf[1]!r}{of} is served by two drones")
     return SwarmConfig(src, tuple(drones), tmpl, port0)
 
 

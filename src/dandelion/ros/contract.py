@@ -28,6 +28,20 @@ PROXIMITY = NAMESPACE + "/proximity"      # std_msgs/Bool
 CONTACT = NAMESPACE + "/contact"          # dandelion/Contact
 HAND_POSE = NAMESPACE + "/hand"           # geometry_msgs/PoseStamped (optional hand source)
 
+
+
+# Several hands (config/hands.yaml, dandelion.hands): the first hand keeps the one-hand names above; hand <name>
+# of the others is /vicon/<subject>/<subject>, /dandelion/<name>/hand and /dandelion/<name>/proximity, unless
+# hands.yaml names its topics itself. The contact topic is shared: Contact.hand says which hand touches.
+def hand_topics(spec, is_default: bool):
+    """(vicon topic, Unity pose topic, proximity topic) of one hand (a dandelion.hands.HandSpec)."""
+    if is_default:
+        pose, prox = HAND_POSE, PROXIMITY
+    else:
+        pose, prox = f"{NAMESPACE}/{spec.name}/hand", f"{NAMESPACE}/{spec.name}/proximity"
+    return vicon_topic(spec.mocap_subject), spec.unity_topic or pose, spec.proximity_topic or prox
+
+
 # Out.
 STATE = NAMESPACE + "/state"              # dandelion/SwarmState
 HAPTICS_PLAYED = NAMESPACE + "/haptics/played"  # dandelion/HapticsPlayed

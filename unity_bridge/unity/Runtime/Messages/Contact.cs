@@ -19,6 +19,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
         public string direction { get; set; }             // forward | backward | right | left | "" (from velocity)
         public Geometry.Vector3 hand_velocity { get; set; } // m/s, world (ROS) frame; used when direction is ""
         public string[] fingers { get; set; }             // empty = all fingers
+        public string hand { get; set; }                  // config/hands.yaml name; "" = the default (first) hand
         public float time_to_contact_s { get; set; }      // BEGIN: > 0 predicts the contact this many s ahead; 0 = now
 
         public Contact()
@@ -28,6 +29,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
             direction = "";
             hand_velocity = new Geometry.Vector3();
             fingers = new string[0];
+            hand = "";
         }
     }
 }

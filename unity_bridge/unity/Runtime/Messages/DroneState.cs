@@ -17,6 +17,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
         public string name { get; set; }                  // Crazyswarm name, cf<id>
         public byte id { get; set; }
         public string finger { get; set; }
+        public string hand { get; set; }                  // the hand it serves (config/hands.yaml name)
         public Geometry.Point position { get; set; }      // m, world (ROS) frame
         public Geometry.Vector3 velocity { get; set; }    // m/s
         public Geometry.Point setpoint { get; set; }
@@ -33,7 +34,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
 
         public DroneState()
         {
-            name = ""; finger = ""; health = "";
+            name = ""; finger = ""; hand = ""; health = "";
             position = new Geometry.Point(); velocity = new Geometry.Vector3();
             setpoint = new Geometry.Point(); setpoint_velocity = new Geometry.Vector3();
             error = new Geometry.Vector3();

@@ -21,6 +21,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
         public DroneState[] drones { get; set; }
         public float min_drone_separation_m { get; set; }
         public float min_hand_separation_m { get; set; }
+        public HandState[] hands { get; set; }            // every hand's session, the default hand first
 
         public SwarmState()
         {
@@ -28,6 +29,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
             state = ""; topology = ""; last_event = "";
             hand = new Geometry.Pose(); hand_velocity = new Geometry.Vector3();
             drones = new DroneState[0];
+            hands = new HandState[0];
         }
     }
 }
