@@ -93,8 +93,14 @@ def test_the_same_finger_of_two_hands_is_two_drones_but_of_one_hand_an_error():
         _swarm([d, {**d, "id": 2}])
 
 
-def test_every_shipped_drone_file_fits_the_default_hand():
+def test_every_shipped_drone_file_fits_its_hands():
+    two = load_hands(os.path.join(CFG, "hands_2.yaml"))
     for f in sorted(os.listdir(os.path.join(CFG, "sim"))) + ["../crazyflies.yaml"]:
         swarm = load_crazyflies(os.path.join(CFG, "sim", f))
-        check_drones(ONE_HAND, swarm)
-        assert set(ONE_HAND.drones_of(swarm)) == {"right"}
+        if any(c.hand for c in swarm.crazyflies):
+            check_drones(two, swarm)
+            assert {k: len(v) for k, v in two.drones_of(swarm).items()} == {"right": 5, "left": 5}
+            assert swarm.radios == (0, 1)
+        else:
+            check_drones(ONE_HAND, swarm)
+            assert set(ONE_HAND.drones_of(swarm)) == {"right"}
