@@ -85,4 +85,13 @@
         args="-o $(arg bag_dir)/dandelion_session -e '/vicon/.*|/dandelion/.*|/cf[0-9]+/(cmd_full_state|health|vibration)|/sim/vibration'"/>
 
   <node unless="$(arg headless)" pkg="rviz" type="rviz" name="rviz" args="-d $(find dandelion)/config/dandelion.rviz"/>
+
+  <!-- study:=true: the browser lab's study mode (docs/browser.md), participant logs in study_dir. -->
+  <arg name="study" default="false" doc="true: run the study from the browser lab (study_web node)"/>
+  <arg name="study_dir" default="$(env HOME)/.ros/dandelion_study" doc="directory of the participant logs"/>
+  <arg name="study_dry_run" default="false" doc="true: the study plays nothing on the drones"/>
+  <include if="$(arg study)" file="$(find dandelion)/launch/study_web.launch">
+    <arg name="out" value="$(arg study_dir)"/>
+    <arg name="dry_run" value="$(arg study_dry_run)"/>
+  </include>
 </launch>

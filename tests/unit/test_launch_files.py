@@ -111,3 +111,13 @@ def test_lab_launch_mocap_choice():
     from dandelion.mocap.config import MocapConfig
     cfg = MocapConfig.from_params({k.split("/")[-1]: v for k, v in p.items() if k.startswith("/mocap/")})
     assert cfg.type == "mock" and cfg.rate_hz == 0.0
+
+
+def test_study_mode_from_the_launch_files():
+    for launch in ("sim.launch", "lab.launch"):
+        assert "study_web" not in names(load(launch)), launch
+        cfg = load(launch, study="true", study_dir="/tmp/dandelion-study-test", study_dry_run="true")
+        assert "study_web" in names(cfg), launch
+        p = p_of(cfg)
+        assert (p["/study_web/out"], p["/study_web/dry_run"]) == ("/tmp/dandelion-study-test", True), launch
+        assert p["/study_web/config"].endswith("config/haptics.yaml") and p["/study_web/sweeps"] == 2
