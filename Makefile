@@ -1,6 +1,6 @@
 # dandelion: one-command set-up, tests, demo and benchmarks.
 #   make setup   Debian ROS packages (only missing ones), .venv (pinned PyPI set), catkin workspace .ws
-#   make demo    the main job: the full system with simulated drones, headless
+#   make demo    the main job: the full system with simulated drones, headless (N_DRONES=10 HANDS=2: both hands)
 #   make test    every test: pytest (unit, protocol, real clients) and the rostests, driven by pytest
 #   make test-fast  the unit lane only (pure code and protocol cores, stepped time)
 #   make bench   the benchmarks under bench/ (figures and ratios, never pass/fail on time)
@@ -15,6 +15,9 @@ SYSPY := /usr/bin/python3
 export PATH := $(VENV)/bin:/usr/bin:/bin:/usr/sbin:/sbin:$(PATH)
 ENV := source $(WS)/devel/setup.bash &&
 PYTEST_ARGS ?=
+# make demo N_DRONES=10 HANDS=2: ten simulated drones (config/sim/crazyflies_N.yaml), both hands, one process per radio
+N_DRONES ?= 3
+HANDS ?= 1
 
 .PHONY: help setup apt venv ws ws-source test test-fast demo bench clean
 
@@ -69,7 +72,7 @@ test-fast: setup
 	@$(ENV) cd $(ROOT) && $(PY) -m pytest -m unit $(PYTEST_ARGS) tests
 
 demo: setup
-	@$(ENV) cd $(ROOT) && $(PY) -m dandelion.demo $(DEMO_ARGS)
+	@$(ENV) cd $(ROOT) && $(PY) -m dandelion.demo --n-drones $(N_DRONES) --hands $(HANDS) $(DEMO_ARGS)
 
 bench: setup
 	@$(ENV) cd $(ROOT) && $(PY) bench/run_all.py $(BENCH_ARGS)

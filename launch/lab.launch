@@ -3,8 +3,10 @@
        config/crazyflies.yaml), Vicon through vicon_bridge (/vicon/<subject>/<subject>; run vicon_bridge
        yourself with subjects hand, cf1, cf2, ...), Unity on another machine over the bridge.
        The crazyflie node (the radio side) can run on another host: machine_address, machine_user and
-       env_loader (that host's workspace env script) select it; "localhost" runs it here.
-       docs/swarm.md lists the args. -->
+       env_loader (that host's workspace env script) select it; "localhost" runs it here. With n_radios:=N
+       (the number of distinct channels in crazyflies.yaml, up to 4) each radio gets its own crazyflie node
+       process, crazyflie_radio<k>, on host radio<k>_host (default machine_address): docs/driver.md
+       "One process per radio" has a two-host example. docs/swarm.md lists the other args. -->
   <arg name="crazyflies_yaml" default="$(find dandelion)/config/crazyflies.yaml"/>
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
@@ -28,15 +30,36 @@
   <arg name="takeoff_height_m" default="0.5"/>
   <arg name="machine_address" default="localhost" doc="host of the crazyflie node (the one with the Crazyradios)"/>
   <arg name="machine_user" default="$(optenv USER root)"/>
-  <arg name="env_loader" default="$(find dandelion)/../../devel/env.sh" doc="env script on that host"/>
+  <arg name="env_loader" default="$(find dandelion)/../../devel/env.sh" doc="env script on that host (and on every radio host)"/>
+  <arg name="n_radios" default="1" doc="1: one crazyflie node for every drone; 2..4: one per radio (= distinct channels in crazyflies.yaml)"/>
+  <arg name="radio0_host" default="$(arg machine_address)" doc="host of radio 0's crazyflie node"/>
+  <arg name="radio1_host" default="$(arg machine_address)" doc="host of radio 1's crazyflie node (n_radios >= 2)"/>
+  <arg name="radio2_host" default="$(arg machine_address)"/>
+  <arg name="radio3_host" default="$(arg machine_address)"/>
+  <arg name="hands" default="1" doc="1: config/hands.yaml | 2: config/hands_2.yaml (right and left)"/>
+  <arg name="hands_yaml" default="$(eval find('dandelion') + ('/config/hands.yaml' if int(hands) == 1 else '/config/hands_%d.yaml' % int(hands)))"
+       doc="the hands (~hands_yaml of the swarm, haptics and hand relay nodes)"/>
 
   <machine name="radio" address="$(arg machine_address)" user="$(arg machine_user)"
            env-loader="$(arg env_loader)" default="never"/>
+  <machine if="$(eval int(n_radios) &gt; 1)" name="radio0" address="$(arg radio0_host)" user="$(arg machine_user)"
+           env-loader="$(arg env_loader)" default="never"/>
+  <machine if="$(eval int(n_radios) &gt; 1)" name="radio1" address="$(arg radio1_host)" user="$(arg machine_user)"
+           env-loader="$(arg env_loader)" default="never"/>
+  <machine if="$(eval int(n_radios) &gt; 2)" name="radio2" address="$(arg radio2_host)" user="$(arg machine_user)"
+           env-loader="$(arg env_loader)" default="never"/>
+  <machine if="$(eval int(n_radios) &gt; 3)" name="radio3" address="$(arg radio3_host)" user="$(arg machine_user)"
+           env-loader="$(arg env_loader)" default="never"/>
 
-  <node machine="radio" pkg="dandelion" type="crazyflie" name="crazyflie" output="screen" required="true">
-    <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
-    <param name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
-  </node>
+  <include file="$(find dandelion)/launch/radios.launch">
+    <arg name="n_radios" value="$(arg n_radios)"/>
+    <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
+    <arg name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
+    <arg name="machine0" value="$(eval 'radio0' if int(n_radios) &gt; 1 else 'radio')"/>
+    <arg name="machine1" value="radio1"/>
+    <arg name="machine2" value="radio2"/>
+    <arg name="machine3" value="radio3"/>
+  </include>
 
   <include file="$(find dandelion)/launch/swarm.launch">
     <arg name="topology" value="$(arg topology)"/>
@@ -44,6 +67,8 @@
     <arg name="tracking" value="$(arg tracking)"/>
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
+    <!-- the default hand's file means the same as none: only another one is passed -->
+    <arg name="hands_yaml" value="$(eval '' if hands_yaml == find('dandelion') + '/config/hands.yaml' else hands_yaml)"/>
   </include>
 
   <node if="$(eval mocap != 'vicon_bridge')" pkg="dandelion" type="mocap" name="mocap" output="screen" required="true">
@@ -53,10 +78,13 @@
     <param name="rate" value="$(arg mocap_rate)"/>
   </node>
 
-  <node if="$(arg hand_relay)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen"/>
+  <node if="$(arg hand_relay)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen">
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
+  </node>
 
   <node if="$(arg haptics)" pkg="dandelion" type="haptics" name="haptics" output="screen">
     <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
   </node>
 
   <include if="$(arg bridge)" file="$(find dandelion)/launch/bridge.launch">

@@ -3,8 +3,13 @@
        cflib flies over udp://, their truth as vicon_bridge mocap, the crazyflie node, the swarm node, the
        haptics node, the Unity bridge, a scripted hand (and the scripted Unity side of the session), a
        rosbag of the session and RViz. docs/swarm.md lists the args. -->
-  <arg name="n_drones" default="3" doc="number of software Crazyflies (config/sim/crazyflies_N.yaml, N = 1..6)"/>
+  <arg name="n_drones" default="3" doc="number of software Crazyflies (config/sim/crazyflies_N.yaml, N = 1..6 or 10)"/>
   <arg name="crazyflies_yaml" default="$(find dandelion)/config/sim/crazyflies_$(arg n_drones).yaml"/>
+  <arg name="hands" default="1" doc="1: config/hands.yaml (the right hand) | 2: config/hands_2.yaml (right and left; with n_drones:=10)"/>
+  <arg name="hands_yaml" default="$(eval find('dandelion') + ('/config/hands.yaml' if int(hands) == 1 else '/config/hands_%d.yaml' % int(hands)))"
+       doc="the hands (passed as ~hands_yaml to the swarm, haptics and hand nodes)"/>
+  <arg name="n_radios" default="$(eval 2 if int(n_drones) == 10 else 1)"
+       doc="crazyflie (and sim) processes: 1 = one for every drone; N = one per radio, as many as the file's channels (crazyflies_10.yaml: 2, one per hand)"/>
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
@@ -35,23 +40,17 @@
        for a few hundred ms, which a lab's Vicon does not do. -->
   <arg name="mocap_timeout_s" default="0.5"/>
 
-  <!-- clear_params: ~uris left on the master by an earlier run must not point the crazyflie node at old ports. -->
-  <node pkg="dandelion" type="sim_crazyflies" name="sim_crazyflies" output="screen" required="true" clear_params="true">
-    <param name="config" value="$(arg crazyflies_yaml)"/>
-    <param name="base_port" value="$(arg base_port)"/>
-    <param name="mocap_noise_m" value="$(arg mocap_noise_m)"/>
-    <param name="firmware" value="$(arg firmware)"/>
-  </node>
-
-  <node pkg="dandelion" type="crazyflie" name="crazyflie" output="screen" required="true">
-    <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
-    <param name="uri_template" value="udp://127.0.0.1:{port}"/>
-    <param name="base_port" value="$(arg base_port)"/>
-    <!-- Connect where the sim really listens: it sets ~uris once bound (with base_port:=0, on free ports). -->
-    <param name="uris_from" value="/sim_crazyflies"/>
-    <param name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
-    <param name="vibration_actuator" value="$(arg vibration_actuator)"/>
-  </node>
+  <!-- The software Crazyflies and the crazyflie node: one process each for every drone, or one each per radio. -->
+  <include file="$(find dandelion)/launch/radios.launch">
+    <arg name="n_radios" value="$(arg n_radios)"/>
+    <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
+    <arg name="sim" value="true"/>
+    <arg name="base_port" value="$(arg base_port)"/>
+    <arg name="firmware" value="$(arg firmware)"/>
+    <arg name="mocap_noise_m" value="$(arg mocap_noise_m)"/>
+    <arg name="takeoff_height_m" value="$(arg takeoff_height_m)"/>
+    <arg name="vibration_actuator" value="$(arg vibration_actuator)"/>
+  </include>
 
   <include file="$(find dandelion)/launch/swarm.launch">
     <arg name="topology" value="$(arg topology)"/>
@@ -60,17 +59,24 @@
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
     <arg name="mocap_timeout_s" value="$(arg mocap_timeout_s)"/>
+    <!-- the default hand's file means the same as none: only another one is passed (a swarm node that does not
+         know ~hands_yaml refuses the key) -->
+    <arg name="hands_yaml" value="$(eval '' if hands_yaml == find('dandelion') + '/config/hands.yaml' else hands_yaml)"/>
   </include>
 
   <node if="$(arg hand)" pkg="dandelion" type="hand_source" name="hand_source" output="screen">
     <param name="script" value="$(arg script)"/>
     <rosparam param="object_m" subst_value="true">$(arg object_m)</rosparam>
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
   </node>
   <!-- hand:=false: the client's hand (Unity's HandPosePublisher) becomes the vicon_bridge hand subject. -->
-  <node unless="$(arg hand)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen"/>
+  <node unless="$(arg hand)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen">
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
+  </node>
 
   <node if="$(arg haptics)" pkg="dandelion" type="haptics" name="haptics" output="screen">
     <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
   </node>
 
   <include if="$(arg bridge)" file="$(find dandelion)/launch/bridge.launch">

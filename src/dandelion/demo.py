@@ -7,6 +7,10 @@ swarm back in IDLE after landing), stops every process it started, turns the ses
 summary and where the files are.
 
     python -m dandelion.demo [--script demo|short|square|circle|hand_dropout] [--topology star] [--out out/demo]
+                             [--n-drones 3] [--hands 1]
+
+--n-drones 10 --hands 2: ten drones, both hands (config/sim/crazyflies_10.yaml, config/hands_2.yaml), one
+crazyflie node and one sim process per radio (sim.launch's n_radios follows n_drones).
 """
 import argparse
 import glob
@@ -48,7 +52,8 @@ def main(argv=None):
     ap.add_argument("--script", default="demo")
     ap.add_argument("--topology", default="star")
     ap.add_argument("--out", default="out/demo")
-    ap.add_argument("--n-drones", type=int, default=3)
+    ap.add_argument("--n-drones", type=int, default=3, help="config/sim/crazyflies_N.yaml: 1..6 or 10")
+    ap.add_argument("--hands", type=int, default=1, choices=(1, 2), help="1: config/hands.yaml, 2: hands_2.yaml")
     a = ap.parse_args(argv)
     from dandelion.sim.session import SCRIPTS
     if a.script not in SCRIPTS:
@@ -65,7 +70,7 @@ def main(argv=None):
     os.environ.update(ROS_MASTER_URI=env["ROS_MASTER_URI"], ROS_IP="127.0.0.1")
     os.environ.pop("ROS_HOSTNAME", None)
     cmd = ["roslaunch", "-p", str(port), "dandelion", "sim.launch", "headless:=true", f"script:={a.script}",
-           f"topology:={a.topology}", f"n_drones:={a.n_drones}", "bag:=true", f"bag_dir:={bag_dir}",
+           f"topology:={a.topology}", f"n_drones:={a.n_drones}", f"hands:={a.hands}", "bag:=true", f"bag_dir:={bag_dir}",
            "base_port:=0", f"bridge_port:={bridge_port}"]   # 0: the sim binds free UDP ports
     print(f"demo: {' '.join(cmd)}\ndemo: output in {out} (roslaunch log: {out}/roslaunch.log); "
           f"the Unity bridge listens on ws://127.0.0.1:{bridge_port}", flush=True)

@@ -47,10 +47,37 @@ def test_crazyflie_node_names_follow_crazyswarm_and_the_launch_files():
             contract.drone_service("cf1", bad)
         with pytest.raises(ValueError):
             contract.crazyflie_service(bad)
-    # The all-drone services are the node's private ~takeoff ...: the launch files must name it so, at the root.
-    launch = os.path.join(os.path.dirname(__file__), "..", "..", "launch")
-    for f in ("sim.launch", "lab.launch"):
-        root = ET.parse(os.path.join(launch, f)).getroot()
-        nodes = [n for n in root.iter("node") if n.get("type") == "crazyflie"]
-        assert [n.get("name") for n in nodes] == [contract.CRAZYFLIE_NODE], f
-        assert not any(g.get("ns") for g in root.iter("group") if nodes[0] in list(g.iter("node"))), f
+    # The all-drone services are the node's private ~takeoff ...: the launch files must name it so, at the root,
+    # one process for every drone or one per radio (the crazyflie node's process lives in
+    # launch/crazyflie_radio.launch, included by sim.launch and lab.launch through launch/radios.launch).
+    from test_launch_files import load
+    ten = os.path.join(os.path.dirname(__file__), "..", "..", "config", "sim", "crazyflies_10.yaml")
+    for f, args, radios in (("sim.launch", {}, [None]), ("lab.launch", {}, [None]),
+                            ("sim.launch", {"n_drones": "10"}, [0, 1]),
+                            ("lab.launch", {"n_radios": "2", "crazyflies_yaml": ten}, [0, 1])):
+        nodes = [n for n in load(f, **args).nodes if n.type == "crazyflie"]
+        assert sorted(n.name for n in nodes) == [contract.crazyflie_node_name(k) for k in radios], (f, args)
+        assert all(n.namespace == "/" for n in nodes), (f, args)
+        sims = sorted(n.name for n in load(f, **args).nodes if n.type == "sim_crazyflies")
+        assert sims == ([contract.sim_node_name(k) for k in radios] if f == "sim.launch" else []), (f, args)
+
+
+def test_per_radio_names_and_where_the_swarm_calls():
+    assert contract.crazyflie_node_name() == "crazyflie" and contract.crazyflie_node_name(1) == "crazyflie_radio1"
+    assert contract.sim_node_name() == "sim_crazyflies" and contract.sim_node_name(0) == "sim_crazyflies_radio0"
+    assert contract.crazyflie_service("emergency", 1) == "/crazyflie_radio1/emergency"
+    for bad in (-1, "1", True):
+        with pytest.raises(ValueError):
+            contract.crazyflie_node_name(bad)
+    key, default = "emergency_service", contract.DRIVER_SERVICES["emergency_service"]
+    registered = set()
+    # One radio: the one process, whatever the master says (it may not be up yet: the call waits for it).
+    assert contract.driver_targets(key, default, [0, 0, 0], registered.__contains__) == [(None, default)]
+    # Several radios and no process for every drone: each radio's, in radio order, once each.
+    assert contract.driver_targets(key, default, [1, 0, 1, 0], registered.__contains__) == [
+        (0, "/crazyflie_radio0/emergency"), (1, "/crazyflie_radio1/emergency")]
+    # One process serving every drone of a several-radio file: that one only.
+    registered.add(default)
+    assert contract.driver_targets(key, default, [0, 1], registered.__contains__) == [(None, default)]
+    # A name swarm.yaml sets is called as it is.
+    assert contract.driver_targets(key, "/other/stop", [0, 1], lambda n: False) == [(None, "/other/stop")]

@@ -111,3 +111,48 @@ def test_lab_launch_mocap_choice():
     from dandelion.mocap.config import MocapConfig
     cfg = MocapConfig.from_params({k.split("/")[-1]: v for k, v in p.items() if k.startswith("/mocap/")})
     assert cfg.type == "mock" and cfg.rate_hz == 0.0
+
+
+def test_sim_launch_ten_drones_two_hands_one_process_per_radio():
+    cfg = load("sim.launch", n_drones="10", hands="2")
+    assert {"crazyflie_radio0", "crazyflie_radio1", "sim_crazyflies_radio0", "sim_crazyflies_radio1"} <= \
+        set(names(cfg)) and "crazyflie" not in names(cfg) and "sim_crazyflies" not in names(cfg)
+    p = p_of(cfg)
+    for k in (0, 1):
+        assert (p[f"/crazyflie_radio{k}/radio"], p[f"/crazyflie_radio{k}/n_radios"]) == (k, 2)
+        assert (p[f"/sim_crazyflies_radio{k}/radio"], p[f"/sim_crazyflies_radio{k}/n_radios"]) == (k, 2)
+        # Each radio's crazyflie node connects where its own sim process bound (free ports too).
+        assert p[f"/crazyflie_radio{k}/uris_from"] == f"/sim_crazyflies_radio{k}"
+        assert f"/sim_crazyflies_radio{k}/" in cfg.clear_params
+        assert p[f"/crazyflie_radio{k}/crazyflies_yaml"].endswith("config/sim/crazyflies_10.yaml")
+    for node in ("swarm", "haptics", "hand_source"):
+        assert p[f"/{node}/hands_yaml"].endswith("config/hands_2.yaml"), node
+    assert p["/swarm/crazyflies_yaml"].endswith("config/sim/crazyflies_10.yaml")
+    # hand:=false: the relay gets the hands too.
+    assert p_of(load("sim.launch", n_drones="10", hands="2", hand="false"))["/hand_relay/hands_yaml"].endswith(
+        "config/hands_2.yaml")
+
+
+def test_default_launches_keep_one_process_and_the_swarm_its_one_hand():
+    for launch in ("sim.launch", "lab.launch"):
+        p = p_of(load(launch))
+        assert not any(k.endswith("/radio") or k.endswith("/n_radios") for k in p), launch
+        # The default hand's file is not passed to the swarm node (absent = the same one default hand).
+        assert "/swarm/hands_yaml" not in p and p["/haptics/hands_yaml"].endswith("config/hands.yaml"), launch
+    with pytest.raises(Exception, match="n_radios_must_be_1_to_4"):
+        load("sim.launch", n_radios="5")
+
+
+def test_lab_launch_two_radio_hosts():
+    ten = os.path.join(ROOT, "config", "sim", "crazyflies_10.yaml")
+    cfg = load("lab.launch", n_radios="2", crazyflies_yaml=ten, radio0_host="radio-a", radio1_host="radio-b",
+               machine_user="lab", env_loader="/opt/ws/env.sh")
+    cf = {n.name: cfg.machines[n.machine_name] for n in cfg.nodes if n.type == "crazyflie"}
+    assert {k: (m.address, m.user, m.env_loader) for k, m in cf.items()} == {
+        "crazyflie_radio0": ("radio-a", "lab", "/opt/ws/env.sh"), "crazyflie_radio1": ("radio-b", "lab", "/opt/ws/env.sh")}
+    p = p_of(cfg)
+    assert (p["/crazyflie_radio1/radio"], p["/crazyflie_radio1/n_radios"]) == (1, 2)
+    assert "/crazyflie_radio1/uri_template" not in p and "/crazyflie_radio1/uris_from" not in p   # radio:// URIs
+    # radio<k>_host defaults to machine_address: one host for every radio.
+    cfg = load("lab.launch", n_radios="2", crazyflies_yaml=ten, machine_address="radio-host")
+    assert {cfg.machines[n.machine_name].address for n in cfg.nodes if n.type == "crazyflie"} == {"radio-host"}

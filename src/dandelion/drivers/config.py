@@ -181,6 +181,34 @@ def load_crazyflies(path: str, uri_template: Optional[str] = None, base_port: Op
     return SwarmConfig(src, tuple(drones), tmpl, port0)
 
 
+def radio_channels(cfg: SwarmConfig) -> Dict[int, int]:
+    """Each radio's channel ({radio: channel}), in radio order."""
+    return {c.radio: c.channel for c in sorted(cfg.crazyflies, key=lambda c: c.radio)}
+
+
+def select_radio(cfg: SwarmConfig, radio, n_radios=None, source: str = "") -> SwarmConfig:
+    """The drones one process serves: all of cfg (radio None or ""), else those of radio k (an integer).
+    n_radios (optional): how many per-radio processes the launch starts; it must be the number of radios
+    the file's channels make, so no drone is left without a process. ConfigError names `source`."""
+    source = source or cfg.source
+    if radio is None or radio == "":
+        return cfg
+    if isinstance(radio, bool) or not isinstance(radio, int) or radio < 0:
+        raise ConfigError(source, "radio", f"must be an integer >= 0 (or unset: every drone), got {radio!r}")
+    chans = radio_channels(cfg)
+    if n_radios is not None and n_radios != "":
+        if isinstance(n_radios, bool) or not isinstance(n_radios, int) or n_radios < 1:
+            raise ConfigError(source, "n_radios", f"must be an integer >= 1, got {n_radios!r}")
+        if n_radios != len(chans):
+            raise ConfigError(source, "n_radios", f"{n_radios} processes started, but {cfg.source} puts its drones "
+                                                  f"on {len(chans)} radio(s) (channels "
+                                                  f"{', '.join(map(str, chans.values()))}): set n_radios:={len(chans)}")
+    if radio not in chans:
+        raise ConfigError(source, "radio", f"no drone of {cfg.source} uses radio {radio} (radios "
+                                           f"{', '.join(f'{k} = channel {ch}' for k, ch in chans.items())})")
+    return cfg.on_radio(radio)
+
+
 def driver_base_port(base_port: Optional[int], uris_from: str, source: str) -> Optional[int]:
     """The base_port the crazyflie node builds `{port}` URIs from. FREE_PORTS (0) means the sim picks free
     ports: only the sim knows them, so `uris_from` (the sim node's namespace) must be set, and the file's

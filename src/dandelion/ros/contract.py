@@ -85,9 +85,31 @@ def drone_pose_topic(name: str) -> str:
 
 # The crazyflie node's services (std_srvs/Trigger). Per drone, Crazyswarm's names /<name>/takeoff|land|emergency;
 # for all drones, the node's private ~takeoff|~land|~emergency, i.e. /crazyflie/... under the launch files'
-# node name `crazyflie` in the root namespace.
+# node name `crazyflie` in the root namespace. One process may serve every drone (`crazyflie`, no ~radio) or
+# each radio its own (`crazyflie_radio<k>` with ~radio k): the same rule names the software Crazyflies' process
+# of each radio (`sim_crazyflies`, `sim_crazyflies_radio<k>`).
 DRONE_SERVICES = ("takeoff", "land", "emergency")
 CRAZYFLIE_NODE = "crazyflie"
+SIM_NODE = "sim_crazyflies"
+
+
+def _per_radio(node: str, radio) -> str:
+    if radio is None:
+        return node
+    if isinstance(radio, bool) or not isinstance(radio, int) or radio < 0:
+        raise ValueError(f"radio must be an integer >= 0 or None (every drone), got {radio!r}")
+    return f"{node}_radio{radio}"
+
+
+def crazyflie_node_name(radio=None) -> str:
+    """The crazyflie node's name (root namespace): `crazyflie` serving every drone (radio None), else
+    `crazyflie_radio<k>` serving the drones of radio k only."""
+    return _per_radio(CRAZYFLIE_NODE, radio)
+
+
+def sim_node_name(radio=None) -> str:
+    """The software Crazyflies' node: `sim_crazyflies` (every drone), else `sim_crazyflies_radio<k>`."""
+    return _per_radio(SIM_NODE, radio)
 
 
 def drone_service(name: str, service: str) -> str:
@@ -98,14 +120,18 @@ def drone_service(name: str, service: str) -> str:
     return f"/{name}/{service}"
 
 
-def crazyflie_service(service: str) -> str:
-    """The crazyflie node's service for all drones: /crazyflie/<service>."""
+def crazyflie_service(service: str, radio=None) -> str:
+    """The crazyflie node's service for all its drones: /crazyflie/<service>, or /crazyflie_radio<k>/<service>
+    for the process of radio k."""
     if service not in DRONE_SERVICES:
         raise ValueError(f"unknown crazyflie node service {service!r} (known: {', '.join(DRONE_SERVICES)})")
-    return f"/{CRAZYFLIE_NODE}/{service}"
+    return f"/{crazyflie_node_name(radio)}/{service}"
 
 
 # The swarm node's driver section (swarm.yaml `driver:`, each key overridable there): the services it calls.
+# takeoff/land/emergency_service are for every drone: when the swarm's drones use several radios and no process
+# serves them all (nothing registered at the name below), the swarm node calls each radio's process instead
+# (DRIVER_RADIO_SERVICES[key](k)), all at once.
 DRIVER_SERVICES = {
     "takeoff_service": crazyflie_service("takeoff"),
     "land_service": crazyflie_service("land"),
@@ -113,6 +139,24 @@ DRIVER_SERVICES = {
     "drone_land_service": drone_service("{name}", "land"),   # {name}: the drone's Crazyswarm name
     "drone_takeoff_service": drone_service("{name}", "takeoff"),
 }
+DRIVER_RADIO_SERVICES = {
+    "takeoff_service": lambda radio: crazyflie_service("takeoff", radio),
+    "land_service": lambda radio: crazyflie_service("land", radio),
+    "emergency_service": lambda radio: crazyflie_service("emergency", radio),
+}
+
+
+def driver_targets(key: str, configured: str, radios, registered):
+    """Where the swarm node sends an all-drone driver call: [(radio or None, service name)].
+
+    key: a DRIVER_RADIO_SERVICES key; configured: the name swarm.yaml (or the contract) gives it; radios: the
+    radios of the swarm's drones; registered(name) -> bool asks the master. One process serving every drone
+    (`crazyflie`) stays the target when it is there, as does any name swarm.yaml sets; only when the drones use
+    several radios and nothing serves the contract's all-drone name does the call go to every radio's process."""
+    radios = sorted(set(radios))
+    if len(radios) < 2 or configured != DRIVER_SERVICES[key] or registered(configured):
+        return [(None, configured)]
+    return [(k, DRIVER_RADIO_SERVICES[key](k)) for k in radios]
 
 
 def vicon_child_frame(subject: str) -> str:

@@ -7,6 +7,11 @@ Params (private):
                      picked free ports, so ~uris_from must be set
   ~uris_from         namespace of a sim node (e.g. /sim_crazyflies): take each drone's URI from its ~names
                      and ~uris params once set (the sim may pick free ports); "" (default) = off
+  ~radio             serve only the drones of this radio (crazyflies.yaml: drones sharing a channel share a
+                     radio, 0, 1, ... by first appearance); unset or "" (default) = every drone. The launch files
+                     name the process of radio k contract.crazyflie_node_name(k), `crazyflie_radio<k>`
+  ~n_radios          with ~radio: how many per-radio processes the launch starts; refused unless it is the
+                     file's number of radios (so no drone is left unserved); unset = not checked
   ~<DriverSettings field>  any driver setting, e.g. ~setpoint_rate_hz, ~extpos_rate_hz, ~link_timeout_s,
                      ~toc_cache_dir, ~battery_low_v (see dandelion.drivers.config.DriverSettings)
   ~takeoff_height_m (0.5), ~takeoff_duration_s (2.0), ~pose_rate_hz (50), ~health_rate_hz (5), ~frame_id (world),
@@ -31,7 +36,7 @@ from dandelion.config import ConfigError
 from dandelion.core.setpoint import SetpointMode
 from dandelion.drivers.base import FlightMode
 from dandelion.drivers.cflib_driver import CflibSwarm
-from dandelion.drivers.config import DriverSettings, driver_base_port, load_crazyflies, with_uris
+from dandelion.drivers.config import DriverSettings, driver_base_port, load_crazyflies, select_radio, with_uris
 from dandelion.msg import DroneCommand, DroneHealth, VibrationCommand
 from dandelion.ros import contract
 
@@ -64,6 +69,10 @@ class CrazyflieNode:
         uris_from = rospy.get_param("~uris_from", "")
         self.config = load_crazyflies(path, uri_template=template,
                                       base_port=driver_base_port(base_port, uris_from, rospy.get_name()))
+        self.radio = rospy.get_param("~radio", None)
+        self.radio = None if self.radio == "" else self.radio
+        self.config = select_radio(self.config, self.radio, rospy.get_param("~n_radios", None), rospy.get_name())
+        self._check_name()
         if uris_from:
             self.config = with_uris(self.config, self._wait_for_sim_uris(uris_from), f"{uris_from}/uris")
         self.settings = DriverSettings.from_dict(rospy.get_name(), settings_in, section="params")
@@ -81,7 +90,8 @@ class CrazyflieNode:
             self._health_pubs[n] = rospy.Publisher(contract.drone_health_topic(n), DroneHealth, queue_size=10, latch=True)
         self._last_kind = {}
         self.swarm.add_listener(self.on_event)
-        rospy.loginfo("crazyflie: connecting %d drones: %s", len(self.config.crazyflies),
+        rospy.loginfo("crazyflie: %sconnecting %d drones: %s",
+                      "" if self.radio is None else f"radio {self.radio}: ", len(self.config.crazyflies),
                       ", ".join(f"{c.name}={c.uri}" for c in self.config.crazyflies))
         result = self.swarm.connect()
         up = [n for n, ok in result.items() if ok]
@@ -116,6 +126,15 @@ class CrazyflieNode:
         self.reconnect_period_s = float(rospy.get_param("~reconnect_period_s", 2.0))
         if self.reconnect_period_s > 0:
             threading.Thread(target=self._reconnect_loop, name="crazyflie-reconnect", daemon=True).start()
+
+    def _check_name(self):
+        """The swarm node calls the process of radio k by its contract name: say so if this one differs."""
+        want = contract.crazyflie_node_name(self.radio)
+        have = rospy.get_name().rsplit("/", 1)[-1]
+        if have != want:
+            rospy.logwarn("crazyflie: this node is %s but serves %s: the swarm node calls /%s/{takeoff,land,"
+                          "emergency}; start it as %s", rospy.get_name(),
+                          "every drone" if self.radio is None else f"radio {self.radio}", want, want)
 
     def _reconnect_loop(self):
         while not rospy.is_shutdown() and not self._closed:

@@ -12,6 +12,11 @@ Params (private):
   ~config            path to a Crazyswarm-style crazyflies.yaml: ids, initialPosition and UDP ports from it
   ~count             number of drones when no ~config/~ids (default 3)
   ~ids               list of drone ids (default 1..count); names cf<id>
+  ~radio             with ~config: only the drones of this radio (drones sharing a channel share a radio, 0, 1, ...
+                     by first appearance), one process per radio as the crazyflie node runs; unset = every drone.
+                     Their ports stay the file's (base_port + index in the whole file), so the processes of
+                     different radios never collide; ~names/~uris list this process's drones only
+  ~n_radios          with ~radio: the number of per-radio processes the launch starts (checked against the file)
   ~base_port         UDP port of the first drone (default 19850); drone k listens on base_port + k;
                      0 binds free ports, also with ~config. The node sets ~uris and ~names once it listens
                      (the crazyflie node's ~uris_from reads them).
@@ -27,10 +32,15 @@ Params (private):
                      (default its `default`); ~felt_threshold fraction of rated speed (default the file's, 0.5)
   ~vibromotor_batch_s  how much of the 500 Hz speed signal one /sim/vibromotor message carries (default 0.02)
 
+Service ``~stats`` (std_srvs/Trigger): message = JSON {drone: SimServer.link_stats} for this process's drones:
+each link's datagram counts and faults and what the firmware received since its boot (``setpoints``: streamed
+setpoints, ``extpos``), what the tests count delivered setpoints with.
+
 The vibromotor model (dandelion.sim.vibromotor) follows each motor pin: /sim/felt (VibrationEdge, stamped with
 the ROS time of the crossing, on = felt onset, freq_hz = the motor's rotation rate then) and /sim/vibromotor
 (VibromotorSpeed: every drone's speed at every physics tick, in batches).
 """
+import json
 import math
 import os
 import queue
@@ -42,9 +52,10 @@ import numpy as np
 import rospy
 from geometry_msgs.msg import TransformStamped
 from std_msgs.msg import String
+from std_srvs.srv import Trigger, TriggerResponse
 
 from dandelion.config import ConfigError
-from dandelion.drivers.config import FREE_PORTS, SIM_URI_TEMPLATE, load_crazyflies
+from dandelion.drivers.config import FREE_PORTS, SIM_URI_TEMPLATE, load_crazyflies, select_radio
 from dandelion.msg import VibrationEdge, VibromotorSpeed
 from dandelion.ros import contract
 from dandelion.sim.server import DEFAULT_BASE_PORT, SimServer
@@ -56,7 +67,8 @@ DEFAULT_VIBROMOTORS = os.path.normpath(os.path.join(os.path.dirname(os.path.absp
 def sim_layout(params: dict):
     """(ids, initial_positions, ports or None, base_port) from the node's params; ValueError names the
     problem. With ~config, crazyflies.yaml decides ids, positions and (for udp:// URIs) ports, unless
-    ~base_port is 0: then every drone gets a free port (ports None), whatever the file says."""
+    ~base_port is 0: then every drone gets a free port (ports None), whatever the file says. With ~radio
+    (needs ~config) only that radio's drones (dandelion.drivers.config.select_radio, ConfigError)."""
     base_port = int(params.get("base_port", DEFAULT_BASE_PORT))
     if not 0 <= base_port <= 65535:
         raise ValueError(f"~base_port must be 0 (free ports) or a UDP port, got {base_port}")
@@ -65,6 +77,7 @@ def sim_layout(params: dict):
     if path:
         # With free ports the file's base only checks its URIs; the ports are the ones bound at start.
         cfg = load_crazyflies(path, uri_template=SIM_URI_TEMPLATE, base_port=None if free else base_port)
+        cfg = select_radio(cfg, params.get("radio"), params.get("n_radios"), f"{path} (~radio)")
         ids = [c.id for c in cfg.crazyflies]
         pos = [list(c.initial_position_m) for c in cfg.crazyflies]
         ports = []
@@ -76,6 +89,8 @@ def sim_layout(params: dict):
         if "initial_positions" in params:
             pos = params["initial_positions"]
         return ids, pos, None if free else ports, base_port
+    if params.get("radio", "") != "":
+        raise ValueError("~radio needs ~config (the crazyflies.yaml whose channels make the radios)")
     ids = params.get("ids")
     if ids is None:
         count = int(params.get("count", 3))
@@ -89,9 +104,15 @@ def sim_layout(params: dict):
 
 class SimNode:
     def __init__(self):
-        p = {k: rospy.get_param("~" + k) for k in ("config", "count", "ids", "base_port", "initial_positions")
+        p = {k: rospy.get_param("~" + k) for k in ("config", "count", "ids", "base_port", "initial_positions",
+                                                    "radio", "n_radios")
              if rospy.has_param("~" + k)}
         ids, pos, ports, base_port = sim_layout(p)
+        # Faults for the drones of another radio's process arrive here too (one /sim/fault topic): not ours.
+        self.elsewhere = set()
+        if p.get("radio", "") != "":
+            self.elsewhere = set(load_crazyflies(p["config"], uri_template=SIM_URI_TEMPLATE).names) - \
+                {contract.drone_name(i) for i in ids}
         vm = load_vibromotors(rospy.get_param("~vibromotors", DEFAULT_VIBROMOTORS))
         self.motor_type = vm.motor(rospy.get_param("~motor_type", ""))
         self.felt_threshold = float(rospy.get_param("~felt_threshold", vm.felt_threshold))
@@ -125,6 +146,7 @@ class SimNode:
         self.speeds = queue.Queue()
         self.server.add_speed_listener(lambda t, sp: self.speeds.put((t, sp)))
         self.fault_sub = rospy.Subscriber(contract.SIM_FAULT, String, self.on_fault, queue_size=10)
+        self.stats_srv = rospy.Service("~stats", Trigger, self.on_stats)
         self._stop = threading.Event()
         self.server.start()
         for nm, uri in zip(names, self.server.uris):
@@ -142,7 +164,15 @@ class SimNode:
         for t in self._threads:
             t.start()
 
+    def on_stats(self, _req):
+        stats = {nm: self.server.link_stats(nm) for nm in self.server.names}
+        return TriggerResponse(success=True, message=json.dumps(stats, sort_keys=True))
+
     def on_fault(self, msg: String):
+        drone = (msg.data.split() or [""])[0]
+        if drone in self.elsewhere or (drone.isdigit() and contract.drone_name(int(drone)) in self.elsewhere):
+            rospy.logdebug(f"sim_crazyflies: fault for {drone}: another radio's process serves it")
+            return
         try:
             done = self.server.apply_fault_command(msg.data)
             rospy.loginfo(f"sim_crazyflies: fault {done}")

@@ -240,28 +240,70 @@ class SwarmNode:
         return SetTopologyResponse(success=ok, message=msg)
 
     # ---- the driver (crazyflie node services), off the control loop -------------------------------------
+    ALL_DRONES = {DriverKind.TAKEOFF: "takeoff_service", DriverKind.LAND: "land_service",
+                  DriverKind.EMERGENCY_STOP: "emergency_service"}
+
     def _service_name(self, a):
         drv = self.driver
-        if a.kind == DriverKind.TAKEOFF:
-            return drv["takeoff_service"]
-        if a.kind == DriverKind.LAND:
-            return drv["land_service"]
-        if a.kind == DriverKind.EMERGENCY_STOP:
-            return drv["emergency_service"]
+        if a.kind in self.ALL_DRONES:
+            return drv[self.ALL_DRONES[a.kind]]
         if a.kind == DriverKind.TAKEOFF_DRONE:
             return drv["drone_takeoff_service"].format(name=self.names[a.drone])
         return drv["drone_land_service"].format(name=self.names[a.drone])
 
-    def call_driver(self, a, timeout_s=5.0) -> bool:
-        name = self._service_name(a)
+    @staticmethod
+    def _registered(name) -> bool:
+        import rosgraph
+        try:
+            rosgraph.Master(rospy.get_name()).lookupService(name)
+            return True
+        except (rosgraph.MasterError, OSError):
+            return False
+
+    def _driver_targets(self, a):
+        """[(radio or None, service)]: a drone's own service, or for every drone the process serving them all,
+        else each radio's (contract.driver_targets)."""
+        if a.kind not in self.ALL_DRONES:
+            return [(None, self._service_name(a))]
+        return contract.driver_targets(self.ALL_DRONES[a.kind], self._service_name(a),
+                                       [c.radio for c in self.drones], self._registered)
+
+    def _call_service(self, a, radio, name, timeout_s) -> bool:
+        where = f" on radio {radio}" if radio is not None else ""
         try:
             rospy.wait_for_service(name, timeout=timeout_s)
             res = rospy.ServiceProxy(name, Trigger)()
         except (rospy.ROSException, rospy.ServiceException) as exc:
-            rospy.logerr(f"swarm: {a.kind} ({a.reason}): service {name} failed: {exc}")
+            rospy.logerr(f"swarm: {a.kind} ({a.reason}){where}: service {name} failed: {exc}")
             return False
-        (rospy.loginfo if res.success else rospy.logerr)(f"swarm: {a.kind} ({a.reason}) via {name}: {res.message}")
+        (rospy.loginfo if res.success else rospy.logerr)(f"swarm: {a.kind} ({a.reason}){where} via {name}: "
+                                                         f"{res.message}")
         return res.success
+
+    def call_driver(self, a, timeout_s=5.0, answer_s=5.0) -> bool:
+        """One driver call; with one process per radio, every radio's call at once, each on its own thread, so a
+        slow or dead radio delays none of the others. Waits for the answers at most timeout_s + answer_s (then
+        logs the radios still silent and returns False; their threads end when their call does)."""
+        from time import monotonic
+        targets = self._driver_targets(a)
+        if len(targets) == 1:
+            return self._call_service(a, *targets[0], timeout_s)
+        results = {}
+
+        def call(radio, name):
+            results[radio] = self._call_service(a, radio, name, timeout_s)
+        threads = [threading.Thread(target=call, args=t, name=f"swarm-driver-radio{t[0]}", daemon=True)
+                   for t in targets]
+        for t in threads:
+            t.start()
+        deadline = monotonic() + timeout_s + answer_s
+        for t in threads:
+            t.join(max(0.0, deadline - monotonic()))
+        for radio, name in targets:
+            if radio not in results:
+                rospy.logerr(f"swarm: {a.kind} ({a.reason}) on radio {radio}: {name} did not answer within "
+                             f"{timeout_s + answer_s:.1f} s (the other radios' calls went out at the same time)")
+        return all(results.get(radio, False) for radio, _ in targets)
 
     def _driver_worker(self):
         while True:

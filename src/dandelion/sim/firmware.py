@@ -315,6 +315,7 @@ class DroneFirmware:
         self.extpos = None
         self.extpos_t = -math.inf
         self.extpos_count = 0
+        self.setpoint_count = 0      # streamed setpoints received (ports 3 and 7), since boot
         self.estop_watchdog_t = None
         self.last_goal = None       # the last ControlOut with motors on (for ctrltarget.* and level-out)
         self.pending_param_pushes = []
@@ -566,6 +567,7 @@ class DroneFirmware:
 
     # ---- streamed setpoints
     def _stream_set(self, sp: StreamSetpoint, now):
+        self.setpoint_count += 1
         if self.locked:
             return
         self.stream = sp

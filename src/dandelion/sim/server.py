@@ -809,9 +809,16 @@ class SimServer:
         self._notify(edges)
 
     def link_stats(self, drone) -> dict:
-        lk = self.links[self.index(drone)]
+        """The drone's UDP link (datagrams rx/tx/dropped, faults) and what its firmware received since boot:
+        streamed setpoints and extpos packets."""
+        k = self.index(drone)
+        lk = self.links[k]
+        with self._lock:
+            fw = self.fw[k]
+            setpoints, extpos = fw.setpoint_count, fw.extpos_count
         return {"port": lk.port, "rx": lk.rx, "tx": lk.tx, "dropped": lk.dropped, "hung": lk.hung,
-                "dead": lk.dead, "drop": lk.drop, "latency_s": lk.latency_s}
+                "dead": lk.dead, "drop": lk.drop, "latency_s": lk.latency_s, "setpoints": setpoints,
+                "extpos": extpos}
 
     # ------------------------------------------------------------------ faults
     def set_fault(self, drone, *, drop: float = None, latency_s: float = None, hang: bool = None):
