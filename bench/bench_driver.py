@@ -10,11 +10,14 @@
    leaving cflib (its packet_sent hook, i.e. after socket.send returned). Target: p99 < 5 ms.
 2. The same through ROS (with --ros, default on): a private roscore, the crazyflie node flying the sim's
    drones, and this process publishing /vicon/cf<i>/cf<i> and then /cf<i>/cmd_full_state at 100 Hz (as a
-   swarm node would from its mocap callback): publish -> datagram read by the sim.
+   swarm node would from its mocap callback): publish -> datagram read by the sim. At 10 drones twice, side
+   by side: one crazyflie node process for all ten, and one per radio (two radios of five, as
+   config/sim/crazyflies_10.yaml: channels 80 and 90, nodes crazyflie_radio0/1 with ~radio); the software
+   Crazyflies stay in the bench's one recording process in both cases.
 3. Connect time of 10 drones through Swarm (parallel): uncached (fresh TOC cache directory) and cached.
 
 Usage (after `source .ws/devel/setup.bash`, as `make bench` does):
-  python bench/bench_driver.py [--seconds 5] [--repeats 3] [--no-ros]
+  python bench/bench_driver.py [--seconds 5] [--repeats 3] [--no-ros] [--radios-only]
 """
 import argparse
 import multiprocessing as mp
@@ -30,6 +33,7 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 TARGET_P99_MS = 5.0
+ROS_TARGET_P99_MS = 10.0     # through ROS at 10 drones: publish -> datagram at the drone
 RATE_HZ = 100.0
 EXT_Z0, EXT_STEP = 1.0, 1e-4
 
@@ -191,8 +195,9 @@ class RosMaster:
         self._stack.close()
 
 
-def ros_latency(master, n, seconds):
-    """Mocap/setpoint published on ROS -> the datagram the crazyflie node sends, read by the sim."""
+def ros_latency(master, n, seconds, n_radios=1):
+    """Mocap/setpoint published on ROS -> the datagram the crazyflie node sends, read by the sim. n_radios > 1:
+    the drones on that many channels (consecutive blocks), one crazyflie node process per radio."""
     import subprocess
     import yaml
     import rospy
@@ -208,17 +213,24 @@ def ros_latency(master, n, seconds):
     try:
         cfg = os.path.join(logdir, "crazyflies.yaml")
         with open(cfg, "w") as f:
-            yaml.safe_dump({"crazyflies": [{"id": i + 1, "channel": 80, "initialPosition": [0.6 * i, 0.0, 0.0],
-                                            "uri": u, "finger": f"f{i}"} for i, u in enumerate(sim.uris)]}, f)
-        procs.append(subprocess.Popen([sys.executable, os.path.join(HERE, "..", "nodes", "crazyflie"),
-                                       f"__name:={contract.CRAZYFLIE_NODE}",
-                                       f"_crazyflies_yaml:={cfg}", "_takeoff_duration_s:=1.0"], env=master.env,
-                                      stdout=open(os.path.join(logdir, "crazyflie.out"), "w"),
-                                      stderr=subprocess.STDOUT, start_new_session=True))
-        try:
-            rospy.wait_for_service(contract.crazyflie_service("takeoff"), timeout=60)
-        except rospy.ROSException:
-            raise RuntimeError(f"the crazyflie node did not come up; see {logdir}/crazyflie.out") from None
+            yaml.safe_dump({"crazyflies": [{"id": i + 1, "channel": 80 + 10 * (i * n_radios // n),
+                                            "initialPosition": [0.6 * i, 0.0, 0.0], "uri": u, "finger": f"f{i}"}
+                                           for i, u in enumerate(sim.uris)]}, f)
+        radios = [None] if n_radios == 1 else list(range(n_radios))
+        for k in radios:
+            node = contract.crazyflie_node_name(k)
+            args = [] if k is None else [f"_radio:={k}", f"_n_radios:={n_radios}"]
+            procs.append(subprocess.Popen([sys.executable, os.path.join(HERE, "..", "nodes", "crazyflie"),
+                                           f"__name:={node}", f"_crazyflies_yaml:={cfg}",
+                                           "_takeoff_duration_s:=1.0", *args], env=master.env,
+                                          stdout=open(os.path.join(logdir, f"{node}.out"), "w"),
+                                          stderr=subprocess.STDOUT, start_new_session=True))
+        for k in radios:
+            try:
+                rospy.wait_for_service(contract.crazyflie_service("takeoff", k), timeout=60)
+            except rospy.ROSException:
+                raise RuntimeError(f"the crazyflie node did not come up; see {logdir}/"
+                                   f"{contract.crazyflie_node_name(k)}.out") from None
         names = [contract.drone_name(i + 1) for i in range(n)]
         mocap = {nm: rospy.Publisher(contract.vicon_topic(nm), TransformStamped, queue_size=1, tcp_nodelay=True)
                  for nm in names}
@@ -226,8 +238,9 @@ def ros_latency(master, n, seconds):
                for i, nm in enumerate(names)}
         if not wait_for_connections(list(mocap.values()) + list(cmd.values()), 20):
             raise RuntimeError("the crazyflie node did not subscribe")
-        res = rospy.ServiceProxy(contract.crazyflie_service("takeoff"), Trigger)()
-        assert res.success, res.message
+        for k in radios:
+            res = rospy.ServiceProxy(contract.crazyflie_service("takeoff", k), Trigger)()
+            assert res.success, res.message
         time.sleep(1.5)
         sim.call("clear")
         invoked = {}
@@ -246,7 +259,8 @@ def ros_latency(master, n, seconds):
                 cmd[nm].publish(c)
         time.sleep(0.3)
         rec = sim.call("records")
-        rospy.ServiceProxy(contract.crazyflie_service("land"), Trigger)()
+        for k in radios:
+            rospy.ServiceProxy(contract.crazyflie_service("land", k), Trigger)()
         time.sleep(0.5)
     finally:
         for p in reversed(procs):
@@ -254,6 +268,42 @@ def ros_latency(master, n, seconds):
         sim.close()
     sp, ex = datagram_latencies_ms(rec, invoked)
     return {"setpoint_ms": sp, "extpos_ms": ex, "offered": len(invoked)}
+
+
+def radio_cases(master, seconds, n=10, n_radios=2):
+    """The 10-drone ROS case twice, side by side: one process for every drone, then one per radio."""
+    return [(f"{n} 1 proc", ros_latency(master, n, seconds)),
+            (f"{n} {n_radios} proc", ros_latency(master, n, seconds, n_radios=n_radios))]
+
+
+def print_ros(results):
+    p99s = {}
+    for n, r in results:
+        for key, label in (("setpoint_ms", "cmd_full_state publish -> setpoint datagram"),
+                           ("extpos_ms", "vicon publish -> extpos datagram")):
+            xs = r[key]
+            p50, p99 = pct(xs, 50), pct(xs, 99)
+            p99s[(n, key)] = p99
+            print(f"  {n!s:>9}  {label:46s} n={len(xs):5d}/{r['offered']}  median {p50:6.3f} ms  "
+                  f"p99 {p99:7.3f} ms  p99/{TARGET_P99_MS:.0f} ms {p99 / TARGET_P99_MS:6.2f}  "
+                  f"p99/{ROS_TARGET_P99_MS:.0f} ms {p99 / ROS_TARGET_P99_MS:6.2f}")
+    for key in ("setpoint_ms", "extpos_ms"):
+        one, per = p99s.get(("10 1 proc", key)), p99s.get(("10 2 proc", key))
+        if one and per:
+            print(f"  10 drones {key[:-3]}: p99 one process per radio / one process for all = {per / one:.2f}")
+
+
+def radios_main(seconds):
+    print(f"through ROS at 10 drones, {RATE_HZ:.0f} Hz, {seconds:.0f} s per case: one crazyflie node for all "
+          f"vs one per radio; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+    master = RosMaster()
+    try:
+        results = radio_cases(master, seconds)
+    finally:
+        master.close()
+    print_ros(results)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+    return 0
 
 
 def connect_times(n, repeats):
@@ -285,7 +335,11 @@ def main(argv=None):
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-ros", action="store_true", help="skip the ROS (node) latency cases")
+    ap.add_argument("--radios-only", action="store_true",
+                    help="only the ROS cases at 10 drones: one process vs one per radio")
     a = ap.parse_args(argv)
+    if a.radios_only:
+        return radios_main(a.seconds)
     print(f"driver latency: mocap callback -> datagram, {RATE_HZ:.0f} Hz mocap, {a.seconds:.0f} s per case; "
           f"target p99 < {TARGET_P99_MS:.0f} ms; {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.1f} (the sim shares them: 'at the sim' includes its read delay)")
@@ -304,16 +358,11 @@ def main(argv=None):
         print("through ROS: /vicon and /cf<i>/cmd_full_state published -> the crazyflie node's datagram at the sim")
         master = RosMaster()
         try:
-            results = [(n, ros_latency(master, n, a.seconds)) for n in (3, 10)]
+            results = [(n, ros_latency(master, n, a.seconds)) for n in (3,)]
+            results += radio_cases(master, a.seconds)
         finally:
             master.close()
-        for n, r in results:
-            for key, label in (("setpoint_ms", "cmd_full_state publish -> setpoint datagram"),
-                               ("extpos_ms", "vicon publish -> extpos datagram")):
-                xs = r[key]
-                p50, p99 = pct(xs, 50), pct(xs, 99)
-                print(f"  {n:2d} drones  {label:46s} n={len(xs):5d}/{r['offered']}  median {p50:6.3f} ms  "
-                      f"p99 {p99:6.3f} ms  p99/target {p99 / TARGET_P99_MS:5.2f}")
+        print_ros(results)
     c = connect_times(10, a.repeats)
     mu, mc = statistics.median(c["uncached"]), statistics.median(c["cached"])
     print(f"connect 10 drones (Swarm, parallel), median of {a.repeats}: uncached {mu * 1e3:.0f} ms, "

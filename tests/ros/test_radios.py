@@ -91,7 +91,7 @@ class RadiosTest(unittest.TestCase):
         w.wait_state("FOLLOW", 90)
         # The takeoff went to each radio's process (the swarm's fan-out), and each drone is served by its own.
         for k in RADIOS:
-            self.assertTrue(w.logged("swarm", f"takeoff (") and
+            self.assertTrue(w.logged("swarm", "takeoff (") and
                             w.logged("swarm", f"on radio {k} via {contract.crazyflie_service('takeoff', k)}"),
                             f"no takeoff logged for radio {k}")
         w.wait(lambda: all(self.z.get(n, 0.0) > 0.3 for n in NAMES), 20, f"every /cf<i>/pose up: {self.z}")
