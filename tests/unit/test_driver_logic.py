@@ -6,6 +6,7 @@ drone. tests/unit/test_driver_sim.py and test_driver_faults.py check the same pa
 software Crazyflie through the real cflib.
 """
 import math
+import struct
 from types import SimpleNamespace
 
 import pytest
@@ -17,6 +18,7 @@ from dandelion.drivers.base import EventKind, FlightMode, LinkState
 from dandelion.drivers.cflib_drone import CflibDrone
 from dandelion.drivers.cflib_swarm import CflibSwarm
 from dandelion.drivers.config import ConfigError, DriverSettings, load_crazyflies
+from dandelion.drivers.hl_checks import POLY4D_PIECE_BYTES, TrajectoryPiece
 from dandelion.drivers.scheduler import GatePlan, Scheduler
 from dandelion.drivers.vibration import VibrationActuator, VibrationMode
 
@@ -106,6 +108,33 @@ class FakeLog:
         lc.data_received_cb.call(0, data, lc)
 
 
+class FakeTrajectoryMemory:
+    """cflib's TrajectoryMemory as the driver uses it: write_data packs `trajectory` and answers `answer`
+    ("ok" | "fail" | "silent") on the caller's thread, at once."""
+
+    def __init__(self, size=4096):
+        self.size, self.trajectory, self.writes, self.answer = size, [], [], "ok"
+
+    def write_data(self, write_finished_cb, write_failed_cb=None, start_addr=0):
+        data = b"".join(bytes(e.pack()) for e in self.trajectory)
+        self.writes.append((start_addr, data))
+        if self.answer == "ok":
+            write_finished_cb(self, start_addr)
+        elif self.answer == "fail":
+            write_failed_cb(self, start_addr)
+        return len(data)
+
+
+class FakeMem:
+    TYPE_TRAJ = 0x12
+
+    def __init__(self):
+        self.trajectory = FakeTrajectoryMemory()
+
+    def get_mems(self, mem_type):
+        return [self.trajectory] if mem_type == self.TYPE_TRAJ else []
+
+
 class FakeCrazyflie:
     """The part of cflib's Crazyflie the driver uses. open_link answers at once: `answer` = "ok" | "refuse"."""
 
@@ -113,7 +142,7 @@ class FakeCrazyflie:
         self.clock, self.answer, self.sent, self.link, self.closed = clock, answer, [], None, 0
         self.connected, self.fully_connected = Caller(), Caller()
         self.connection_failed, self.connection_lost, self.packet_received = Caller(), Caller(), Caller()
-        self.param, self.log = FakeParam(self, params), FakeLog(log_vars)
+        self.param, self.log, self.mem = FakeParam(self, params), FakeLog(log_vars), FakeMem()
         for part in ("commander", "high_level_commander", "extpos", "supervisor"):
             setattr(self, part, Recorder(self, part))
 
@@ -295,7 +324,7 @@ def test_malformed_and_out_of_range_setpoints_are_refused_with_an_event():
     assert r.drone.send_setpoint("abc") is False
     assert r.drone.send_setpoint((0, 0, 0.5), (33.0, 0, 0), mode="full_state") is False   # int16 mm/s would wrap
     assert r.kinds().count(EventKind.COMMAND_FAILED) == 4
-    assert r.drone.takeoff(-1, 1.0) is False and r.drone.land(0.0) is False
+    assert not r.drone.takeoff(-1, 1.0) and not r.drone.land(0.0)
     assert r.drone.send_setpoint((0, 0, 0.5), (31.0, 0, 0), mode="full_state")
     assert r.cf.calls("commander.send_full_state_setpoint")[-1][1][1] == (31.0, 0, 0)
 
@@ -342,7 +371,7 @@ def test_setpoints_stop_hold_at_the_last_one_then_land():
     assert r.drone.mode is FlightMode.HOLD
     r.step(TICK_S)
     assert r.kinds()[-1] is EventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
-    assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 2.0)
+    assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 2.0, 0, None)   # all groups, current yaw
     assert r.kinds().count(EventKind.AUTO_LAND) == 1
 
 
@@ -353,7 +382,7 @@ def test_battery_critical_lands_from_the_scheduler_not_from_cflibs_thread():
         r.cf.log.deliver("dandelion_status", {"pm.vbat": 3.0, "pm.state": 0, "supervisor.info": 0})
     assert EventKind.BATTERY_CRITICAL in r.kinds() and not r.cf.calls("high_level_commander.land")
     r.step(TICK_S)
-    assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 1.5)
+    assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 1.5, 0, None)
     assert r.kinds()[-1] is EventKind.AUTO_LAND
 
 
@@ -494,8 +523,144 @@ def test_swarm_connects_through_the_factory_and_one_refused_drone_does_not_stop_
         assert swarm.events.qsize() == 3
         factory.made[cfg.crazyflies[1].uri].answer = "ok"
         assert swarm.reconnect() == {"cf2": True}
-        assert set(swarm.takeoff(0.5, 1.0).values()) == {True}
-        assert all(f.calls("high_level_commander.takeoff") == [(clock.t_s, (0.5, 1.0))] for f in factory.made.values())
+        assert all(swarm.takeoff(0.5, 1.0).values())
+        assert all(f.calls("high_level_commander.takeoff") == [(clock.t_s, (0.5, 1.0, 0, None))] for f in factory.made.values())
     finally:
         swarm.close()
     assert all(f.closed for f in factory.made.values())
+
+
+# ------------------------------------------------------------------ the high-level commander: scripted flights
+def pieces(n, duration_s=1.0, x0=0.0):
+    return [TrajectoryPiece(duration_s, (x0 + k, 0.5) + (0.0,) * 6, (0.0,) * 8, (0.5,) + (0.0,) * 7, (0.0,) * 8)
+            for k in range(n)]
+
+
+def test_upload_writes_the_pieces_at_their_offset_defines_the_trajectory_and_start_plays_it():
+    r = Rig()
+    mem = r.cf.mem.trajectory
+    res = r.drone.upload_trajectory(5, 3, pieces(2))
+    assert res and not res.ignored and "2 pieces (2.00 s) at piece 3" in res.message
+    (addr, data), = mem.writes
+    assert addr == 3 * POLY4D_PIECE_BYTES and len(data) == 2 * POLY4D_PIECE_BYTES
+    x = struct.unpack_from("<33f", data, POLY4D_PIECE_BYTES)         # the second piece: x coefficients first
+    assert x[:2] == (1.0, 0.5) and x[16] == 0.5 and x[32] == 1.0      # x0, x1, z0, duration
+    assert r.cf.calls("high_level_commander.define_trajectory")[-1][1] == (5, 3 * POLY4D_PIECE_BYTES, 2)
+    res = r.drone.start_trajectory(5)
+    assert not res and "take off first" in res.message and not r.cf.calls("high_level_commander.start_trajectory")
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, 0.5))
+    res = r.drone.start_trajectory(5, timescale=2.0, reversed=True, relative=False)
+    assert res and "4.00 s, reversed" in res.message
+    # The stream hands over first; then (id, time scale, relative position, relative yaw, reversed, group mask).
+    assert [n for _, n, _ in r.cf.sent[-2:]] == ["commander.send_notify_setpoint_stop",
+                                                 "high_level_commander.start_trajectory"]
+    assert r.cf.calls("high_level_commander.start_trajectory")[-1][1] == (5, 2.0, False, False, True, 0)
+    assert r.drone.mode is FlightMode.HOVER
+    r.step(0.5)
+    assert not r.cf.calls("commander.send_position_setpoint", r.clock.t_s - 0.4), "no keep-alive after the handover"
+
+
+@pytest.mark.parametrize("args, why", [
+    ((31, 0, pieces(1)), "trajectoryId 31: must be 0..30"),
+    ((1, 0, []), "pieces: empty"),
+    ((1, 0, pieces(32)), "holds 31 pieces of 132 bytes"),
+    ((1, 30, pieces(2)), "pieceOffset 30 + 2 pieces"),
+    ((1, -1, pieces(1)), "pieceOffset -1"),
+    ((1, 0, pieces(1, duration_s=-1.0)), "pieces[0].duration -1.0 s"),
+    ((1, 0, pieces(1, duration_s=math.nan)), "pieces[0].duration nan s"),
+    ((1, 0, pieces(1, x0=math.nan)), "pieces[0].poly_x: non-finite"),
+    ((1, 0, pieces(1, x0=1e39)), "beyond float32"),
+    ((1, 0, [TrajectoryPiece(1.0, (0.0,) * 7, (0.0,) * 8, (0.0,) * 8, (0.0,) * 8)]), "poly_x: 7 coefficients"),
+])
+def test_bad_uploads_are_refused_with_the_field_named_and_nothing_reaches_the_drone(args, why):
+    r = Rig()
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, 0.5))
+    res = r.drone.upload_trajectory(*args)
+    assert not res and why in res.message, res.message
+    assert r.kinds()[-1] is EventKind.COMMAND_FAILED and why in r.events[-1].message
+    assert not r.cf.mem.trajectory.writes and not r.cf.calls("high_level_commander.define_trajectory")
+    assert r.drone.mode is FlightMode.STREAMING, "the stream goes on"
+
+
+def test_bad_starts_are_refused_and_the_drone_keeps_what_it_was_doing():
+    r = Rig()
+    r.take_off()
+    assert r.drone.upload_trajectory(2, 0, pieces(1))
+    for args, why in (((3,), "trajectoryId 3: unknown, not uploaded on this link (uploaded: 2)"),
+                      ((40,), "trajectoryId 40: must be 0..30"),
+                      ((2, 0.0), "timescale 0.0"), ((2, math.nan), "timescale nan")):
+        res = r.drone.start_trajectory(*args)
+        assert not res and why in res.message, res.message
+    assert not r.cf.calls("high_level_commander.start_trajectory") and r.drone.mode is FlightMode.HOVER
+
+
+def test_an_upload_over_another_trajectorys_pieces_forgets_it_and_a_failed_write_defines_nothing():
+    r = Rig(trajectory_upload_timeout_s=0.05)
+    assert r.drone.upload_trajectory(1, 0, pieces(3))
+    res = r.drone.upload_trajectory(2, 2, pieces(1))
+    assert res and "overwrote trajectories 1" in res.message and set(r.drone.trajectories) == {2}
+    r.cf.mem.trajectory.answer = "fail"
+    res = r.drone.upload_trajectory(3, 5, pieces(1))
+    assert not res and "refused the memory write" in res.message
+    r.cf.mem.trajectory.answer = "silent"
+    res = r.drone.upload_trajectory(3, 5, pieces(1))
+    assert not res and "not confirmed within 0.1 s" in res.message
+    assert set(r.drone.trajectories) == {2} and len(r.cf.calls("high_level_commander.define_trajectory")) == 2
+
+
+def test_a_reconnect_forgets_the_trajectories_and_resets_the_group_mask():
+    r = Rig()
+    assert r.drone.upload_trajectory(1, 0, pieces(1)) and r.drone.set_group_mask(4)
+    r.cf.close_link()
+    r.drone.monitor.link_state = LinkState.LOST
+    assert r.drone.connect()
+    assert r.drone.trajectories == {} and r.drone.group_mask == 0
+    assert r.cf.calls("high_level_commander.set_group_mask")[-1][1] == (0,)
+
+
+def test_group_masks_select_which_drones_act_as_the_firmware_does():
+    r = Rig()
+    assert r.drone.set_group_mask(0b010)
+    assert r.cf.calls("high_level_commander.set_group_mask")[-1][1] == (0b010,)
+    res = r.drone.takeoff(0.5, 1.0, group_mask=0b001)
+    assert res and res.ignored and "not in groupMask 0x01 (group mask 0x02)" in res.message
+    assert not r.cf.calls("high_level_commander.takeoff") and r.drone.mode is FlightMode.IDLE
+    res = r.drone.takeoff(0.5, 1.0, yaw_deg=90.0, group_mask=0b011)
+    assert res and not res.ignored and r.drone.mode is FlightMode.TAKEOFF
+    assert r.cf.calls("high_level_commander.takeoff")[-1][1] == pytest.approx((0.5, 1.0, 0b011, math.pi / 2))
+    for bad in (256, -1, 1.5, True):
+        res = r.drone.set_group_mask(bad)
+        assert not res and "groupMask" in res.message
+        assert not r.drone.takeoff(0.5, 1.0, group_mask=bad)
+    assert r.drone.group_mask == 0b010
+
+
+def test_go_to_absolute_and_relative_and_its_refusals():
+    r = Rig()
+    res = r.drone.go_to((0.0, 0.0, 0.5), 0.0, 1.0)
+    assert not res and "the drone is idle: take off first" in res.message
+    r.take_off()
+    assert r.drone.go_to((0.3, 0.2, 0.6), 90.0, 1.5)
+    assert r.drone.go_to((0.0, 0.0, 0.1), 0.0, 1.0, relative=True, group_mask=0)
+    # cflib's go_to(x, y, z, yaw rad, duration, relative, linear, group_mask)
+    assert [a for _, a in r.cf.calls("high_level_commander.go_to")] == [
+        pytest.approx((0.3, 0.2, 0.6, math.pi / 2, 1.5, False, False, 0)), (0.0, 0.0, 0.1, 0.0, 1.0, True, False, 0)]
+    for args, why in ((((0, math.nan, 0.5), 0.0, 1.0), "goal"), (((0, 0, 0.5), math.inf, 1.0), "yaw inf"),
+                      (((0, 0, 0.5), 0.0, 0.0), "duration 0.0 s"), (((0, 0), 0.0, 1.0), "goal")):
+        res = r.drone.go_to(*args)
+        assert not res and why in res.message, res.message
+    assert len(r.cf.calls("high_level_commander.go_to")) == 2 and r.drone.mode is FlightMode.HOVER
+
+
+def test_notify_setpoints_stop_hands_the_stream_to_the_hl_commander():
+    r = Rig()
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, 0.5)) and r.drone.mode is FlightMode.STREAMING
+    assert r.drone.notify_setpoints_stop(100)
+    assert r.cf.calls("commander.send_notify_setpoint_stop")[-1][1] == (100,)
+    assert r.drone.mode is FlightMode.HOVER
+    r.step(1.0)
+    assert EventKind.SETPOINT_TIMEOUT not in r.kinds(), "no hold: the stream ended on purpose"
+    assert not r.drone.notify_setpoints_stop(-5)

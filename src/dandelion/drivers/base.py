@@ -89,6 +89,18 @@ class DronePose:
 
 
 @dataclass(frozen=True)
+class CommandResult:
+    """What a flight command did: ok (sent, or ignored as the firmware would: not in the group mask) and a
+    message saying what happened or why it was refused. Truthy when ok, so ``if drone.takeoff(...)`` reads."""
+    ok: bool
+    message: str = ""
+    ignored: bool = False      # ok, but the group mask did not select this drone: nothing was sent
+
+    def __bool__(self) -> bool:
+        return self.ok
+
+
+@dataclass(frozen=True)
 class DroneHealth:
     """A snapshot of one drone's link, battery and control state; ages are None before the first sample."""
     name: str
@@ -149,12 +161,15 @@ class DroneLink(abc.ABC):
         """Switch the vibromotor off and close the link (cflib sends motors-off on close)."""
 
     @abc.abstractmethod
-    def takeoff(self, height_m: float, duration_s: float) -> bool:
-        """High-level commander takeoff to height_m (absolute) over duration_s."""
+    def takeoff(self, height_m: float, duration_s: float, yaw_deg: Optional[float] = None,
+                group_mask: int = 0) -> "CommandResult":
+        """High-level commander takeoff to height_m (absolute) over duration_s; yaw None keeps the current yaw.
+        Ignored (ok) when group_mask (0 = all) does not select this drone."""
 
     @abc.abstractmethod
-    def land(self, duration_s: float, height_m: float = 0.0) -> bool:
-        """High-level commander land; the motors stop when it ends."""
+    def land(self, duration_s: float, height_m: float = 0.0, yaw_deg: Optional[float] = None,
+             group_mask: int = 0) -> "CommandResult":
+        """High-level commander land; the motors stop when it ends. yaw None keeps the current yaw."""
 
     @abc.abstractmethod
     def send_setpoint(self, position_m: Sequence[float], velocity_mps: Optional[Sequence[float]] = None,
@@ -204,11 +219,13 @@ class DroneSwarm(abc.ABC):
     def add_listener(self, listener: EventListener) -> None:
         """listener(event) is called from a driver thread; it must not block."""
 
-    def takeoff(self, height_m: float, duration_s: float, names: Optional[Iterable[str]] = None) -> Dict[str, bool]:
-        return {n: self.drones[n].takeoff(height_m, duration_s) for n in self._select(names)}
+    def takeoff(self, height_m: float, duration_s: float, names: Optional[Iterable[str]] = None,
+                group_mask: int = 0) -> Dict[str, "CommandResult"]:
+        return {n: self.drones[n].takeoff(height_m, duration_s, group_mask=group_mask) for n in self._select(names)}
 
-    def land(self, duration_s: float, names: Optional[Iterable[str]] = None) -> Dict[str, bool]:
-        return {n: self.drones[n].land(duration_s) for n in self._select(names)}
+    def land(self, duration_s: float, names: Optional[Iterable[str]] = None, height_m: float = 0.0,
+             group_mask: int = 0) -> Dict[str, "CommandResult"]:
+        return {n: self.drones[n].land(duration_s, height_m, group_mask=group_mask) for n in self._select(names)}
 
     def emergency_stop(self, names: Optional[Iterable[str]] = None) -> None:
         for n in self._select(names):

@@ -20,7 +20,8 @@ import time
 from typing import Callable, Optional, Sequence
 
 from dandelion.core.setpoint import SetpointMode
-from dandelion.drivers.base import (BatteryState, DroneHealth, DroneLink, DronePose, EventKind, FlightMode,
+from dandelion.drivers import hl_checks
+from dandelion.drivers.base import (BatteryState, CommandResult, DroneHealth, DroneLink, DronePose, EventKind, FlightMode,
                                     HealthEvent, LinkState)
 from dandelion.drivers.config import CrazyflieConfig, DriverSettings
 from dandelion.drivers.crazyflie import CrazyflieFactory
@@ -78,6 +79,9 @@ class CflibDrone(DroneLink):
         self.cf = factory.construct(self.uri)
         self.monitor = HealthMonitor(settings.link_timeout_s, settings.battery_low_v, settings.battery_critical_v)
         self._lock = threading.RLock()
+        self._upload_lock = threading.Lock()
+        self.group_mask = 0                # the HL commander's group mask this driver set (firmware boots with 0)
+        self._trajectories = {}            # trajectory id -> ((first piece, end piece), duration_s), this link
         self._connected_ev = threading.Event()
         self._fully_ev = threading.Event()
         self._failed_msg: Optional[str] = None
@@ -214,6 +218,12 @@ class CflibDrone(DroneLink):
         for name, value in (("stabilizer.estimator", s.estimator), ("commander.enHighLevel", 1)):
             self.set_param_confirmed(name, value, s.param_set_timeout_s)
         self._start_logs()
+        # A known group mask (the firmware keeps its own across a host restart) and no trajectory known: the
+        # memory may hold anything after a reconnect, so start_trajectory needs a fresh upload.
+        with self._lock:
+            self.cf.high_level_commander.set_group_mask(0)
+            self.group_mask = 0
+            self._trajectories = {}
         self.connect_time_s = self.clock() - t0
         why = self.vibration.pick(self.has_param) + self._shape_vibration()
         self._emit(EventKind.CONNECTED, f"{self.uri} in {self.connect_time_s * 1e3:.0f} ms; vibromotor: {why}")
@@ -352,44 +362,180 @@ class CflibDrone(DroneLink):
             self.cf.commander.send_notify_setpoint_stop()
         self._setpoint = None
 
-    def takeoff(self, height_m: float, duration_s: float) -> bool:
-        if not (_finite((height_m, duration_s)) and height_m > 0 and duration_s > 0):
-            self._emit(EventKind.COMMAND_FAILED, f"takeoff refused: height {height_m!r} m, duration {duration_s!r} s")
-            return False
+    # ---- the high-level commander (takeoff, land, go_to, trajectories, group mask) ----------------------
+    def in_group(self, group_mask: int) -> bool:
+        """Whether a command sent with group_mask reaches this drone's HL commander (firmware rule: mask 0, or a
+        bit shared with the drone's own group mask, which the driver sets and so knows)."""
+        return group_mask == 0 or bool(group_mask & self.group_mask)
+
+    def _refuse(self, what: str, why: str) -> CommandResult:
+        msg = f"{what} refused: {why}"
+        self._emit(EventKind.COMMAND_FAILED, msg)
+        return CommandResult(False, msg)
+
+    def _hl_check(self, what: str, why: str, group_mask: int, need_flying: bool = False):
+        """None when the HL command may go out, else the CommandResult to return (refused, or ignored: not in
+        the group). Call with self._lock held."""
+        why = why or hl_checks.group_mask_problem(group_mask)
+        if why:
+            return self._refuse(what, why)
+        if not self.usable:
+            return self._refuse(what, f"link {self.monitor.link_state.value}")
+        if not self.in_group(group_mask):
+            return CommandResult(True, ignored=True, message=f"{what}: not in groupMask {group_mask:#04x} (group mask "
+                                       f"{self.group_mask:#04x}): ignored, as the firmware does")
+        if need_flying and self.mode in (FlightMode.IDLE, FlightMode.STOPPED):
+            return self._refuse(what, f"the drone is {self.mode.value}: take off first")
+        return None
+
+    def takeoff(self, height_m: float, duration_s: float, yaw_deg: Optional[float] = None,
+                group_mask: int = 0) -> CommandResult:
         with self._lock:
-            if not self.usable:
-                self._emit(EventKind.COMMAND_FAILED, f"takeoff refused: link {self.monitor.link_state.value}")
-                return False
+            done = self._hl_check("takeoff", hl_checks.takeoff_problem(height_m, duration_s, yaw_deg), group_mask)
+            if done is not None:
+                return done
             self._hand_back_to_hl()
-            self.cf.high_level_commander.takeoff(float(height_m), float(duration_s))
+            yaw = None if yaw_deg is None else math.radians(yaw_deg)
+            self.cf.high_level_commander.takeoff(float(height_m), float(duration_s), group_mask, yaw)
             self._set_mode(FlightMode.TAKEOFF, duration_s, FlightMode.HOVER)
-        return True
+        return CommandResult(True, f"takeoff to {height_m:.2f} m in {duration_s:.1f} s")
 
-    def land(self, duration_s: float, height_m: float = 0.0) -> bool:
-        if not (_finite((height_m, duration_s)) and duration_s > 0):
-            self._emit(EventKind.COMMAND_FAILED, f"land refused: duration {duration_s!r} s")
-            return False
+    def land(self, duration_s: float, height_m: float = 0.0, yaw_deg: Optional[float] = None,
+             group_mask: int = 0) -> CommandResult:
         with self._lock:
-            if not self.usable:
-                self._emit(EventKind.COMMAND_FAILED, f"land refused: link {self.monitor.link_state.value}")
-                return False
+            done = self._hl_check("land", hl_checks.land_problem(height_m, duration_s, yaw_deg), group_mask)
+            if done is not None:
+                return done
             self._hand_back_to_hl()
-            self.cf.high_level_commander.land(float(height_m), float(duration_s))
+            yaw = None if yaw_deg is None else math.radians(yaw_deg)
+            self.cf.high_level_commander.land(float(height_m), float(duration_s), group_mask, yaw)
             self._set_mode(FlightMode.LANDING, duration_s, FlightMode.IDLE)
-        return True
+        return CommandResult(True, f"land to {height_m:.2f} m in {duration_s:.1f} s")
 
-    def go_to(self, position_m: Sequence[float], yaw_deg: float, duration_s: float) -> bool:
-        """High-level go_to (absolute, world frame)."""
-        if not (_finite(tuple(position_m) + (yaw_deg, duration_s)) and duration_s > 0):
-            return False
+    def go_to(self, position_m: Sequence[float], yaw_deg: float, duration_s: float, relative: bool = False,
+              group_mask: int = 0) -> CommandResult:
+        """High-level go_to: to position_m (world frame), or by it from the current setpoint when relative."""
         with self._lock:
-            if not self.usable:
-                return False
+            done = self._hl_check("go_to", hl_checks.go_to_problem(position_m, yaw_deg, duration_s), group_mask,
+                                  need_flying=True)
+            if done is not None:
+                return done
             self._hand_back_to_hl()
-            x, y, z = position_m
-            self.cf.high_level_commander.go_to(x, y, z, math.radians(yaw_deg), float(duration_s))
+            x, y, z = (float(v) for v in position_m)
+            self.cf.high_level_commander.go_to(x, y, z, math.radians(yaw_deg), float(duration_s), bool(relative),
+                                               False, group_mask)
             self._set_mode(FlightMode.HOVER)
-        return True
+        return CommandResult(True, f"go_to {'by' if relative else 'to'} ({x:.2f}, {y:.2f}, {z:.2f}) m, "
+                                   f"yaw {yaw_deg:.0f} deg in {duration_s:.1f} s")
+
+    def set_group_mask(self, group_mask: int) -> CommandResult:
+        with self._lock:
+            why = hl_checks.group_mask_problem(group_mask)
+            if why:
+                return self._refuse("set_group_mask", why)
+            if not self.usable:
+                return self._refuse("set_group_mask", f"link {self.monitor.link_state.value}")
+            self.cf.high_level_commander.set_group_mask(group_mask)
+            self.group_mask = group_mask
+        return CommandResult(True, f"group mask {group_mask:#04x}")
+
+    def notify_setpoints_stop(self, remain_valid_ms: int = 0, group_mask: int = 0) -> CommandResult:
+        """Streamed setpoints end here: the HL commander takes over (hovering at its last target)."""
+        with self._lock:
+            why = "" if isinstance(remain_valid_ms, int) and 0 <= remain_valid_ms < 2 ** 32 else \
+                f"remainValidMillisecs {remain_valid_ms!r}: must be 0..{2 ** 32 - 1}"
+            done = self._hl_check("notify_setpoints_stop", why, group_mask)
+            if done is not None:
+                return done
+            self.cf.commander.send_notify_setpoint_stop(int(remain_valid_ms))
+            self._setpoint = None
+            if self.mode in (FlightMode.STREAMING, FlightMode.HOLD):
+                self._set_mode(FlightMode.HOVER)
+        return CommandResult(True, "setpoint stream stopped")
+
+    def upload_trajectory(self, trajectory_id: int, piece_offset: int,
+                          pieces: Sequence["hl_checks.TrajectoryPiece"]) -> CommandResult:
+        """Write poly4d pieces into the trajectory memory from piece index piece_offset (cflib's TrajectoryMemory,
+        bounded by trajectory_upload_timeout_s) and define them as trajectory_id (define_trajectory). Definitions
+        whose pieces the write overlaps are forgotten. Blocks the caller, never the stream or other drones."""
+        what = f"upload_trajectory {trajectory_id}"
+        with self._upload_lock:
+            mem = self._trajectory_memory()
+            if not self.usable:
+                return self._refuse(what, f"link {self.monitor.link_state.value}")
+            if mem is None:
+                return self._refuse(what, "the drone has no trajectory memory in its memory TOC")
+            why = hl_checks.upload_problem(trajectory_id, piece_offset, pieces, mem.size)
+            if why:
+                return self._refuse(what, why)
+            from cflib.crazyflie.mem.trajectory_memory import Poly4D
+            mem.trajectory = [Poly4D(p.duration_s, *(Poly4D.Poly([float(v) for v in c])
+                                                     for c in (p.x, p.y, p.z, p.yaw))) for p in pieces]
+            done, result = threading.Event(), []
+
+            def finished(m, addr):
+                result.append(True)
+                done.set()
+
+            def failed(m, addr):
+                result.append(False)
+                done.set()
+            offset_b = piece_offset * hl_checks.POLY4D_PIECE_BYTES
+            t0 = self.clock()
+            try:
+                mem.write_data(finished, failed, start_addr=offset_b)
+            except Exception as exc:
+                return self._refuse(what, f"memory write failed: {exc}")
+            timeout_s = self.settings.trajectory_upload_timeout_s
+            if not done.wait(timeout_s):
+                return self._refuse(what, f"memory write not confirmed within {timeout_s:.1f} s")
+            if not result[0]:
+                return self._refuse(what, "the drone refused the memory write")
+            span = (piece_offset, piece_offset + len(pieces))
+            with self._lock:
+                if not self.usable:
+                    return self._refuse(what, f"link {self.monitor.link_state.value}")
+                self.cf.high_level_commander.define_trajectory(trajectory_id, offset_b, len(pieces))
+                gone = [i for i, t in self._trajectories.items() if i != trajectory_id and hl_checks.overlapping(
+                    span, t[0])]
+                for i in gone:
+                    del self._trajectories[i]
+                self._trajectories[trajectory_id] = (span, sum(p.duration_s for p in pieces))
+        msg = (f"trajectory {trajectory_id}: {len(pieces)} pieces ({self._trajectories[trajectory_id][1]:.2f} s) "
+               f"at piece {piece_offset}, written in {(self.clock() - t0) * 1e3:.0f} ms")
+        if gone:
+            msg += f"; overwrote trajectories {', '.join(map(str, gone))}"
+        return CommandResult(True, msg)
+
+    def start_trajectory(self, trajectory_id: int, timescale: float = 1.0, reversed: bool = False,
+                         relative: bool = True, group_mask: int = 0) -> CommandResult:
+        """Play an uploaded trajectory (relative: shifted to start at the current setpoint)."""
+        what = f"start_trajectory {trajectory_id}"
+        with self._lock:
+            why = hl_checks.start_problem(trajectory_id, timescale, self._trajectories)
+            done = self._hl_check(what, why, group_mask, need_flying=True)
+            if done is not None:
+                return done
+            self._hand_back_to_hl()
+            self.cf.high_level_commander.start_trajectory(trajectory_id, float(timescale), bool(relative), False,
+                                                          bool(reversed), group_mask)
+            self._set_mode(FlightMode.HOVER)
+            duration_s = self._trajectories[trajectory_id][1] * timescale
+        return CommandResult(True, f"trajectory {trajectory_id} started ({duration_s:.2f} s"
+                                   f"{', reversed' if reversed else ''}{', relative' if relative else ''})")
+
+    @property
+    def trajectories(self):
+        """{trajectory id: ((first piece, end piece), duration_s)} uploaded and defined on this link."""
+        return dict(self._trajectories)
+
+    def _trajectory_memory(self):
+        from cflib.crazyflie.mem import MemoryElement
+        try:
+            mems = self.cf.mem.get_mems(MemoryElement.TYPE_TRAJ)
+        except Exception:
+            return None
+        return mems[0] if mems else None
 
     def send_setpoint(self, position_m, velocity_mps=None, acceleration_mps2=None, yaw_deg=0.0,
                       mode=SetpointMode.POSITION) -> bool:

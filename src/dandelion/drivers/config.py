@@ -224,6 +224,7 @@ class DriverSettings:
     setpoint_timeout_s: float = 0.5        # no new setpoint while streaming: hold position via the HL commander
     hold_land_timeout_s: float = 5.0       # still no setpoint this long after the hold: land
     land_duration_s: float = 3.0           # landing used by the driver itself (timeouts, battery critical)
+    trajectory_upload_timeout_s: float = 5.0  # one upload_trajectory: the memory write confirmed (31 pieces ~ 70 packets)
     battery_low_v: float = 3.4
     battery_critical_v: float = 3.1
     land_on_battery_critical: bool = True
