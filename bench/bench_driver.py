@@ -197,7 +197,7 @@ def ros_latency(master, n, seconds):
     import yaml
     import rospy
     from geometry_msgs.msg import TransformStamped
-    from std_srvs.srv import Trigger
+    from dandelion.srv import Land, Takeoff
     from dandelion.msg import DroneCommand
     from dandelion.ros import contract
     from dandelion.ros.waits import wait_for_connections
@@ -226,7 +226,7 @@ def ros_latency(master, n, seconds):
                for i, nm in enumerate(names)}
         if not wait_for_connections(list(mocap.values()) + list(cmd.values()), 20):
             raise RuntimeError("the crazyflie node did not subscribe")
-        res = rospy.ServiceProxy(contract.crazyflie_service("takeoff"), Trigger)()
+        res = rospy.ServiceProxy(contract.crazyflie_service("takeoff"), Takeoff)(0, 0.0, rospy.Duration(0))
         assert res.success, res.message
         time.sleep(1.5)
         sim.call("clear")
@@ -246,7 +246,7 @@ def ros_latency(master, n, seconds):
                 cmd[nm].publish(c)
         time.sleep(0.3)
         rec = sim.call("records")
-        rospy.ServiceProxy(contract.crazyflie_service("land"), Trigger)()
+        rospy.ServiceProxy(contract.crazyflie_service("land"), Land)(0, 0.0, rospy.Duration(0))
         time.sleep(0.5)
     finally:
         for p in reversed(procs):

@@ -15,6 +15,7 @@ from std_srvs.srv import Trigger
 from dandelion.msg import DroneCommand, DroneHealth, VibrationCommand, VibrationEdge
 from dandelion.ros import contract
 from dandelion.ros.waits import Inbox, wait_for_connections
+from dandelion.srv import Land, Takeoff
 
 NAMES = ["cf1", "cf2", "cf3"]
 HOME = {"cf1": (0.0, 0.3), "cf2": (0.0, 0.0), "cf3": (0.0, -0.3)}
@@ -64,7 +65,7 @@ class CrazyflieNodeTest(unittest.TestCase):
         # The sim's mocap (/vicon/cf<i>/cf<i>) reaches the node and goes on to the drones as extpos.
         self.assertTrue(self.wait(lambda: all(0 <= self.health[n].extpos_age_s < 0.5 for n in NAMES), 10),
                         {n: self.health[n].extpos_age_s for n in NAMES})
-        res = rospy.ServiceProxy("/dandelion/crazyflie/takeoff", Trigger)()
+        res = rospy.ServiceProxy("/dandelion/crazyflie/takeoff", Takeoff)(groupMask=0, height=0.0)   # node defaults
         self.assertTrue(res.success, res.message)
         self.assertTrue(self.wait(lambda: all(abs(self.z(n) - 0.5) < 0.08 for n in NAMES), 10),
                         {n: self.z(n) for n in NAMES})
@@ -83,7 +84,7 @@ class CrazyflieNodeTest(unittest.TestCase):
                         [(e.drone, e.on) for e in self.edges])
         self.assertAlmostEqual([e for e in self.edges if e.drone == "cf1"][0].freq_hz, 8.0, delta=0.1)
         # Crazyswarm's per-drone land: cf2 lands, the others keep hovering (handed back to the HL commander).
-        res = rospy.ServiceProxy("/cf2/land", Trigger)()
+        res = rospy.ServiceProxy("/cf2/land", Land)(groupMask=0, height=0.0)
         self.assertTrue(res.success, res.message)
         self.assertTrue(self.wait(lambda: self.z("cf2") < 0.05, 10), self.z("cf2"))
         for n in ("cf1", "cf3"):
@@ -95,7 +96,7 @@ class CrazyflieNodeTest(unittest.TestCase):
         self.assertIn(self.health["cf3"].health, ("link_lost", "link_dead"))
         self.assertTrue(self.health["cf1"].link_up)
         self.assertAlmostEqual(self.z("cf1"), 0.5, delta=0.1)
-        res = rospy.ServiceProxy("/dandelion/crazyflie/land", Trigger)()
+        res = rospy.ServiceProxy("/dandelion/crazyflie/land", Land)(groupMask=0, height=0.0, duration=rospy.Duration(1.0))
         self.assertFalse(res.success)      # refused for the dead cf3, and it says so; sent to cf1 and cf2
         self.assertIn("refused for cf3", res.message)
         self.assertIn("cf1", res.message)

@@ -65,8 +65,8 @@ class KilledCrazyflieNodeTest(unittest.TestCase):
         wait = self.inbox.wait
         self.assertTrue(wait(lambda: all(n in self.health and self.health[n].link_up for n in NAMES), 60),
                         f"links not up: {self.health}")
-        from std_srvs.srv import Trigger
-        res = rospy.ServiceProxy(NODE + "/takeoff", Trigger)()
+        from dandelion.srv import Takeoff
+        res = rospy.ServiceProxy(NODE + "/takeoff", Takeoff)(groupMask=0, height=0.0)   # the node's 0.5 m, 1 s
         self.assertTrue(res.success, res.message)
         self.assertTrue(wait(lambda: all(abs(self.truth.now(n) - 0.5) < 0.1 for n in NAMES), 20),
                         {n: self.truth.now(n) for n in NAMES})

@@ -54,3 +54,35 @@ def test_crazyflie_node_names_follow_crazyswarm_and_the_launch_files():
         nodes = [n for n in root.iter("node") if n.get("type") == "crazyflie"]
         assert [n.get("name") for n in nodes] == [contract.CRAZYFLIE_NODE], f
         assert not any(g.get("ns") for g in root.iter("group") if nodes[0] in list(g.iter("node"))), f
+
+
+# Crazyswarm's request fields and types (its srv/*.srv and msg/TrajectoryPolynomialPiece.msg), so a lab script
+# ports by changing its import; the responses add success and message.
+CRAZYSWARM_REQUESTS = {
+    "Takeoff": [("groupMask", "uint8"), ("height", "float32"), ("duration", "duration")],
+    "Land": [("groupMask", "uint8"), ("height", "float32"), ("duration", "duration")],
+    "GoTo": [("groupMask", "uint8"), ("relative", "bool"), ("goal", "geometry_msgs/Point"), ("yaw", "float32"),
+             ("duration", "duration")],
+    "UploadTrajectory": [("trajectoryId", "uint8"), ("pieceOffset", "uint32"),
+                         ("pieces", "dandelion/TrajectoryPolynomialPiece[]")],
+    "StartTrajectory": [("groupMask", "uint8"), ("trajectoryId", "uint8"), ("timescale", "float32"),
+                        ("reversed", "bool"), ("relative", "bool")],
+    "SetGroupMask": [("groupMask", "uint8")],
+    "NotifySetpointsStop": [("groupMask", "uint8"), ("remainValidMillisecs", "uint32")],
+}
+
+
+@pytest.mark.parametrize("name", sorted(CRAZYSWARM_REQUESTS))
+def test_scripted_flight_services_have_crazyswarms_request_fields(name):
+    import dandelion.srv as srv
+    req, res = getattr(srv, name)._request_class, getattr(srv, name)._response_class
+    assert list(zip(req.__slots__, req._slot_types)) == CRAZYSWARM_REQUESTS[name]
+    assert list(zip(res.__slots__, res._slot_types)) == [("success", "bool"), ("message", "string")]
+    from dandelion.msg import TrajectoryPolynomialPiece as P
+    assert list(zip(P.__slots__, P._slot_types)) == [("poly_x", "float32[]"), ("poly_y", "float32[]"),
+                                                     ("poly_z", "float32[]"), ("poly_yaw", "float32[]"),
+                                                     ("duration", "duration")]
+    assert contract.drone_service("cf1", "upload_trajectory") == "/cf1/upload_trajectory"
+    assert contract.crazyflie_service("start_trajectory") == "/crazyflie/start_trajectory"
+    with pytest.raises(ValueError):
+        contract.crazyflie_service("upload_trajectory")     # per drone only, as in Crazyswarm

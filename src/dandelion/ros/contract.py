@@ -83,10 +83,13 @@ def drone_pose_topic(name: str) -> str:
     return f"/{name}/pose"
 
 
-# The crazyflie node's services (std_srvs/Trigger). Per drone, Crazyswarm's names /<name>/takeoff|land|emergency;
-# for all drones, the node's private ~takeoff|~land|~emergency, i.e. /crazyflie/... under the launch files'
-# node name `crazyflie` in the root namespace.
-DRONE_SERVICES = ("takeoff", "land", "emergency")
+# The crazyflie node's services, Crazyswarm's names and fields (dandelion/Takeoff, Land, GoTo, UploadTrajectory,
+# StartTrajectory, SetGroupMask, NotifySetpointsStop; emergency is std_srvs/Trigger). Per drone /<name>/<service>;
+# for all drones the node's private ~takeoff|~land|~go_to|~start_trajectory|~emergency, i.e. /crazyflie/... under
+# the launch files' node name `crazyflie` in the root namespace (Crazyswarm's node-level set).
+DRONE_SERVICES = ("takeoff", "land", "emergency", "go_to", "upload_trajectory", "start_trajectory",
+                  "set_group_mask", "notify_setpoints_stop")
+NODE_SERVICES = ("takeoff", "land", "emergency", "go_to", "start_trajectory")
 CRAZYFLIE_NODE = "crazyflie"
 
 
@@ -100,8 +103,8 @@ def drone_service(name: str, service: str) -> str:
 
 def crazyflie_service(service: str) -> str:
     """The crazyflie node's service for all drones: /crazyflie/<service>."""
-    if service not in DRONE_SERVICES:
-        raise ValueError(f"unknown crazyflie node service {service!r} (known: {', '.join(DRONE_SERVICES)})")
+    if service not in NODE_SERVICES:
+        raise ValueError(f"unknown crazyflie node service {service!r} (known: {', '.join(NODE_SERVICES)})")
     return f"/{CRAZYFLIE_NODE}/{service}"
 
 

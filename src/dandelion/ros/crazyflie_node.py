@@ -14,9 +14,13 @@ Params (private):
 Topics per drone cf<id>: in /cf<id>/cmd_full_state (dandelion/DroneCommand), /cf<id>/vibration
   (dandelion/VibrationCommand), /vicon/cf<id>/cf<id> (geometry_msgs/TransformStamped, forwarded as extpos);
   out /cf<id>/pose (geometry_msgs/PoseStamped, the drone's own estimate), /cf<id>/health (dandelion/DroneHealth).
-Services (std_srvs/Trigger): ~takeoff, ~land, ~emergency for all drones (/crazyflie/... as the launch files
-  name the node; the swarm node calls those, contract.DRIVER_SERVICES), and Crazyswarm's per-drone names /cf<id>/takeoff,
-  /cf<id>/land, /cf<id>/emergency (Crazyswarm uses its own srv types there; these are Trigger).
+Services, Crazyswarm's names and request fields (docs/driver.md "Scripted flights"): per drone /cf<id>/takeoff,
+  /land (dandelion/Takeoff, Land), /go_to (GoTo), /upload_trajectory (UploadTrajectory), /start_trajectory
+  (StartTrajectory), /set_group_mask (SetGroupMask), /notify_setpoints_stop (NotifySetpointsStop), /emergency
+  (std_srvs/Trigger); for all drones ~takeoff, ~land, ~go_to, ~start_trajectory, ~emergency (/crazyflie/... as the
+  launch files name the node; the swarm node calls takeoff, land and emergency: contract.DRIVER_SERVICES).
+  A takeoff height or duration of 0 takes ~takeoff_height_m / ~takeoff_duration_s; a land duration of 0 takes
+  ~land_duration_s. Responses: success, and a message naming what was sent or why it was refused.
 """
 import math
 import os
@@ -32,7 +36,11 @@ from dandelion.core.setpoint import SetpointMode
 from dandelion.drivers.base import FlightMode
 from dandelion.drivers.cflib_driver import CflibSwarm
 from dandelion.drivers.config import DriverSettings, driver_base_port, load_crazyflies, with_uris
+from dandelion.drivers.hl_checks import TrajectoryPiece
 from dandelion.msg import DroneCommand, DroneHealth, VibrationCommand
+from dandelion.srv import (GoTo, GoToResponse, Land, LandResponse, NotifySetpointsStop, NotifySetpointsStopResponse,
+                           SetGroupMask, SetGroupMaskResponse, StartTrajectory, StartTrajectoryResponse, Takeoff,
+                           TakeoffResponse, UploadTrajectory, UploadTrajectoryResponse)
 from dandelion.ros import contract
 
 PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -98,12 +106,8 @@ class CrazyflieNode:
                                                self.on_vibration, callback_args=d, queue_size=10, tcp_nodelay=True))
             self._subs.append(rospy.Subscriber(contract.vicon_topic(n), TransformStamped, self.on_mocap,
                                                callback_args=d, queue_size=1, tcp_nodelay=True))
-            self._srvs.append(rospy.Service(contract.drone_service(n, "takeoff"), Trigger, lambda r, n=n: self.do_takeoff([n])))
-            self._srvs.append(rospy.Service(contract.drone_service(n, "land"), Trigger, lambda r, n=n: self.do_land([n])))
-            self._srvs.append(rospy.Service(contract.drone_service(n, "emergency"), Trigger, lambda r, n=n: self.do_emergency([n])))
-        self._srvs.append(rospy.Service("~takeoff", Trigger, lambda r: self.do_takeoff(None)))
-        self._srvs.append(rospy.Service("~land", Trigger, lambda r: self.do_land(None)))
-        self._srvs.append(rospy.Service("~emergency", Trigger, lambda r: self.do_emergency(None)))
+            self._advertise(contract.drone_service, n)
+        self._advertise(lambda _, service: "~" + service, None)
         self._pose_timer = rospy.Timer(rospy.Duration(1.0 / float(rospy.get_param("~pose_rate_hz", 50.0))),
                                        self.publish_poses)
         self._health_timer = rospy.Timer(rospy.Duration(1.0 / float(rospy.get_param("~health_rate_hz", 5.0))),
@@ -167,31 +171,85 @@ class CrazyflieNode:
                 rospy.logwarn_throttle(2.0, f"crazyflie: {drone.name}: mocap pose dropped (non-finite or "
                                             f"non-unit quaternion)")
 
-    # ---- services ------------------------------------------------------------------------------------
+    # ---- services (Crazyswarm's names and request fields; docs/driver.md "Scripted flights") -------------
+    def _advertise(self, name_of, drone):
+        """Per drone (drone = its name): every contract.DRONE_SERVICES entry at /<drone>/<service>; for all drones
+        (drone None): contract.NODE_SERVICES at ~<service>."""
+        names = None if drone is None else [drone]
+        handlers = {
+            "takeoff": (Takeoff, lambda r: self.do_takeoff(names, r)),
+            "land": (Land, lambda r: self.do_land(names, r)),
+            "go_to": (GoTo, lambda r: self.do_go_to(names, r)),
+            "start_trajectory": (StartTrajectory, lambda r: self.do_start_trajectory(names, r)),
+            "emergency": (Trigger, lambda r: self.do_emergency(names)),
+            "upload_trajectory": (UploadTrajectory, lambda r: self.do_upload_trajectory(drone, r)),
+            "set_group_mask": (SetGroupMask, lambda r: self.do_set_group_mask(drone, r)),
+            "notify_setpoints_stop": (NotifySetpointsStop, lambda r: self.do_notify_setpoints_stop(drone, r)),
+        }
+        for service in (contract.NODE_SERVICES if drone is None else contract.DRONE_SERVICES):
+            srv, fn = handlers[service]
+            self._srvs.append(rospy.Service(name_of(drone, service), srv, fn))
+
     def _names(self, names):
         return list(self.swarm.drones) if names is None else names
 
-    def do_takeoff(self, names):
-        res = self.swarm.takeoff(self.takeoff_height_m, self.takeoff_duration_s, self._names(names))
-        return self._answer("takeoff", res)
+    def do_takeoff(self, names, req):
+        height = req.height if req.height != 0 else self.takeoff_height_m
+        duration = req.duration.to_sec() if not req.duration.is_zero() else self.takeoff_duration_s
+        res = {n: self.swarm.drones[n].takeoff(height, duration, group_mask=req.groupMask) for n in self._names(names)}
+        return self._answer("takeoff", res, TakeoffResponse)
 
-    def do_land(self, names):
-        res = self.swarm.land(self.settings.land_duration_s, self._names(names))
-        return self._answer("land", res)
+    def do_land(self, names, req):
+        duration = req.duration.to_sec() if not req.duration.is_zero() else self.settings.land_duration_s
+        res = {n: self.swarm.drones[n].land(duration, req.height, group_mask=req.groupMask)
+               for n in self._names(names)}
+        return self._answer("land", res, LandResponse)
+
+    def do_go_to(self, names, req):
+        g = req.goal
+        res = {n: self.swarm.drones[n].go_to((g.x, g.y, g.z), math.degrees(req.yaw), req.duration.to_sec(),
+                                             req.relative, req.groupMask) for n in self._names(names)}
+        return self._answer("go_to", res, GoToResponse)
+
+    def do_start_trajectory(self, names, req):
+        res = {n: self.swarm.drones[n].start_trajectory(req.trajectoryId, req.timescale, req.reversed, req.relative,
+                                                        req.groupMask) for n in self._names(names)}
+        return self._answer(f"start_trajectory {req.trajectoryId}", res, StartTrajectoryResponse)
+
+    def do_upload_trajectory(self, name, req):
+        pieces = [TrajectoryPiece(p.duration.to_sec(), tuple(p.poly_x), tuple(p.poly_y), tuple(p.poly_z),
+                                  tuple(p.poly_yaw)) for p in req.pieces]
+        res = self.swarm.drones[name].upload_trajectory(req.trajectoryId, req.pieceOffset, pieces)
+        return self._answer(f"upload_trajectory {req.trajectoryId}", {name: res}, UploadTrajectoryResponse)
+
+    def do_set_group_mask(self, name, req):
+        res = self.swarm.drones[name].set_group_mask(req.groupMask)
+        return self._answer("set_group_mask", {name: res}, SetGroupMaskResponse)
+
+    def do_notify_setpoints_stop(self, name, req):
+        res = self.swarm.drones[name].notify_setpoints_stop(req.remainValidMillisecs, req.groupMask)
+        return self._answer("notify_setpoints_stop", {name: res}, NotifySetpointsStopResponse)
 
     def do_emergency(self, names):
         self.swarm.emergency_stop(self._names(names))
         return TriggerResponse(success=True, message=f"emergency stop sent to {', '.join(self._names(names))}")
 
-    def _answer(self, what, res):
-        ok = [n for n, v in res.items() if v]
-        bad = [n for n, v in res.items() if not v]
+    def _answer(self, what, res, response):
+        """One response for the drones of a call: success when at least one drone acted and none refused."""
+        ok = [n for n, r in res.items() if r and not r.ignored]
+        ignored = [n for n, r in res.items() if r and r.ignored]
+        bad = [n for n, r in res.items() if not r]
         msg = f"{what}: " + (f"sent to {', '.join(ok)}" if ok else "no drone")
+        if len(ok) == 1:
+            msg += f" ({res[ok[0]].message})"
+        if ignored:
+            msg += f"; ignored by {', '.join(ignored)} (" + "; ".join(res[n].message for n in ignored) + ")"
         if bad:
-            msg += f"; refused for {', '.join(bad)} (" + "; ".join(
-                f"{n}: {self.swarm.drones[n].health().summary}" for n in bad) + ")"
+            msg += f"; refused for {', '.join(bad)} (" + "; ".join(f"{n}: {res[n].message}" for n in bad) + ")"
             rospy.logwarn("crazyflie: %s", msg)
-        return TriggerResponse(success=bool(ok) and not bad, message=msg)
+        else:
+            rospy.loginfo("crazyflie: %s", msg)
+        return response(success=bool(ok) and not bad, message=msg)
 
     # ---- outputs -------------------------------------------------------------------------------------
     def on_event(self, ev):
@@ -208,13 +266,15 @@ class CrazyflieNode:
             pass
 
     def publish_poses(self, _):
-        now = rospy.Time.now()
+        now, now_s = rospy.Time.now(), self.swarm.clock()
         for n, d in self.swarm.drones.items():
             p = d.pose()
             if p is None:
                 continue
             m = PoseStamped()
-            m.header.stamp, m.header.frame_id = now, self.frame_id
+            # Stamped when the estimate arrived (not when this timer ran): up to a timer period earlier.
+            m.header.stamp = now - rospy.Duration.from_sec(min(max(now_s - p.t_s, 0.0), now.to_sec()))
+            m.header.frame_id = self.frame_id
             m.pose.position.x, m.pose.position.y, m.pose.position.z = p.position_m
             (m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z,
              m.pose.orientation.w) = p.quaternion

@@ -13,8 +13,9 @@ Outputs:
 Services: /dandelion/takeoff, /dandelion/land, /dandelion/emergency (std_srvs/Trigger),
   /dandelion/set_topology (dandelion/SetTopology), /dandelion/reset (std_srvs/Trigger: leave EMERGENCY).
 
-Takeoff and land are the crazyflie node's Trigger services (the drones' high-level commander flies them, so
-a landing completes even if this node dies); in between this node streams setpoints. On shutdown a flying
+Takeoff and land are the crazyflie node's Crazyswarm services, dandelion/Takeoff and Land with the node's own
+height and durations (ros/driver_requests.py; the drones' high-level commander flies them, so a landing
+completes even if this node dies); in between this node streams setpoints. On shutdown a flying
 swarm is landed first. Parameters: config/swarm.yaml loaded into ~ (validated once; a bad file stops the node
 with the file and key named), plus ~crazyflies_yaml and ~n_drones.
 
@@ -41,6 +42,7 @@ from dandelion.drivers.base import LINK_DOWN
 from dandelion.msg import Contact, DroneCommand, DroneHealth, DroneState, SwarmState as SwarmStateMsg, \
     VibrationCommand
 from dandelion.ros import contract
+from dandelion.ros.driver_requests import driver_request
 from dandelion.ros.hand_relay import pose_problem
 from dandelion.ros.markers import swarm_markers
 from dandelion.srv import SetTopology, SetTopologyResponse
@@ -256,7 +258,8 @@ class SwarmNode:
         name = self._service_name(a)
         try:
             rospy.wait_for_service(name, timeout=timeout_s)
-            res = rospy.ServiceProxy(name, Trigger)()
+            srv, req = driver_request(a.kind)
+            res = rospy.ServiceProxy(name, srv)(req)
         except (rospy.ROSException, rospy.ServiceException) as exc:
             rospy.logerr(f"swarm: {a.kind} ({a.reason}): service {name} failed: {exc}")
             return False
