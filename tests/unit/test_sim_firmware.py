@@ -525,3 +525,18 @@ def test_vibro_bad_values_are_clamped_or_refused_with_a_warning(caplog):
     st = new(firmware="stock")
     (r,) = st.inject(1, P.packet(2, 2, struct.pack("<Hf", len(st.param_toc), 8.0)))
     assert r[3] == P.ENOENT and not st.vibration_edges(1)
+
+
+def test_the_compressed_quaternion_log_variable_decodes_to_the_drones_yaw():
+    """stateEstimateZ.quat as the firmware packs it: the driver's decoder (and cflib's encoder) agree."""
+    from cflib.utils.encoding import compress_quaternion as cflib_compress
+    from dandelion.drivers.cflib_drone import decompress_quaternion
+    from dandelion.sim.firmware import compress_quaternion
+    for yaw_deg in (0.0, 30.0, 90.0, -135.0, 179.0):
+        h = math.radians(yaw_deg) / 2
+        q = (0.0, 0.0, math.sin(h), math.cos(h))
+        assert compress_quaternion(q) == cflib_compress(q)
+        x, y, z, w = decompress_quaternion(compress_quaternion(q))
+        err = (math.degrees(2 * math.atan2(z, w)) - yaw_deg + 180.0) % 360.0 - 180.0
+        assert abs(err) < 0.3, (yaw_deg, err)
+        assert abs(x) < 1e-9 and abs(y) < 1e-9

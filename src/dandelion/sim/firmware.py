@@ -155,6 +155,20 @@ def _quat(i):
     return f
 
 
+def compress_quaternion(q) -> int:
+    """(x, y, z, w) -> the firmware's 32-bit stateEstimateZ.quat (quatcompress): the index of the largest
+    component, then the other three as sign bit + 9-bit magnitude scaled by 1/sqrt(2), the largest made positive."""
+    largest = max(range(4), key=lambda i: abs(q[i]))
+    negate = q[largest] < 0
+    comp = largest
+    for i in range(4):
+        if i != largest:
+            negbit = (q[i] < 0) ^ negate
+            mag = int(((1 << 9) - 1) * (abs(q[i]) / math.sqrt(0.5)) + 0.5)
+            comp = (comp << 10) | (int(negbit) << 9) | mag
+    return comp
+
+
 _LOG_GETTERS = {}
 for _i, _ax in enumerate("xyz"):
     _LOG_GETTERS[f"stateEstimate.{_ax}"] = (lambda i: lambda fw, s: s.est_pos[i])(_i)
@@ -171,6 +185,7 @@ for _g in ("stateEstimate", "stabilizer"):
     _LOG_GETTERS[f"{_g}.roll"] = lambda fw, s: s.roll_deg
     _LOG_GETTERS[f"{_g}.pitch"] = lambda fw, s: s.pitch_deg
     _LOG_GETTERS[f"{_g}.yaw"] = lambda fw, s: fw.yaw_deg
+_LOG_GETTERS["stateEstimateZ.quat"] = lambda fw, s: compress_quaternion([_quat(i)(fw, s) for i in range(4)])
 _LOG_GETTERS.update({
     "ctrltarget.yaw": lambda fw, s: fw.yaw_deg,
     "stabilizer.thrust": lambda fw, s: fw._thrust(s),
