@@ -36,7 +36,7 @@ land:
   clear_timeout_s: 3.0
   clear_speed_mps: 0.5
 
-driver:                     # the crazyflie node's std_srvs/Trigger services the swarm node calls. Unset keys
+driver:                     # the crazyflie node's services the swarm node calls (Takeoff, Land, Trigger). Unset keys
   {}                        # take the ROS contract's names (README "ROS interface"); set takeoff_service,
                             # land_service, emergency_service, drone_land_service or drone_takeoff_service
                             # (with {name}) only to drive another node. Health is always the contract's
