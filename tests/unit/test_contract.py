@@ -86,3 +86,21 @@ def test_scripted_flight_services_have_crazyswarms_request_fields(name):
     assert contract.crazyflie_service("start_trajectory") == "/crazyflie/start_trajectory"
     with pytest.raises(ValueError):
         contract.crazyflie_service("upload_trajectory")     # per drone only, as in Crazyswarm
+
+
+def test_the_swarm_nodes_driver_requests_take_the_crazyflie_nodes_defaults():
+    """The swarm node's takeoff and land are Crazyswarm requests with every field 0: all drones, the
+    crazyflie node's own height and durations (docs/driver.md "Scripted flights"); emergency is a Trigger."""
+    from std_srvs.srv import Trigger
+    from dandelion.core.supervisor import DriverKind
+    from dandelion.ros.driver_requests import driver_request
+    from dandelion.srv import Land, Takeoff
+    for kind, srv in ((DriverKind.TAKEOFF, Takeoff), (DriverKind.TAKEOFF_DRONE, Takeoff),
+                      (DriverKind.LAND, Land), (DriverKind.LAND_DRONE, Land)):
+        got, req = driver_request(kind)
+        assert got is srv and isinstance(req, srv._request_class)
+        assert (req.groupMask, req.height, req.duration.is_zero()) == (0, 0.0, True)
+    got, req = driver_request(DriverKind.EMERGENCY_STOP)
+    assert got is Trigger and isinstance(req, Trigger._request_class)
+    with pytest.raises(ValueError, match="unknown driver action"):
+        driver_request("hover")
