@@ -81,3 +81,53 @@ def test_per_radio_names_and_where_the_swarm_calls():
     assert contract.driver_targets(key, default, [0, 1], registered.__contains__) == [(None, default)]
     # A name swarm.yaml sets is called as it is.
     assert contract.driver_targets(key, "/other/stop", [0, 1], lambda n: False) == [(None, "/other/stop")]
+
+
+# Crazyswarm's request fields and types (its srv/*.srv and msg/TrajectoryPolynomialPiece.msg), so a lab script
+# ports by changing its import; the responses add success and message.
+CRAZYSWARM_REQUESTS = {
+    "Takeoff": [("groupMask", "uint8"), ("height", "float32"), ("duration", "duration")],
+    "Land": [("groupMask", "uint8"), ("height", "float32"), ("duration", "duration")],
+    "GoTo": [("groupMask", "uint8"), ("relative", "bool"), ("goal", "geometry_msgs/Point"), ("yaw", "float32"),
+             ("duration", "duration")],
+    "UploadTrajectory": [("trajectoryId", "uint8"), ("pieceOffset", "uint32"),
+                         ("pieces", "dandelion/TrajectoryPolynomialPiece[]")],
+    "StartTrajectory": [("groupMask", "uint8"), ("trajectoryId", "uint8"), ("timescale", "float32"),
+                        ("reversed", "bool"), ("relative", "bool")],
+    "SetGroupMask": [("groupMask", "uint8")],
+    "NotifySetpointsStop": [("groupMask", "uint8"), ("remainValidMillisecs", "uint32")],
+}
+
+
+@pytest.mark.parametrize("name", sorted(CRAZYSWARM_REQUESTS))
+def test_scripted_flight_services_have_crazyswarms_request_fields(name):
+    import dandelion.srv as srv
+    req, res = getattr(srv, name)._request_class, getattr(srv, name)._response_class
+    assert list(zip(req.__slots__, req._slot_types)) == CRAZYSWARM_REQUESTS[name]
+    assert list(zip(res.__slots__, res._slot_types)) == [("success", "bool"), ("message", "string")]
+    from dandelion.msg import TrajectoryPolynomialPiece as P
+    assert list(zip(P.__slots__, P._slot_types)) == [("poly_x", "float32[]"), ("poly_y", "float32[]"),
+                                                     ("poly_z", "float32[]"), ("poly_yaw", "float32[]"),
+                                                     ("duration", "duration")]
+    assert contract.drone_service("cf1", "upload_trajectory") == "/cf1/upload_trajectory"
+    assert contract.crazyflie_service("start_trajectory") == "/crazyflie/start_trajectory"
+    with pytest.raises(ValueError):
+        contract.crazyflie_service("upload_trajectory")     # per drone only, as in Crazyswarm
+
+
+def test_the_swarm_nodes_driver_requests_take_the_crazyflie_nodes_defaults():
+    """The swarm node's takeoff and land are Crazyswarm requests with every field 0: all drones, the
+    crazyflie node's own height and durations (docs/driver.md "Scripted flights"); emergency is a Trigger."""
+    from std_srvs.srv import Trigger
+    from dandelion.core.supervisor import DriverKind
+    from dandelion.ros.driver_requests import driver_request
+    from dandelion.srv import Land, Takeoff
+    for kind, srv in ((DriverKind.TAKEOFF, Takeoff), (DriverKind.TAKEOFF_DRONE, Takeoff),
+                      (DriverKind.LAND, Land), (DriverKind.LAND_DRONE, Land)):
+        got, req = driver_request(kind)
+        assert got is srv and isinstance(req, srv._request_class)
+        assert (req.groupMask, req.height, req.duration.is_zero()) == (0, 0.0, True)
+    got, req = driver_request(DriverKind.EMERGENCY_STOP)
+    assert got is Trigger and isinstance(req, Trigger._request_class)
+    with pytest.raises(ValueError, match="unknown driver action"):
+        driver_request("hover")
