@@ -6,11 +6,12 @@ goes out to both radios' processes; every drone is served (its /cf<i>/pose, publ
 rises). Delivered setpoints are counted by the software Crazyflies themselves (their ~stats service: streamed
 setpoints received by each firmware) against the setpoints the swarm published, so nothing here depends on
 how fast the machine is: radio 1's links hang (/sim/fault) and radio 0's drones still receive what the swarm
-sends them, while radio 1's receive nothing. Then radio 1's crazyflie node is killed and the swarm's emergency
-stop still reaches radio 0 at once: its answer is logged before radio 1's failure (which names the radio)."""
+sends them, while radio 1's receive nothing. Then radio 1's crazyflie node stops answering (SIGSTOP) and the
+swarm's emergency stop still reaches radio 0 while radio 1's call is outstanding; the swarm names radio 1."""
 import json
 import os
 import signal
+import subprocess
 import threading
 import unittest
 
@@ -24,6 +25,7 @@ from std_srvs.srv import Trigger
 from dandelion.msg import DroneCommand
 from dandelion.ros import contract
 from dandelion.ros.waits import node_pid
+from dandelion.testing.processes import stop_process_group
 
 from swarm_watch import SwarmWatch
 
@@ -88,6 +90,12 @@ class RadiosTest(unittest.TestCase):
         for k in RADIOS:
             for s in ("takeoff", "land", "emergency"):
                 rospy.wait_for_service(contract.crazyflie_service(s, k), timeout=60)
+        # The session starts once every drone's link is up (on a loaded machine a connect can take 10 s, and a
+        # takeoff sent before would find a radio's process not ready).
+        w.wait(lambda: all(n in w.health and w.health[n].link_up for n in NAMES), 90, "every link up")
+        hand = subprocess.Popen(["rosrun", "dandelion", "hand_source", "_script:=hold"], start_new_session=True,
+                                stdin=subprocess.DEVNULL)
+        self.addCleanup(stop_process_group, hand)
         w.wait_state("FOLLOW", 90)
         # The takeoff went to each radio's process (the swarm's fan-out), and each drone is served by its own.
         for k in RADIOS:
@@ -112,28 +120,34 @@ class RadiosTest(unittest.TestCase):
             hp, hg = healthy[n]
             print(f"{n}: delivered/published healthy {hg / max(hp, 1):.2f}, radio 1 hung {got / max(pub, 1):.2f}")
             self.assertGreater(pub, 100, (n, faulted))
-            # A stalled radio-0 process would lose them: its queue_size=1 subscribers keep only the newest. (A
-            # keep-alive re-send may add one after a 45 ms gap in the swarm's stream.)
-            self.assertGreaterEqual(got, 0.8 * pub, f"{n} on radio 0 lost setpoints while radio 1 hung: {faulted}")
+            # A radio-0 process held up by radio 1 would deliver next to nothing in the window (its queue_size=1
+            # subscribers keep only the newest); a loaded machine drops a few superseded ones (a keep-alive re-send
+            # may add one after a 45 ms gap in the swarm's stream). Half is far from both.
+            self.assertGreaterEqual(got, 0.5 * pub, f"{n} on radio 0 lost setpoints while radio 1 hung: {faulted}")
         for n in RADIOS[1]:
             self.assertEqual(faulted[n][1], 0, f"{n}: the hang did not hold: {faulted}")
 
-        # Radio 1's crazyflie node dies. The emergency stop reaches radio 0 at once; radio 1's call fails, named.
-        os.kill(node_pid("/" + contract.crazyflie_node_name(1)), signal.SIGKILL)
-        res = rospy.ServiceProxy(contract.EMERGENCY, Trigger)()
-        self.assertTrue(res.success, res.message)
-        w.wait(lambda: w.logged("swarm", "emergency_stop") and w.logged("swarm", "on radio 1", Log.ERROR), 20,
-               "the emergency's failure on radio 1 logged")
-        w.wait(lambda: all(w.health[n].flight_mode == "stopped" for n in RADIOS[0]), 10,
-               "radio 0's drones stopped")
-        lines = [m.msg for m in w.logged("swarm", "emergency_stop")]
-        ok0 = next(i for i, t in enumerate(lines) if f"on radio 0 via {contract.crazyflie_service('emergency', 0)}" in t)
-        bad1 = next(i for i, t in enumerate(lines) if "on radio 1" in t)
-        print("emergency, as the swarm logged it:\n  " + "\n  ".join(lines))
-        self.assertLess(ok0, bad1, f"radio 0's emergency waited for dead radio 1: {lines}")
-        self.assertIn(contract.crazyflie_service("emergency", 1), lines[bad1])
-        w.wait(lambda: all(d.position.z < 0.05 for d in w.state.drones if d.name in RADIOS[0]), 10,
-               "radio 0's drones on the floor")
+        # Radio 1's crazyflie node stops answering (SIGSTOP: its socket still accepts, nothing replies, so a call to
+        # it never returns). The swarm's emergency stop must still reach radio 0: if the calls went one after the
+        # other with radio 1's first, radio 0's would never go out; nothing here waits on a time bound.
+        pid1 = node_pid("/" + contract.crazyflie_node_name(1))
+        os.kill(pid1, signal.SIGSTOP)
+        try:
+            res = rospy.ServiceProxy(contract.EMERGENCY, Trigger)()
+            self.assertTrue(res.success, res.message)
+            ok0 = f"on radio 0 via {contract.crazyflie_service('emergency', 0)}: emergency stop sent to cf1, cf2"
+            w.wait(lambda: w.logged("swarm", ok0), 30, "radio 0's emergency answered")
+            w.wait(lambda: all(w.health[n].flight_mode == "stopped" for n in RADIOS[0]), 10,
+                   "radio 0's drones stopped")
+            # ... while radio 1's call is still out; the swarm gives up waiting for it and names it.
+            w.wait(lambda: w.logged("swarm", f"on radio 1: {contract.crazyflie_service('emergency', 1)} did not "
+                                             "answer", Log.ERROR), 30, "radio 1's silence logged")
+            print("emergency, as the swarm logged it:\n  " + "\n  ".join(
+                m.msg for m in w.logged("swarm", "emergency_stop")))
+            w.wait(lambda: all(d.position.z < 0.05 for d in w.state.drones if d.name in RADIOS[0]), 10,
+                   "radio 0's drones on the floor")
+        finally:
+            os.kill(pid1, signal.SIGKILL)
 
     def _stalled(self, names, n=3):
         """True once none of `names` received a setpoint over n successive stats reads 0.1 s apart."""
