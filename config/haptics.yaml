@@ -29,6 +29,14 @@ fingers:
   - {name: middle, position_m: [0.100,  0.000, 0.0], drone: cf2}
   - {name: ring,   position_m: [0.090, -0.020, 0.0], drone: cf3}
 
+# More places on the same right hand (same frame), served by no drone unless crazyflies.yaml says so: a drone
+# there with `finger: thumb` (and `hand:`) serves it (five-finger hands: config/hands_2.yaml,
+# config/sim/crazyflies_10.yaml). A left hand (hands.yaml `side: left`) uses every position mirrored in y.
+extra_fingers:
+  - {name: thumb,  position_m: [0.040,  0.060,  0.000]}
+  - {name: little, position_m: [0.070, -0.040,  0.000]}
+  - {name: palm,   position_m: [0.020,  0.000, -0.020]}
+
 # Unity surface names or numeric ids (as text) -> texture. Texture names map to themselves.
 surfaces:
   "0": soft

@@ -7,3 +7,5 @@ from dandelion.haptics.direction import direction_from_velocity, world_to_hand
 from dandelion.haptics.player import (Actuator, OnsetRecord, PlayedReport, Player, RecordingActuator,
                                       onset_error_stats)
 from dandelion.haptics.renderer import HapticRenderer, resolve_contact
+from dandelion.haptics.hands import (HandRouter, ServedFinger, hand_configs, mirrored,
+                                    served_from_crazyflies)

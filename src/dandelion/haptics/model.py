@@ -134,6 +134,16 @@ class HapticsConfig:
     max_contact_s: float = 10.0
     firmware_min_freq_hz: float = 5.0
     source: str = "(built-in)"
+    # Fingertips no drone serves by default (drone ""), e.g. thumb, little, palm: a drone of crazyflies.yaml
+    # (`finger`, `hand`) may serve them (dandelion.haptics.hands). Not part of `fingers` until then.
+    extra_fingers: Tuple[Finger, ...] = ()
+
+    def position_m(self, name: str) -> Optional[Tuple[float, float, float]]:
+        """The hand-frame position of any finger the config places (fingers or extra_fingers); None if unknown."""
+        for f in self.fingers + self.extra_fingers:
+            if f.name == name:
+                return f.position_m
+        return None
 
     @property
     def finger_names(self) -> Tuple[str, ...]:
@@ -273,7 +283,7 @@ def _check_unique(source, key, values):
 DEFAULT_DIRECTIONS = {Direction.FORWARD: (1.0, 0.0, 0.0), Direction.BACKWARD: (-1.0, 0.0, 0.0),
                       Direction.RIGHT: (0.0, -1.0, 0.0), Direction.LEFT: (0.0, 1.0, 0.0)}
 _TEXTURE_KEYS = ("freq_hz", "delay_s", "pulse_s", "gap_s", "repeat")
-_TOP_KEYS = ("textures", "directions", "fingers", "surfaces", "direction_from_velocity",
+_TOP_KEYS = ("textures", "directions", "fingers", "extra_fingers", "surfaces", "direction_from_velocity",
              "tie_tolerance_m", "max_contact_s", "actuator")
 
 
@@ -349,6 +359,25 @@ def parse_config(data: dict, source: str = "(dict)") -> HapticsConfig:
     _check_unique(source, "fingers.name", [f.name for f in fingers])
     _check_unique(source, "fingers.drone", [f.drone for f in fingers])
 
+    extra_data = data.get("extra_fingers", []) or []
+    if not isinstance(extra_data, list):
+        raise ConfigError(source, "extra_fingers", "must be a list of {name, position_m}")
+    extra = []
+    for i, f in enumerate(extra_data):
+        key = f"extra_fingers[{i}]"
+        if not isinstance(f, dict):
+            raise ConfigError(source, key, "must be a mapping {name, position_m}")
+        unknown_keys(source, key, f, ("name", "position_m"))
+        for k in ("name", "position_m"):
+            if k not in f:
+                raise ConfigError(source, f"{key}.{k}", "missing")
+        if not isinstance(f["name"], str) or not f["name"].strip():
+            raise ConfigError(source, f"{key}.name", f"must be a non-empty string, got {f['name']!r}")
+        extra.append(Finger(f["name"].strip(), vector3(source, f"{key}.position_m", f["position_m"]), ""))
+    _check_unique(source, "extra_fingers.name", [f.name for f in extra])
+    # A place also listed in `fingers` (with its drone) is that finger: the fingers entry wins.
+    extra = [f for f in extra if f.name not in {g.name for g in fingers}]
+
     surf_data = data.get("surfaces", {}) or {}
     if not isinstance(surf_data, dict):
         raise ConfigError(source, "surfaces", "must be a mapping surface name or id -> texture")
@@ -377,7 +406,7 @@ def parse_config(data: dict, source: str = "(dict)") -> HapticsConfig:
         max_contact_s=number(source, "max_contact_s", data.get("max_contact_s", 10.0), positive=True),
         firmware_min_freq_hz=number(source, "actuator.firmware_min_freq_hz",
                                     act.get("firmware_min_freq_hz", 5.0), nonneg=True),
-        source=source)
+        source=source, extra_fingers=tuple(extra))
 
 
 def load_config(path: str) -> HapticsConfig:

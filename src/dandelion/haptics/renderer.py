@@ -40,6 +40,7 @@ class Outcome:
     contact_id: Optional[int]
     refused: str = ""           # the reason, when refused
     corrected: tuple = ()       # a real BEGIN that corrected a prediction: the fingers moved to the real time
+    hand: str = ""              # the hand it was routed to (dandelion.haptics.hands.HandRouter), "" = not routed
 
 
 class HapticRenderer:
