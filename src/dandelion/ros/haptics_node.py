@@ -14,8 +14,14 @@ Out: /cf<i>/vibration (dandelion/VibrationCommand) per drone, to the crazyflie n
      header.stamp is the ROS time the contact was received; onsets are seconds after it. A refused
      contact gets a message with pattern "" (and a warning naming what was unknown).
 
+Hands (dandelion.haptics.hands): ~hands_yaml (config/hands.yaml path; "" = the one default hand). A Contact's
+`hand` ("" = the default hand) picks the hand: its fingers, its drones, its mocap (each hand's vicon topic per
+contract.hand_topics); an unknown hand, or one without drones, is refused with a warning naming it. Each hand has
+its own player, so one hand's END or newer contact never touches the other's motors; HapticsPlayed.hand names it.
+
 Params: ~config (haptics.yaml path; default the package's config/haptics.yaml), ~finger_drones (dict
-finger -> cf<id>), ~crazyflies_yaml (path; drones with a `finger` key serve that finger), ~hand_subject,
+finger -> cf<id>, the default hand), ~crazyflies_yaml (path; drones with a `finger` key serve that finger of
+their `hand`), ~hand_subject (the default hand's vicon subject; default: hands.yaml's),
 ~firmware_min_freq_hz (overrides the config's actuator.firmware_min_freq_hz), ~vibration_actuator (auto:
 from /cf<i>/health, the stock rule until a drone reported; stock | modified: assume it), ~mocap_timeout_s,
 ~realtime (default true: the player's scheduler thread asks for SCHED_FIFO, else nice -10).
@@ -36,8 +42,9 @@ from dandelion.config import ConfigError, load_yaml
 from dandelion.core.sentinels import finite_or
 from dandelion.drivers.base import LINK_DOWN
 from dandelion.drivers.config import VIBRATION_ACTUATORS
-from dandelion.haptics import (Actuator, HapticRenderer, Player, PlayedReport, drones_from_crazyflies,
-                               load_config)
+from dandelion.hands import load_hands
+from dandelion.haptics import (Actuator, HandRouter, HapticRenderer, Player, PlayedReport, hand_configs, load_config,
+                               served_from_crazyflies)
 from dandelion.haptics.direction import IDENTITY, quaternion_is_valid, velocity_from_poses
 from dandelion.haptics.prediction import LatencyModel
 from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationCommand, VibrationEdge
@@ -119,8 +126,9 @@ class RosVibrationActuator(Actuator):
 class HandTracker:
     """Latest hand orientation and finite-difference velocity from vicon_bridge (world frame)."""
 
-    def __init__(self, timeout_s: float):
+    def __init__(self, timeout_s: float, hand: str = ""):
         self.timeout_s = timeout_s
+        self.hand = hand
         self.lock = threading.Lock()
         self.q = IDENTITY
         self.last = None            # (position, stamp_s, receive monotonic)
@@ -134,7 +142,8 @@ class HandTracker:
         reason = quaternion_is_valid(q) or ("" if all(math.isfinite(c) for c in p) else "non-finite position")
         if reason:
             self.bad += 1
-            rospy.logwarn_throttle(2.0, f"haptics: ignored hand pose: {reason} ({self.bad} so far)")
+            rospy.logwarn_throttle(2.0, f"haptics: ignored {self.hand + ' ' if self.hand else ''}hand pose: "
+                                       f"{reason} ({self.bad} so far)")
             return
         stamp = msg.header.stamp.to_sec()
         with self.lock:
@@ -158,41 +167,62 @@ class HandTracker:
 class HapticsNode:
     def __init__(self):
         path = rospy.get_param("~config", DEFAULT_CONFIG)
-        cfg = load_config(path)
+        base = load_config(path)
+        hands_yaml = rospy.get_param("~hands_yaml", "") or ""
+        self.hands = load_hands(hands_yaml)
         mapping = rospy.get_param("~finger_drones", {}) or {}
+        if not isinstance(mapping, dict):
+            raise ConfigError("~finger_drones", "(param)", f"must be a dict finger -> cf<id>, got {mapping!r}")
         cf_yaml = rospy.get_param("~crazyflies_yaml", "")
-        if cf_yaml:
-            cfg = cfg.with_drones(drones_from_crazyflies(load_yaml(cf_yaml), cf_yaml), cf_yaml)
-        if mapping:
-            if not isinstance(mapping, dict):
-                raise ConfigError("~finger_drones", "(param)", f"must be a dict finger -> cf<id>, got {mapping!r}")
-            cfg = cfg.with_drones({str(k): str(v) for k, v in mapping.items()}, "~finger_drones")
-        self.cfg = cfg
-        fw_min = float(rospy.get_param("~firmware_min_freq_hz", cfg.firmware_min_freq_hz))
-        self.hand = HandTracker(float(rospy.get_param("~mocap_timeout_s", 0.5)))
+        served = served_from_crazyflies(load_yaml(cf_yaml), cf_yaml) if cf_yaml else None
+        configs = hand_configs(base, self.hands, served, cf_yaml or "crazyflies.yaml",
+                               {str(k): str(v) for k, v in mapping.items()}, "~finger_drones")
+        if self.hands.default.name not in configs:
+            raise ConfigError(cf_yaml or path, "crazyflies", f"no drone serves a finger of the default hand "
+                                                              f"{self.hands.default.name!r}")
+        self.cfg = configs[self.hands.default.name]
+        drones = [f.drone for c in configs.values() for f in c.fingers]
+        fw_min = float(rospy.get_param("~firmware_min_freq_hz", base.firmware_min_freq_hz))
+        timeout_s = float(rospy.get_param("~mocap_timeout_s", 0.5))
         self.played_pub = rospy.Publisher(contract.HAPTICS_PLAYED, HapticsPlayed, queue_size=50)
         self.latency = LatencyModel(prior_s=float(rospy.get_param("~felt_latency_s", 0.040)),
                                     window=int(rospy.get_param("~latency_window", 7)))
         aim_s = float(rospy.get_param("~felt_aim_s", 0.010))
         if not (math.isfinite(aim_s) and 0 <= aim_s <= 0.1):
             raise ValueError(f"~felt_aim_s must be in [0, 0.1] s, got {aim_s}")
-        self.actuator = RosVibrationActuator([f.drone for f in cfg.fingers], fw_min,
+        self.actuator = RosVibrationActuator(drones, fw_min,
                                              str(rospy.get_param("~vibration_actuator", "auto")), self.latency)
-        self.player = Player(self.actuator, time.monotonic, on_played=self.on_played,
-                             max_contact_s=cfg.max_contact_s,
-                             elevate=bool(rospy.get_param("~realtime", True))).start()
-        self.renderer = HapticRenderer(cfg, self.player, latency=self.latency, aim_s=aim_s)
+        elevate = bool(rospy.get_param("~realtime", True))
+        renderers = {}
+        for name, c in configs.items():      # one player per hand: a finger's job, and END, are per hand
+            player = Player(self.actuator, time.monotonic, on_played=self._played_by(name),
+                            max_contact_s=c.max_contact_s, elevate=elevate).start()
+            renderers[name] = HapticRenderer(c, player, latency=self.latency, aim_s=aim_s)
+        self.router = HandRouter(self.hands, renderers)
         felt_topic = rospy.get_param("~felt_topic", contract.SIM_FELT)
         self.felt_sub = rospy.Subscriber(felt_topic, VibrationEdge, self.on_felt, queue_size=100) if felt_topic else None
-        subject = rospy.get_param("~hand_subject", contract.HAND_SUBJECT)
-        self.hand_sub = rospy.Subscriber(contract.vicon_topic(subject), TransformStamped, self.hand.update,
-                                         queue_size=10)
+        # Each hand's mocap (its frame and fallback velocity); ~hand_subject overrides the default hand's subject.
+        self.trackers, self.hand_subs = {}, []
+        for i, h in enumerate(self.hands.hands):
+            topic = contract.hand_topics(h, i == 0)[0]
+            if i == 0 and rospy.has_param("~hand_subject"):
+                topic = contract.vicon_topic(rospy.get_param("~hand_subject"))
+            self.trackers[h.name] = HandTracker(timeout_s, h.name)
+            self.hand_subs.append(rospy.Subscriber(topic, TransformStamped, self.trackers[h.name].update,
+                                                   queue_size=10))
+        self.hand = self.trackers[self.hands.default.name]
         self.contact_sub = rospy.Subscriber(contract.CONTACT, Contact, self.on_contact, queue_size=20)
-        self.link_subs = [rospy.Subscriber(contract.drone_health_topic(f.drone), DroneHealth, self.on_health,
-                                           queue_size=5) for f in cfg.fingers]
-        rospy.on_shutdown(self.player.close)
+        self.link_subs = [rospy.Subscriber(contract.drone_health_topic(d), DroneHealth, self.on_health,
+                                           queue_size=5) for d in drones]
+        rospy.on_shutdown(self.router.close)
+        for h in self.hands.hands:
+            if h.name not in configs:
+                rospy.logwarn(f"haptics: hand {h.name!r} has no drones (crazyflies.yaml serves none of its "
+                              f"fingers): its contacts are ignored")
         rospy.loginfo("haptics: %s; fingers %s; scheduler priority %s", path,
-                      ", ".join(f"{f.name}->{f.drone}" for f in cfg.fingers), self.player.priority)
+                      "; ".join(("" if len(configs) == 1 else f"{name}: ")
+                                + ", ".join(f"{f.name}->{f.drone}" for f in c.fingers) for name, c in configs.items()),
+                      renderers[self.hands.default.name].player.priority)
 
     def on_felt(self, msg: VibrationEdge):
         """A felt onset closes the drone's open latency sample (command -> felt); an offset drops it."""
@@ -204,7 +234,7 @@ class HapticsNode:
     def on_health(self, msg: DroneHealth):
         """A drone whose link is down (the swarm node's link-lost rule) is left out of every pattern."""
         up = msg.link_state not in LINK_DOWN
-        if self.renderer.set_link(msg.name, up):
+        if self.router.set_link(msg.name, up):
             (rospy.loginfo if up else rospy.logwarn)(
                 f"haptics: {msg.name} link {msg.link_state}: "
                 + ("its fingers play again" if up else "its fingers are left out of the patterns"))
@@ -212,7 +242,7 @@ class HapticsNode:
     def on_contact(self, msg: Contact):
         received = rospy.Time.now()
         if msg.event == Contact.END:
-            out = self.renderer.end(list(msg.fingers))
+            out = self.router.end(msg.hand, list(msg.fingers))
             if out.refused:
                 rospy.logwarn(f"haptics: {out.refused}")
             return
@@ -220,9 +250,11 @@ class HapticsNode:
             rospy.logwarn(f"haptics: refused contact: unknown event {msg.event} (BEGIN=0, END=1)")
             return
         v = msg.hand_velocity
-        out = self.renderer.begin(msg.surface, msg.direction, (v.x, v.y, v.z), self.hand.orientation(),
-                                  list(msg.fingers), self.hand.fallback_velocity(), tag=received,
-                                  time_to_contact_s=float(msg.time_to_contact_s))
+        tracker = self.trackers.get(self.hands.resolve(msg.hand))
+        out = self.router.begin(msg.hand, msg.surface, direction=msg.direction, velocity_world=(v.x, v.y, v.z),
+                                q_hand=tracker.orientation() if tracker else None, fingers=list(msg.fingers),
+                                fallback_velocity=tracker.fallback_velocity() if tracker else None, tag=received,
+                                time_to_contact_s=float(msg.time_to_contact_s))
         if out.corrected:
             rospy.logdebug(f"haptics: real contact corrected the prediction for {', '.join(out.corrected)}")
         if out.refused:
@@ -230,10 +262,15 @@ class HapticsNode:
             m = HapticsPlayed()
             m.header.stamp = received
             m.surface, m.direction = msg.surface, msg.direction
+            m.hand = out.hand
             self.played_pub.publish(m)
 
-    def on_played(self, r: PlayedReport):
+    def _played_by(self, hand: str):
+        return lambda r: self.on_played(r, hand)
+
+    def on_played(self, r: PlayedReport, hand: str = ""):
         m = HapticsPlayed()
+        m.hand = hand
         m.header.stamp = r.tag if r.tag is not None else rospy.Time.now()
         m.pattern, m.surface = r.plan.name, r.plan.surface
         m.texture, m.direction = r.plan.pattern.texture.value, r.plan.pattern.direction.value

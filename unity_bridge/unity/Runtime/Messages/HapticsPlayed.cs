@@ -17,6 +17,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
         public string direction { get; set; }
         public float freq_hz { get; set; }
         public string actuator_mode { get; set; }
+        public string hand { get; set; }                  // the hand whose drones played it (hands.yaml name)
         public string[] fingers { get; set; }
         public string[] drones { get; set; }
         public double[] planned_onset_s { get; set; }     // s after header.stamp
@@ -25,7 +26,7 @@ namespace RosSharp.RosBridgeClient.MessageTypes.Dandelion
         public HapticsPlayed()
         {
             header = new Std.Header();
-            pattern = ""; surface = ""; texture = ""; direction = ""; actuator_mode = "";
+            pattern = ""; surface = ""; texture = ""; direction = ""; actuator_mode = ""; hand = "";
             fingers = new string[0]; drones = new string[0];
             planned_onset_s = new double[0]; sent_onset_s = new double[0];
         }
