@@ -1,7 +1,9 @@
 // Put on the tracked hand (a kinematic Rigidbody with trigger colliders at the fingertips, or the whole hand).
-// Entering a trigger volume around an interactive object gives /dandelion/proximity (std_msgs/Bool);
+// Entering a trigger volume around an interactive object gives the hand's proximity topic (std_msgs/Bool);
 // entering a solid collider gives /dandelion/contact (dandelion/Contact BEGIN/END), the surface named by the
 // touched collider's tag (mapped to a texture in config/haptics.yaml). Rules: ContactTracker.
+// One per hand: Hand "" (the default hand) uses /dandelion/proximity and sends Contact.hand ""; Hand "left" uses
+// /dandelion/left/proximity and sends Contact.hand "left" (HandTopics; ProximityTopic, if set, wins).
 // Predictions (rules: ContactPredictor): inside an object's proximity volume (a trigger that is a child of the
 // object's collider), a sweep of the hand's Rigidbody along its velocity that hits that collider sooner than
 // PredictAheadS sends one BEGIN with time_to_contact_s > 0 per approach; the touch then sends the BEGIN with 0,
@@ -17,8 +19,9 @@ namespace Dandelion.Unity
     public class ContactPublisher : MonoBehaviour
     {
         public RosConnector Connector;                     // empty: found (RosLink.Find)
-        public string ProximityTopic = "/dandelion/proximity";
-        public string ContactTopic = "/dandelion/contact";
+        public string Hand = "";                           // config/hands.yaml name; "" = the default (first) hand
+        public string ProximityTopic = "";                 // empty: the hand's topic (HandTopics.Proximity)
+        public string ContactTopic = HandTopics.Contact;   // shared by all hands
         public string[] Fingers = new string[0];          // empty: all fingers
         public float PredictAheadS = 0.15f;                // predict a contact this close in time (s); 0: never
         public float MinApproachSpeed = 0.05f;             // m/s along the velocity, below which nothing is predicted
@@ -33,6 +36,16 @@ namespace Dandelion.Unity
         private void Start()
         {
             link = new RosLink(this, Connector);
+            try
+            {
+                Hand = HandTopics.Name(Hand);
+                ProximityTopic = HandTopics.Or(ProximityTopic, HandTopics.Proximity(Hand));
+            }
+            catch (System.ArgumentException e)
+            {
+                Debug.LogWarning(name + " (ContactPublisher): " + e.Message + "; nothing is sent");
+                link = null;
+            }
             lastPosition = transform.position;
             body = GetComponent<Rigidbody>();
             if (!body.isKinematic)
@@ -115,7 +128,7 @@ namespace Dandelion.Unity
                 return;
             }
             Vector3 v = velocity.Unity2Ros();
-            var msg = ContactMessages.Build(change, v.x, v.y, v.z, Fingers, System.DateTime.UtcNow);
+            var msg = ContactMessages.Build(change, v.x, v.y, v.z, Fingers, Hand, System.DateTime.UtcNow);
             link.Socket.Publish(contactId, msg);
         }
     }

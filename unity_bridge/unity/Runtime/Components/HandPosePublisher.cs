@@ -1,5 +1,6 @@
-// Put on the tracked hand: publishes its pose as geometry_msgs/PoseStamped on /dandelion/hand at the physics
-// rate (50-90 Hz, what the swarm's follower expects), once the connection is up.
+// Put on the tracked hand: publishes its pose as geometry_msgs/PoseStamped at the physics rate (50-90 Hz, what
+// the swarm's follower expects), once the connection is up. One per hand: Hand "" (the default hand) publishes
+// on /dandelion/hand, Hand "left" on /dandelion/left/hand (HandTopics; Topic, if set, wins).
 using RosSharp;
 using RosSharp.RosBridgeClient;
 using UnityEngine;
@@ -11,7 +12,8 @@ namespace Dandelion.Unity
     public class HandPosePublisher : MonoBehaviour
     {
         public RosConnector Connector;                     // empty: found (RosLink.Find)
-        public string Topic = "/dandelion/hand";
+        public string Hand = "";                           // config/hands.yaml name; "" = the default (first) hand
+        public string Topic = "";                          // empty: the hand's topic (HandTopics.Pose)
         public string FrameId = "world";
         private RosLink link;
         private string publicationId;
@@ -20,6 +22,15 @@ namespace Dandelion.Unity
         private void Start()
         {
             link = new RosLink(this, Connector);
+            try
+            {
+                Topic = HandTopics.Or(Topic, HandTopics.Pose(Hand));
+            }
+            catch (System.ArgumentException e)
+            {
+                Debug.LogWarning(name + " (HandPosePublisher): " + e.Message + "; nothing is published");
+                link = null;
+            }
             message = new Geometry.PoseStamped { header = new Std.Header { frame_id = FrameId } };
         }
 

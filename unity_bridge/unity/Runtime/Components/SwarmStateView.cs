@@ -1,5 +1,6 @@
 // Put on any GameObject: subscribes to /dandelion/state (dandelion/SwarmState) once the connection is up
-// (again after a reconnect) and moves one marker per drone; shows the state name. Messages arrive on
+// (again after a reconnect) and moves one marker per drone; shows the state name (each hand's, with two hands:
+// StateText). Messages arrive on
 // ROS#'s socket thread, so they are only stored there and applied in Update().
 using System.Collections.Generic;
 using RosSharp;
@@ -43,7 +44,7 @@ namespace Dandelion.Unity
             Msgs.SwarmState s;
             lock (gate) { s = latest; latest = null; }
             if (s == null) return;
-            if (StateLabel != null) StateLabel.text = s.state;
+            if (StateLabel != null) StateLabel.text = StateText.Of(s);
             foreach (Msgs.DroneState d in s.drones)
             {
                 if (!drones.TryGetValue(d.name, out GameObject go))

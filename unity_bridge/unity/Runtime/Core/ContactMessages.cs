@@ -21,6 +21,13 @@ namespace Dandelion.Unity
         public static Msgs.Dandelion.Contact Build(ContactChange change, double vx, double vy, double vz,
                                                    string[] fingers, DateTime utc)
         {
+            return Build(change, vx, vy, vz, fingers, "", utc);
+        }
+
+        /// <summary>The same for the hand <paramref name="hand"/> (Contact.hand; "" = the default hand).</summary>
+        public static Msgs.Dandelion.Contact Build(ContactChange change, double vx, double vy, double vz,
+                                                   string[] fingers, string hand, DateTime utc)
+        {
             if (change.Kind != ContactKind.Begin && change.Kind != ContactKind.End)
                 throw new ArgumentException("a contact message is for Begin or End, not " + change.Kind);
             float ttc = change.Kind == ContactKind.Begin ? change.TimeToContactS : 0f;
@@ -33,6 +40,7 @@ namespace Dandelion.Unity
                 direction = "",
                 hand_velocity = new Msgs.Geometry.Vector3(vx, vy, vz),
                 fingers = fingers ?? new string[0],
+                hand = HandTopics.Name(hand),
                 time_to_contact_s = ttc,
             };
             Stamps.Set(msg.header, utc);
