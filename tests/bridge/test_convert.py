@@ -197,3 +197,27 @@ def test_ros2_variant_writes_sec_nanosec_everywhere(conv):
     assert conv.to_json(m)["header"]["stamp"] == {"secs": 3, "nsecs": 4}
     back = conv.from_json(KINDS, json.loads(json.dumps(out)))  # and both forms read back
     assert back.header.stamp == genpy.Time(3, 4) and back.d == genpy.Duration(-1, 7)
+
+
+def test_contact_from_a_client_that_predates_hands(conv):
+    """A Contact frame without `hand` (nor time_to_contact_s), as clients sent before two hands: the missing fields
+    are their defaults, and the haptics routing plays it on the default hand's drones."""
+    import os
+
+    from dandelion.config import load_yaml
+    from dandelion.hands import load_hands
+    from dandelion.haptics import (HandRouter, HapticRenderer, Player, RecordingActuator, hand_configs, load_config,
+                                   served_from_crazyflies)
+    contact = roslib.message.get_message_class("dandelion/Contact")
+    m = conv.from_json(contact, {"header": {"frame_id": "world"}, "event": 0, "surface": "wood", "direction": "right",
+                                 "hand_velocity": {"x": 0.0, "y": -0.3, "z": 0.0}, "fingers": []})
+    assert (m.hand, m.time_to_contact_s, m.surface) == ("", 0.0, "wood")
+    root = os.path.join(os.path.dirname(__file__), "..", "..", "config")
+    hands = load_hands(os.path.join(root, "hands_2.yaml"))
+    cf10 = os.path.join(root, "sim", "crazyflies_10.yaml")
+    configs = hand_configs(load_config(os.path.join(root, "haptics.yaml")), hands,
+                           served_from_crazyflies(load_yaml(cf10), cf10), cf10)
+    act = RecordingActuator(lambda: 0.0)
+    router = HandRouter(hands, {n: HapticRenderer(c, Player(act, lambda: 0.0)) for n, c in configs.items()})
+    out = router.begin(m.hand, m.surface, direction=m.direction, fingers=list(m.fingers), now=0.0)
+    assert out.hand == "right" and [c.drone for c in act.on_commands()] == ["cf1"]   # the right thumb, rank 0

@@ -2,7 +2,8 @@
 raw websocket clients playing the ROS side: no request leaves this machine, the state and the haptics log
 follow what is published, the virtual hand is published as HandPosePublisher.cs does, the emergency stop
 calls the service from the button and from Escape, takeoff, land, reset and the topology select call theirs,
-and the page survives the bridge restarting.
+two hands (each hand's state shown, the left hand's pose and contacts with Contact.hand "left"; an old client's
+Contact without `hand` arrives with hand ""), and the page survives the bridge restarting.
 The whole simulated session from the page is tests/ros/browser_lab.test."""
 import asyncio
 import json
@@ -15,8 +16,14 @@ from websockets.asyncio.client import connect
 from bridge_support import HERE, Raw, start_bridge
 from lab_page import CHROMIUM, LabPage
 
-TESTIDS = ("connection", "state", "takeoff", "land", "reset", "emergency", "topology", "run-demo", "haptics-log")
+TESTIDS = ("connection", "state", "takeoff", "land", "reset", "emergency", "topology", "run-demo", "haptics-log",
+           "hand", "hands")
 WEB_MODULES = os.path.join(os.path.dirname(os.path.dirname(HERE)), "unity_bridge", "web", "node_modules")
+
+
+def hand_state(name, state, valid=True, y=0.0):
+    return {"name": name, "state": state, "topology": "star", "last_event": "", "hand_valid": valid,
+            "hand": {"position": {"x": -0.8, "y": y, "z": 0.7}, "orientation": {"w": 1.0}}, "drones": []}
 
 
 def swarm_state(state, n=2):
@@ -127,6 +134,62 @@ def test_the_page_against_a_bridge(roscore, page):
                                       ".map((li) => li.dataset.pattern)")
         assert patterns == ["RF", "SL"]
         assert "sent 0.001 -" in page.do("eval", js="document.querySelector('[data-testid=haptics-log]').textContent")
+
+        # Two hands: SwarmState.hands names them; the page shows each hand's state, adds a virtual left hand on
+        # /dandelion/left/hand, and the keys move the hand chosen in the select: its contact carries hand "left"
+        # through the bridge and ROS. A Contact from an old client (no `hand` field) arrives as hand "".
+        async def two_hands():
+            raw = Raw(await connect(f"ws://127.0.0.1:{port}", max_size=None))
+            old = Raw(await connect(f"ws://127.0.0.1:{port}", max_size=None))
+            await raw.send({"op": "advertise", "topic": "/dandelion/state", "type": "dandelion/SwarmState"})
+            await raw.send({"op": "advertise", "topic": "/dandelion/haptics/played", "type": "dandelion/HapticsPlayed"})
+            await raw.send({"op": "subscribe", "topic": "/dandelion/contact", "type": "dandelion/Contact"})
+            await raw.send({"op": "subscribe", "topic": "/dandelion/left/hand", "type": "geometry_msgs/PoseStamped"})
+            state = {**swarm_state("FOLLOW"), "hands": [hand_state("right", "FOLLOW"),
+                                                        hand_state("left", "IDLE", valid=False, y=0.3)]}
+            await publish_until(raw, "/dandelion/state", state, page,
+                                "document.querySelector('[data-testid=hands]').textContent.includes('left IDLE')")
+            shown = page.text("hands")
+            options = page.do("eval", js="[...document.querySelector('[data-testid=hand]').options]"
+                                         ".map((o) => [o.value, o.textContent])")
+            left_pose, _ = await raw.recv_until(lambda f: f.get("topic") == "/dandelion/left/hand", 15)
+            page.do("select", testid="hand", value="left")
+            page.do("keydown", key="w")      # the left hand starts in front of the sponge: forward into it
+            try:
+                begin, _ = await raw.recv_until(lambda f: f.get("topic") == "/dandelion/contact"
+                                                and f["msg"]["event"] == 0, 30)
+            finally:
+                page.do("keyup", key="w")
+            await old.send({"op": "advertise", "topic": "/dandelion/contact", "type": "dandelion/Contact"})
+            legacy = None
+            for _ in range(50):               # until the bridge's ROS publisher is connected to the subscriber
+                await old.send({"op": "publish", "topic": "/dandelion/contact",
+                                "msg": {"event": 0, "surface": "wood", "direction": "right", "fingers": []}})
+                try:
+                    legacy, _ = await raw.recv_until(lambda f: f.get("topic") == "/dandelion/contact"
+                                                     and f["msg"]["surface"] == "wood", 0.2)
+                    break
+                except AssertionError:
+                    pass
+            await publish_until(raw, "/dandelion/haptics/played",
+                                {"pattern": "SF", "surface": "sponge", "texture": "soft", "direction": "forward",
+                                 "freq_hz": 3.3, "hand": "left", "fingers": ["index"], "planned_onset_s": [0.0],
+                                 "sent_onset_s": [0.001]}, page,
+                                "[...document.querySelector('[data-testid=haptics-log]').children]"
+                                ".some((li) => li.dataset.hand === 'left')")
+            await raw.ws.close()
+            await old.ws.close()
+            return shown, options, left_pose, begin, legacy
+
+        shown, options, left_pose, begin, legacy = asyncio.run(two_hands())
+        assert shown == "right FOLLOW | left IDLE (hand LOST)"
+        assert options == [["", "right (default)"], ["left", "left"]]
+        assert left_pose["msg"]["header"]["frame_id"] == "world"
+        assert abs(left_pose["msg"]["pose"]["position"]["y"] - 0.3) < 1e-6
+        assert (begin["msg"]["hand"], begin["msg"]["surface"]) == ("left", "sponge")
+        assert legacy is not None, "the old client's Contact never arrived"
+        assert (legacy["msg"]["hand"], legacy["msg"]["time_to_contact_s"]) == ("", 0.0)
+        assert "left: SF" in page.do("eval", js="document.querySelector('[data-testid=haptics-log]').textContent")
 
         # The bridge restarts on the same port: the page shows it lost the connection, reconnects by itself
         # and subscribes again.

@@ -24,6 +24,7 @@ function onUp(ros) {
   conn.topic('/dandelion/state', 'dandelion/SwarmState', { queue_length: 1 }).subscribe((m) => {
     if (!lastState || lastState.state !== m.state) hand.postMessage({ kind: 'state', state: m.state });
     lastState = m;
+    syncHands(m.hands || []);
     panels.onState(m);
     view.updateState(m);
     syncTopology(m.topology);
@@ -53,7 +54,7 @@ function onStatus(up) {
 
 // The virtual hand and objects run in a worker with their own connection (hand_worker.js).
 const hand = new Worker('/js/hand_worker.js', { type: 'module' });
-const lab = { view, panels, study, conn: null, hand, demoRunning: false, handPos: null, handMaxGapMs: 0 };
+const lab = { view, panels, study, conn: null, hand, demoRunning: false, handPos: null, hands: {}, handMaxGapMs: 0 };
 window.lab = lab;
 hand.onmessage = (e) => {
   const m = e.data;
@@ -63,8 +64,9 @@ hand.onmessage = (e) => {
     $('run-demo').textContent = m.running ? 'stop demo' : 'run demo';
   } else if (m.kind === 'hand') {
     lab.handPos = m.pos;
+    lab.hands = m.hands;
     lab.handMaxGapMs = m.maxGapMs;
-    view.setVirtualHand(m.pos);
+    for (const [name, h] of Object.entries(m.hands)) view.setVirtualHand(h.pos, name);
   }
 };
 hand.postMessage({ kind: 'connect', url: bridgeUrl() });
@@ -88,6 +90,21 @@ $('emergency').onclick = emergency;
 $('topology').onchange = (e) => call('/dandelion/set_topology', 'dandelion/SetTopology', { topology: e.target.value });
 $('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning });
 $('publish-hand').onchange = (e) => hand.postMessage({ kind: 'publishHand', on: e.target.checked });
+$('hand-select').onchange = (e) => e.target.blur();   // the keys move the chosen hand at once
+
+// The hands of SwarmState.hands (the default hand first): one option each in the hand select (the default hand's
+// value is '', as Contact.hand sends it) and one virtual hand each in the worker.
+let handNames = '';
+function syncHands(hands) {
+  const names = hands.map((h) => h.name);
+  if (!names.length || names.join(' ') === handNames) return;
+  handNames = names.join(' ');
+  const sel = $('hand-select'), chosen = sel.value;
+  sel.replaceChildren(...names.map((n, i) => new Option(i === 0 ? `${n} (default)` : n, i === 0 ? '' : n)));
+  sel.value = names.slice(1).includes(chosen) ? chosen : '';
+  hand.postMessage({ kind: 'hands', names: names.slice(1) });
+}
+const selectedHand = () => $('hand-select').value;
 
 function syncTopology(name) {
   const sel = $('topology');
@@ -99,7 +116,7 @@ function syncTopology(name) {
 document.addEventListener('keydown', (e) => {
   if (e.key === 'Escape') { e.preventDefault(); emergency(); return; }
   if (e.target.tagName === 'SELECT' || e.target.tagName === 'INPUT') return;
-  hand.postMessage({ kind: 'keydown', key: e.key.toLowerCase(), shift: e.shiftKey });
+  hand.postMessage({ kind: 'keydown', key: e.key.toLowerCase(), shift: e.shiftKey, hand: selectedHand() });
 });
 document.addEventListener('keyup', (e) => hand.postMessage({ kind: 'keyup', key: e.key.toLowerCase() }));
 
@@ -110,9 +127,10 @@ view.renderer.domElement.addEventListener('dblclick', (e) => {
   const ray = new THREE.Raycaster();
   ray.setFromCamera(ndc, view.camera);
   const hit = new THREE.Vector3();
-  const z = lab.handPos ? lab.handPos[2] : 0.7;
+  const mine = lab.hands && lab.hands[selectedHand()];
+  const z = mine ? mine.pos[2] : (lab.handPos ? lab.handPos[2] : 0.7);
   if (ray.ray.intersectPlane(new THREE.Plane(new THREE.Vector3(0, 0, 1), -z), hit)) {
-    hand.postMessage({ kind: 'moveTo', pos: [hit.x, hit.y, z] });
+    hand.postMessage({ kind: 'moveTo', pos: [hit.x, hit.y, z], hand: selectedHand() });
   }
 });
 

@@ -13,6 +13,7 @@ export class Panels {
     this.doc = doc;
     this.stateEl = doc.getElementById('state');
     this.infoEl = doc.getElementById('state-info');
+    this.handsEl = doc.getElementById('hands');
     this.timeline = doc.getElementById('timeline');
     this.plot = doc.getElementById('error-plot');
     this.health = doc.querySelector('#health tbody');
@@ -35,12 +36,17 @@ export class Panels {
       this.stateEl.textContent = msg.state;
     }
     this.infoEl.textContent = `${msg.topology}, ${msg.state_age_s.toFixed(1)} s; hand ${msg.hand_valid ? 'tracked' : 'LOST'}`;
+    // With several hands, each hand's session (SwarmState.hands, the default hand first); the fields above are
+    // the default hand's.
+    const hands = msg.hands || [];
+    this.handsEl.textContent = hands.length > 1
+      ? hands.map((h) => `${h.name} ${h.state}${h.hand_valid ? '' : ' (hand LOST)'}`).join(' | ') : '';
     for (const d of msg.drones) {
       let row = this.errors.get(d.name);
       if (!row) { row = []; this.errors.set(d.name, row); }
       row.push([t, Math.hypot(d.error.x, d.error.y, d.error.z)]);
       while (row.length && row[0][0] < t - PLOT_WINDOW_S) row.shift();
-      this._healthRow(d.name).finger.textContent = d.finger;
+      this._healthRow(d.name).finger.textContent = hands.length > 1 && d.hand ? `${d.hand} ${d.finger}` : d.finger;
     }
     this.now = t;
   }
@@ -103,7 +109,8 @@ export class Panels {
     const planned = msg.planned_onset_s.map(fmt).join(' ');
     const sent = msg.sent_onset_s.map(fmt).join(' ');
     li.dataset.pattern = msg.pattern;
-    li.textContent = `${msg.pattern || '(refused)'} ${msg.texture}/${msg.direction} ${+msg.freq_hz.toPrecision(3)} Hz ` +
+    li.dataset.hand = msg.hand || '';
+    li.textContent = `${msg.hand ? msg.hand + ': ' : ''}${msg.pattern || '(refused)'} ${msg.texture}/${msg.direction} ${+msg.freq_hz.toPrecision(3)} Hz ` +
       `[${msg.fingers.join(',')}] planned ${planned} sent ${sent}`;
     this.hapticsLog.appendChild(li);
     this.hapticsLog.scrollTop = this.hapticsLog.scrollHeight;

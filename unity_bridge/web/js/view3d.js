@@ -52,9 +52,9 @@ export class View3D {
     this.hand = new THREE.Mesh(new THREE.SphereGeometry(0.04, 16, 12),
       new THREE.MeshStandardMaterial({ color: 0xff66b3, transparent: true }));
     this.scene.add(this.hand);
-    this.virtualHand = new THREE.Mesh(new THREE.SphereGeometry(0.02, 12, 8),
-      new THREE.MeshBasicMaterial({ color: 0xffffff, wireframe: true }));
-    this.scene.add(this.virtualHand);
+    this.otherHands = new Map();      // SwarmState.hands after the first: name -> mesh
+    this.virtualHands = new Map();    // the page's virtual hands: name ('' = default) -> mesh
+    this.virtualHand = this._virtual('');
     this.lines = {};
     for (const ns of ['links', 'geofence']) {
       const geom = new THREE.BufferGeometry();
@@ -145,6 +145,28 @@ export class View3D {
     const h = msg.hand.position;
     this.hand.position.set(h.x, h.y, h.z);
     this.hand.material.opacity = msg.hand_valid ? 1.0 : 0.3;
+    for (const hs of (msg.hands || []).slice(1)) {     // every other hand: a pink sphere as well
+      let mesh = this.otherHands.get(hs.name);
+      if (!mesh) {
+        mesh = new THREE.Mesh(new THREE.SphereGeometry(0.04, 16, 12),
+          new THREE.MeshStandardMaterial({ color: 0xff66b3, transparent: true }));
+        this.scene.add(mesh);
+        this.otherHands.set(hs.name, mesh);
+      }
+      mesh.position.set(hs.hand.position.x, hs.hand.position.y, hs.hand.position.z);
+      mesh.material.opacity = hs.hand_valid ? 1.0 : 0.3;
+    }
+  }
+
+  _virtual(name) {
+    let mesh = this.virtualHands.get(name);
+    if (!mesh) {
+      mesh = new THREE.Mesh(new THREE.SphereGeometry(0.02, 12, 8),
+        new THREE.MeshBasicMaterial({ color: 0xffffff, wireframe: true }));
+      this.scene.add(mesh);
+      this.virtualHands.set(name, mesh);
+    }
+    return mesh;
   }
 
   updateMarkers(msg) {
@@ -158,5 +180,5 @@ export class View3D {
     }
   }
 
-  setVirtualHand(p) { this.virtualHand.position.set(p[0], p[1], p[2]); }
+  setVirtualHand(p, name = '') { this._virtual(name).position.set(p[0], p[1], p[2]); }
 }

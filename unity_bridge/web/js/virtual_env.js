@@ -1,17 +1,28 @@
-// The virtual environment: the page plays the Unity side. A virtual hand (keyboard, or the scripted demo)
-// is published on /dandelion/hand as HandPosePublisher.cs does (geometry_msgs/PoseStamped, frame "world",
-// at a physics rate of 50 Hz); objects named after surfaces in config/haptics.yaml give proximity
-// (std_msgs/Bool on change, as trigger volumes do) and contact BEGIN/END (dandelion/Contact, direction ""
-// and the hand's velocity, as ContactPublisher.cs sends on collision enter/exit).
+// The virtual environment: the page plays the Unity side. A virtual hand (keyboard, or the scripted demo) is
+// published on its hand's pose topic (/dandelion/hand for the default hand) as HandPosePublisher.cs does
+// (geometry_msgs/PoseStamped, frame "world", at a physics rate of 50 Hz); objects named after surfaces in
+// config/haptics.yaml give proximity (std_msgs/Bool on change, as trigger volumes do) and contact BEGIN/END
+// (dandelion/Contact, direction "" and the hand's velocity, Contact.hand the hand's name, as ContactPublisher.cs
+// sends on collision enter/exit).
 export const TICK_HZ = 50;
 export const PROXIMITY_M = 0.2;     // a trigger volume this far around each object
 export const HAND_START_M = [-0.85, 0.0, 0.7];
+export const OTHER_HAND_START_M = [-0.85, 0.3, 0.7];   // a second hand (e.g. left) starts 0.3 m to the left
 export const OBJECTS = [            // surface (haptics.yaml `surfaces`) -> texture
   { surface: 'sponge', texture: 'soft', center_m: [-0.5, 0.3, 0.7], size_m: [0.16, 0.16, 0.06] },
   { surface: 'rubber', texture: 'elastic', center_m: [-0.5, 0.0, 0.7], size_m: [0.16, 0.16, 0.06] },
   { surface: 'wood', texture: 'rigid', center_m: [-0.5, -0.3, 0.7], size_m: [0.16, 0.16, 0.06] },
 ];
 const KEYS = { w: [1, 0, 0], s: [-1, 0, 0], a: [0, 1, 0], d: [0, -1, 0], r: [0, 0, 1], f: [0, 0, -1] };
+
+// A hand's topics by dandelion's contract (src/dandelion/ros/contract.py hand_topics): the default hand ('')
+// keeps the one-hand names, hand <name> has /dandelion/<name>/hand and /dandelion/<name>/proximity. Contacts
+// of every hand share /dandelion/contact, Contact.hand naming the hand ('' = the default).
+export const CONTACT_TOPIC = '/dandelion/contact';
+export function handTopics(hand = '') {
+  return hand ? { pose: `/dandelion/${hand}/hand`, proximity: `/dandelion/${hand}/proximity` }
+    : { pose: '/dandelion/hand', proximity: '/dandelion/proximity' };
+}
 
 export function stampNow(nowMs = Date.now()) {
   return { secs: Math.floor(nowMs / 1000), nsecs: Math.round((nowMs % 1000) * 1e6) };
@@ -28,11 +39,13 @@ export function boxDistance(o, p) {
 }
 
 export class VirtualEnv {
-  // publish: {hand(msg), proximity(msg), contact(msg)}, each a no-op while disconnected.
-  constructor(publish, onEvent = () => {}) {
+  // publish: {hand(msg), proximity(msg), contact(msg)}, each a no-op while disconnected. hand: the hands.yaml
+  // name ('' = the default hand), sent as Contact.hand; start: where the hand begins.
+  constructor(publish, onEvent = () => {}, hand = '', start = HAND_START_M) {
     this.publish = publish;
     this.onEvent = onEvent;
-    this.pos = HAND_START_M.slice();
+    this.hand = hand;
+    this.pos = start.slice();
     this.prev = this.pos.slice();
     this.vel = [0, 0, 0];
     this.keys = new Set();
@@ -83,8 +96,8 @@ export class VirtualEnv {
 
   sendProximity() {
     this.publish.proximity({ data: this.near });
-    this.events.push({ kind: 'proximity', value: this.near });
-    this.onEvent(`proximity ${this.near}`);
+    this.events.push({ kind: 'proximity', value: this.near, hand: this.hand });
+    this.onEvent(`${this.hand ? this.hand + ' ' : ''}proximity ${this.near}`);
   }
 
   // After a reconnection: Unity's trigger state is re-sent so the swarm node knows it.
@@ -93,8 +106,8 @@ export class VirtualEnv {
   sendContact(event, o, stamp) {
     const v = this.vel;
     this.publish.contact({ header: { stamp, frame_id: 'world' }, event, surface: o.surface, direction: '',
-      hand_velocity: { x: v[0], y: v[1], z: v[2] }, fingers: [] });
-    this.events.push({ kind: 'contact', event, surface: o.surface });
-    this.onEvent(`contact ${event === 0 ? 'BEGIN' : 'END'} ${o.surface} v=(${v.map((x) => x.toFixed(2)).join(', ')})`);
+      hand_velocity: { x: v[0], y: v[1], z: v[2] }, fingers: [], hand: this.hand });
+    this.events.push({ kind: 'contact', event, surface: o.surface, hand: this.hand });
+    this.onEvent(`${this.hand ? this.hand + ' ' : ''}contact ${event === 0 ? 'BEGIN' : 'END'} ${o.surface} v=(${v.map((x) => x.toFixed(2)).join(', ')})`);
   }
 }
