@@ -10,9 +10,9 @@ import rospy
 import rostest
 from rosgraph_msgs.msg import Log
 
-from dandelion.msg import Contact, HapticsPlayed, VibrationCommand
-from dandelion.ros import contract
-from dandelion.ros.waits import Inbox, wait_for_connections
+from dandelion.msg import Contact
+
+from haptics_listener import listen
 
 RIGHT = ("cf1", "cf2", "cf3", "cf4", "cf5")       # thumb, index, middle, ring, little
 LEFT = ("cf6", "cf7", "cf8", "cf9", "cf10")
@@ -22,18 +22,7 @@ TOL_S = 0.05
 class HapticsHandsTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.inbox = Inbox()
-        cls.cv = cls.inbox.cv
-        cls.commands, cls.played, cls.logs = [], [], []
-        on_cmd = cls.inbox.callback(lambda msg, drone: cls.commands.append((drone, msg)))
-        cls.subs = [rospy.Subscriber(contract.drone_vibration_topic(int(d[2:])), VibrationCommand, on_cmd,
-                                     callback_args=d, queue_size=100) for d in RIGHT + LEFT]
-        cls.subs.append(rospy.Subscriber(contract.HAPTICS_PLAYED, HapticsPlayed, cls.inbox.callback(cls.played.append),
-                                         queue_size=50))
-        cls.subs.append(rospy.Subscriber("/rosout", Log, cls.inbox.callback(cls.logs.append), queue_size=100))
-        cls.pub = rospy.Publisher(contract.CONTACT, Contact, queue_size=10)
-        wait_for_connections([cls.pub] + cls.subs[:11], 30)
-        rospy.sleep(0.3)
+        listen(cls, RIGHT + LEFT)
 
     def wait(self, pred, timeout_s=10.0):
         return self.inbox.wait(pred, timeout_s)

@@ -13,9 +13,11 @@ import rostest
 from geometry_msgs.msg import TransformStamped
 from rosgraph_msgs.msg import Log
 
-from dandelion.msg import Contact, DroneHealth, HapticsPlayed, VibrationCommand
+from dandelion.msg import Contact, DroneHealth
 from dandelion.ros import contract
-from dandelion.ros.waits import Inbox, wait_for_connections
+from dandelion.ros.waits import wait_for_connections
+
+from haptics_listener import listen
 
 DRONES = ("cf1", "cf2", "cf3")
 TOL_S = 0.05
@@ -24,18 +26,7 @@ TOL_S = 0.05
 class HapticsNodeTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
-        cls.inbox = Inbox()
-        cls.cv = cls.inbox.cv
-        cls.commands, cls.played, cls.logs = [], [], []
-        on_cmd = cls.inbox.callback(lambda msg, drone: cls.commands.append((drone, msg)))
-        cls.subs = [rospy.Subscriber(contract.drone_vibration_topic(i + 1), VibrationCommand,
-                                     on_cmd, callback_args=d, queue_size=100) for i, d in enumerate(DRONES)]
-        cls.subs.append(rospy.Subscriber(contract.HAPTICS_PLAYED, HapticsPlayed, cls.inbox.callback(cls.played.append),
-                                         queue_size=50))
-        cls.subs.append(rospy.Subscriber("/rosout", Log, cls.inbox.callback(cls.logs.append), queue_size=100))
-        cls.pub = rospy.Publisher(contract.CONTACT, Contact, queue_size=10)
-        wait_for_connections([cls.pub] + cls.subs[:4], 30)
-        rospy.sleep(0.3)
+        listen(cls, DRONES)
 
     def wait(self, pred, timeout_s=10.0):
         return self.inbox.wait(pred, timeout_s)

@@ -13,45 +13,12 @@ Which drone serves which finger:
   drone) and adds the `extra_fingers` it names; another hand has exactly the fingers its drones name.
 A drone serves one (hand, finger) at most; a finger with no position in haptics.yaml is an error naming it.
 """
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Dict, Iterable, Optional, Sequence
 
 from dandelion.config import ConfigError
-from dandelion.haptics.model import Finger, HapticsConfig, Refused
+from dandelion.haptics.model import Finger, HapticsConfig, Refused, ServedFinger
 from dandelion.haptics.renderer import HapticRenderer, Outcome
-
-
-@dataclass(frozen=True)
-class ServedFinger:
-    """A drone that serves a finger of a hand (from crazyflies.yaml). hand "" = the default hand;
-    key: where it came from, for errors (e.g. "crazyflies[3]")."""
-    hand: str
-    finger: str
-    drone: str
-    key: str = ""
-
-
-def served_from_crazyflies(data, source: str = "crazyflies.yaml") -> tuple:
-    """The ServedFingers of a crazyflies.yaml mapping: every drone with a `finger` key (and optional `hand`);
-    drones without one serve no finger. Raises ConfigError naming the key of a malformed entry."""
-    cfs = data.get("crazyflies") if isinstance(data, dict) else None
-    if not isinstance(cfs, list):
-        raise ConfigError(source, "crazyflies", "must be a list of drones")
-    out = []
-    for i, cf in enumerate(cfs):
-        if not isinstance(cf, dict) or "finger" not in cf:
-            continue
-        key = f"crazyflies[{i}]"
-        cid = cf.get("id")
-        if isinstance(cid, bool) or not isinstance(cid, int):
-            raise ConfigError(source, f"{key}.id", f"must be an integer, got {cid!r}")
-        finger, hand = cf["finger"], cf.get("hand", "")
-        if not isinstance(finger, str) or not finger.strip():
-            raise ConfigError(source, f"{key}.finger", f"must be a finger name, got {finger!r}")
-        if not isinstance(hand, str):
-            raise ConfigError(source, f"{key}.hand", f"must be a hand name, got {hand!r}")
-        out.append(ServedFinger(hand.strip(), finger.strip(), f"cf{cid}", key))
-    return tuple(out)
 
 
 def mirrored(cfg: HapticsConfig) -> HapticsConfig:

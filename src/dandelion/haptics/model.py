@@ -280,6 +280,22 @@ def _check_unique(source, key, values):
         seen.add(v)
 
 
+def _parse_finger(source, key, f, with_drone: bool) -> Finger:
+    """One entry of `fingers` ({name, position_m, drone}) or of `extra_fingers` ({name, position_m}: drone "")."""
+    keys = ("name", "position_m", "drone") if with_drone else ("name", "position_m")
+    if not isinstance(f, dict):
+        raise ConfigError(source, key, "must be a mapping {" + ", ".join(keys) + "}")
+    unknown_keys(source, key, f, keys)
+    for k in keys:
+        if k not in f:
+            raise ConfigError(source, f"{key}.{k}", "missing")
+    if not isinstance(f["name"], str) or not f["name"].strip():
+        raise ConfigError(source, f"{key}.name", f"must be a non-empty string, got {f['name']!r}")
+    if with_drone:
+        _check_drone(source, f"{key}.drone", f["drone"])
+    return Finger(f["name"].strip(), vector3(source, f"{key}.position_m", f["position_m"]), f["drone"] if with_drone else "")
+
+
 DEFAULT_DIRECTIONS = {Direction.FORWARD: (1.0, 0.0, 0.0), Direction.BACKWARD: (-1.0, 0.0, 0.0),
                       Direction.RIGHT: (0.0, -1.0, 0.0), Direction.LEFT: (0.0, 1.0, 0.0)}
 _TEXTURE_KEYS = ("freq_hz", "delay_s", "pulse_s", "gap_s", "repeat")
@@ -343,37 +359,14 @@ def parse_config(data: dict, source: str = "(dict)") -> HapticsConfig:
     fing_data = data.get("fingers")
     if not isinstance(fing_data, list) or not fing_data:
         raise ConfigError(source, "fingers", "must be a non-empty list of {name, position_m, drone}")
-    fingers = []
-    for i, f in enumerate(fing_data):
-        key = f"fingers[{i}]"
-        if not isinstance(f, dict):
-            raise ConfigError(source, key, "must be a mapping {name, position_m, drone}")
-        unknown_keys(source, key, f, ("name", "position_m", "drone"))
-        for k in ("name", "position_m", "drone"):
-            if k not in f:
-                raise ConfigError(source, f"{key}.{k}", "missing")
-        if not isinstance(f["name"], str) or not f["name"].strip():
-            raise ConfigError(source, f"{key}.name", f"must be a non-empty string, got {f['name']!r}")
-        _check_drone(source, f"{key}.drone", f["drone"])
-        fingers.append(Finger(f["name"].strip(), vector3(source, f"{key}.position_m", f["position_m"]), f["drone"]))
+    fingers = [_parse_finger(source, f"fingers[{i}]", f, with_drone=True) for i, f in enumerate(fing_data)]
     _check_unique(source, "fingers.name", [f.name for f in fingers])
     _check_unique(source, "fingers.drone", [f.drone for f in fingers])
 
     extra_data = data.get("extra_fingers", []) or []
     if not isinstance(extra_data, list):
         raise ConfigError(source, "extra_fingers", "must be a list of {name, position_m}")
-    extra = []
-    for i, f in enumerate(extra_data):
-        key = f"extra_fingers[{i}]"
-        if not isinstance(f, dict):
-            raise ConfigError(source, key, "must be a mapping {name, position_m}")
-        unknown_keys(source, key, f, ("name", "position_m"))
-        for k in ("name", "position_m"):
-            if k not in f:
-                raise ConfigError(source, f"{key}.{k}", "missing")
-        if not isinstance(f["name"], str) or not f["name"].strip():
-            raise ConfigError(source, f"{key}.name", f"must be a non-empty string, got {f['name']!r}")
-        extra.append(Finger(f["name"].strip(), vector3(source, f"{key}.position_m", f["position_m"]), ""))
+    extra = [_parse_finger(source, f"extra_fingers[{i}]", f, with_drone=False) for i, f in enumerate(extra_data)]
     _check_unique(source, "extra_fingers.name", [f.name for f in extra])
     # A place also listed in `fingers` (with its drone) is that finger: the fingers entry wins.
     extra = [f for f in extra if f.name not in {g.name for g in fingers}]
@@ -414,13 +407,23 @@ def load_config(path: str) -> HapticsConfig:
     return parse_config(load_yaml(path), source=path)
 
 
-def drones_from_crazyflies(data: dict, source: str = "crazyflies.yaml") -> Dict[str, str]:
-    """finger -> cf<id> from a Crazyswarm crazyflies.yaml whose entries carry a `finger` key
-    (entries without one serve no finger). Raises ConfigError on a malformed entry."""
+@dataclass(frozen=True)
+class ServedFinger:
+    """A drone that serves a finger of a hand (from crazyflies.yaml). hand "" = the default hand;
+    key: where it came from, for errors (e.g. "crazyflies[3]")."""
+    hand: str
+    finger: str
+    drone: str
+    key: str = ""
+
+
+def served_from_crazyflies(data, source: str = "crazyflies.yaml") -> Tuple[ServedFinger, ...]:
+    """The ServedFingers of a crazyflies.yaml mapping: every drone with a `finger` key (and optional `hand`);
+    drones without one serve no finger. Raises ConfigError naming the key of a malformed entry."""
     cfs = data.get("crazyflies") if isinstance(data, dict) else None
     if not isinstance(cfs, list):
         raise ConfigError(source, "crazyflies", "must be a list of drones")
-    out = {}
+    out = []
     for i, cf in enumerate(cfs):
         if not isinstance(cf, dict) or "finger" not in cf:
             continue
@@ -428,10 +431,21 @@ def drones_from_crazyflies(data: dict, source: str = "crazyflies.yaml") -> Dict[
         cid = cf.get("id")
         if isinstance(cid, bool) or not isinstance(cid, int):
             raise ConfigError(source, f"{key}.id", f"must be an integer, got {cid!r}")
-        finger = cf["finger"]
+        finger, hand = cf["finger"], cf.get("hand", "")
         if not isinstance(finger, str) or not finger:
             raise ConfigError(source, f"{key}.finger", f"must be a finger name, got {finger!r}")
-        if finger in out:
-            raise ConfigError(source, f"{key}.finger", f"{finger!r} is served by two drones")
-        out[finger] = f"cf{cid}"
+        if not isinstance(hand, str):
+            raise ConfigError(source, f"{key}.hand", f"must be a hand name, got {hand!r}")
+        out.append(ServedFinger(hand.strip(), finger.strip(), f"cf{cid}", key))
+    return tuple(out)
+
+
+def drones_from_crazyflies(data: dict, source: str = "crazyflies.yaml") -> Dict[str, str]:
+    """finger -> cf<id> from a Crazyswarm crazyflies.yaml whose entries carry a `finger` key
+    (entries without one serve no finger), one hand only. Raises ConfigError on a malformed entry."""
+    out = {}
+    for s in served_from_crazyflies(data, source):
+        if s.finger in out:
+            raise ConfigError(source, f"{s.key}.finger", f"{s.finger!r} is served by two drones")
+        out[s.finger] = s.drone
     return out

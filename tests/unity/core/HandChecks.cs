@@ -1,5 +1,5 @@
 // The hands' topic names (Runtime/Core/HandTopics.cs), Contact.hand and the state label under Mono, one line per
-// case: "<case>: <result>". tests/unity/test_unity_hands.py compiles this with the package's Core and messages
+// case: "<case>: <result>". tests/unity/test_unity_core.py compiles this with the package's Core and messages
 // and compares the lines with dandelion's contract (src/dandelion/ros/contract.py).
 using System;
 using Dandelion.Unity;
