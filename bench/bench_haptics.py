@@ -23,7 +23,9 @@ at once by the elevated scheduler thread) and are reported apart from the later 
 Run under `source .ws/devel/setup.bash`.
 Never fails on time: prints figures and ratios against the targets.
 
-Usage: python bench/bench_haptics.py [--patterns N] [--only memory|ros|sim] [--firmware both|dandelion|stock]
+  hands   two hands at once (config/hands_2.yaml, the ten drones of config/sim/crazyflies_10.yaml): one elevated
+          player per hand, as the haptics node runs them, both beginning a contact together, in memory;
+Usage: python bench/bench_haptics.py [--patterns N] [--only memory|hands|ros|sim] [--firmware both|dandelion|stock]
 """
 import argparse
 import contextlib
@@ -46,8 +48,8 @@ TARGET_RENDERED_P99_MS = 5.0
 PRIORITY = ["normal"]
 
 
-def bench_plans(scale=0.05):
-    cfg = load_config(os.path.join(ROOT, "config", "haptics.yaml"))
+def bench_plans(scale=0.05, cfg=None):
+    cfg = cfg or load_config(os.path.join(ROOT, "config", "haptics.yaml"))
     plans = []
     for name in PATTERN_NAMES:
         p = Pattern.from_name(name)
@@ -72,6 +74,43 @@ def play(actuator, n_patterns, elevate):
             time.sleep(plan.params.pulse_s + 0.004)         # let it finish before the next contact
         records = list(player.onset_log)
     return records
+
+
+def hand_plans(scale=0.05):
+    """hand -> the 12 plans (scaled as bench_plans) of config/hands_2.yaml's hands with the ten drones of
+    config/sim/crazyflies_10.yaml: five fingertips per hand, the left hand mirrored."""
+    from dandelion.config import load_yaml
+    from dandelion.hands import load_hands
+    from dandelion.haptics import hand_configs, served_from_crazyflies
+    cf10 = os.path.join(ROOT, "config", "sim", "crazyflies_10.yaml")
+    configs = hand_configs(load_config(os.path.join(ROOT, "config", "haptics.yaml")),
+                           load_hands(os.path.join(ROOT, "config", "hands_2.yaml")),
+                           served_from_crazyflies(load_yaml(cf10), cf10), cf10)
+    return {hand: bench_plans(scale, cfg) for hand, cfg in configs.items()}
+
+
+def play_hands(actuator, n_patterns, elevate):
+    """Both hands at once, one Player each (as the haptics node runs two hands): every contact begins on both
+    hands together (the left one a pattern further on), so the two scheduler threads compete; hand -> onset log."""
+    plans = hand_plans()
+    done = threading.Semaphore(0)
+    players = {h: Player(actuator, time.monotonic, on_played=lambda r: done.release(), elevate=elevate).start()
+               for h in plans}
+    try:
+        for i in range(n_patterns):
+            longest = 0.0
+            for k, (hand, player) in enumerate(players.items()):
+                plan = plans[hand][(i + k) % len(plans[hand])]
+                player.begin(plan)
+                longest = max(longest, plan.params.pulse_s)
+            for _ in players:
+                done.acquire(timeout=5.0)
+            time.sleep(longest + 0.004)
+        PRIORITY[0] = next(iter(players.values())).priority
+        return {h: list(p.onset_log) for h, p in players.items()}
+    finally:
+        for p in players.values():
+            p.close()
 
 
 def report(label, records, plans_by_name, target_ms):
@@ -300,7 +339,7 @@ def main(argv=None):
     exit_on_sigterm()   # a `timeout` mid-run must still stop the sim, crazyflie and haptics nodes
     ap = argparse.ArgumentParser()
     ap.add_argument("--patterns", type=int, default=1000)
-    ap.add_argument("--only", choices=["memory", "ros", "sim"], default=None)
+    ap.add_argument("--only", choices=["memory", "hands", "ros", "sim"], default=None)
     ap.add_argument("--firmware", choices=["both", "dandelion", "stock"], default="both",
                     help="the software Crazyflies' firmware for the sim run (both: one run each)")
     args = ap.parse_args(argv)
@@ -313,6 +352,13 @@ def main(argv=None):
             recs = play(RecordingActuator(time.monotonic), args.patterns, elevate)
             print(f"  memory, scheduler thread priority: {PRIORITY[0]}; {cpu_line(t0, cpu_times())}")
             report("memory", recs, plans_by_name, TARGET_SENT_P99_MS)
+    if args.only in ("hands", None):
+        t0 = cpu_times()
+        by_hand = play_hands(RecordingActuator(time.monotonic), args.patterns, elevate=True)
+        print(f"  two hands at once (five fingers each, one player per hand), scheduler thread priority: "
+              f"{PRIORITY[0]}; {cpu_line(t0, cpu_times())}")
+        for hand, plans in hand_plans().items():
+            report(hand, by_hand[hand], {p.name: p for p in plans}, TARGET_SENT_P99_MS)
     if args.only in (None, "ros"):
         try:
             t0 = cpu_times()
