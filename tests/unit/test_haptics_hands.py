@@ -131,8 +131,8 @@ def test_finger_drones_override_applies_to_the_default_hand(cfg, configs10, two_
 @pytest.mark.parametrize("served,match", [
     ([ServedFinger("middle_hand", "index", "cf1", "crazyflies[0]")],
      r"c\.yaml: crazyflies\[0\]\.hand: unknown hand 'middle_hand' \(hands in .*hands_2\.yaml: right, left\)"),
-    ([ServedFinger("left", "pinky", "cf1", "crazyflies[0]")],
-     r"c\.yaml: crazyflies\[0\]\.finger: finger 'pinky' has no position in .*haptics\.yaml"),
+    ([ServedFinger("left", "palm", "cf1", "crazyflies[0]")],
+     r"c\.yaml: crazyflies\[0\]\.finger: hand 'left' has no finger 'palm' \(fingers: thumb, index, middle"),
     ([ServedFinger("left", "index", "cf1", "crazyflies[0]"), ServedFinger("left", "index", "cf2", "crazyflies[1]")],
      r"crazyflies\[1\]\.finger: finger 'index' of hand 'left' is served by two drones \(also cf1\)"),
     ([ServedFinger("", "index", "cf1", "crazyflies[0]"), ServedFinger("right", "index", "cf2", "crazyflies[1]")],
@@ -143,6 +143,12 @@ def test_finger_drones_override_applies_to_the_default_hand(cfg, configs10, two_
 def test_map_errors_name_the_key(cfg, two_hands, served, match):
     with pytest.raises(ConfigError, match=match):
         hand_configs(cfg, two_hands, served, "c.yaml")
+
+
+def test_a_finger_without_a_place_is_an_error(cfg):
+    with pytest.raises(ConfigError, match=r"c\.yaml: crazyflies\[0\]\.finger: finger 'pinky' has no position in "
+                                          r".*haptics\.yaml \(fingers there: index, middle, ring, thumb, little, palm\)"):
+        hand_configs(cfg, ONE_HAND, [ServedFinger("", "pinky", "cf1", "crazyflies[0]")], "c.yaml")
 
 
 def test_served_fingers_from_crazyflies_yaml():

@@ -52,6 +52,9 @@ def hand_configs(cfg: HapticsConfig, hands, served: Optional[Iterable[ServedFing
         if h is None:
             raise ConfigError(source, f"{s.key or s.drone}.hand", f"unknown hand {s.hand!r} (hands in "
                                                                    f"{hands.source}: {', '.join(hands.names)})")
+        if h.fingers and s.finger not in h.fingers:
+            raise ConfigError(source, f"{s.key or s.drone}.finger", f"hand {h.name!r} has no finger {s.finger!r} "
+                                                                     f"(fingers: {', '.join(h.fingers)})")
         twin = [t for t in by_hand[h.name] if t.finger == s.finger]
         if twin:
             raise ConfigError(source, f"{s.key or s.drone}.finger", f"finger {s.finger!r} of hand {h.name!r} is "
