@@ -7,8 +7,8 @@ string texture                        # soft | elastic | rigid | ...
 string direction                      # forward backward right left none
 float32 freq_hz
 string actuator_mode                  # modified | firmware | gated (several, comma-separated, if the drones differ)
-string hand                           # the hand whose drones played it (config/hands.yaml name); on a refused
-                                      # contact, the Contact's hand as sent
+string hand                           # the hand whose drones played it (config/hands.yaml name; the default
+                                      # hand's for a Contact with hand ""); an unknown hand: as the Contact sent it
 string[] fingers
 string[] drones
 float64[] planned_onset_s
