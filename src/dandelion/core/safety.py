@@ -59,6 +59,19 @@ class SafetyFilter:
     def reset(self):
         self._last_pos = self._last_vel = None
 
+    def last_output(self):
+        """(position (N, 3), velocity (N, 3)) of the last output, copies; (None, None) after a reset."""
+        if self._last_pos is None or self._last_vel is None:
+            return None, None
+        return self._last_pos.copy(), self._last_vel.copy()
+
+    def set_last_output(self, position, velocity):
+        """Replace what the rate limits measure the next setpoints from (a caller that filters a changing
+        set of drones keeps each drone's last output itself). A NaN row has no last output: its drone is not
+        rate-limited on the next call, as after a reset."""
+        self._last_pos = np.array(position, float).reshape(-1, 3)
+        self._last_vel = np.array(velocity, float).reshape(-1, 3)
+
     def _note(self, out, kind, msg):
         self.counts[kind] = self.counts.get(kind, 0) + 1
         out.append(msg)
@@ -157,6 +170,19 @@ class SafetyFilter:
                 self._note(msgs, "separation", f"drone {j + 1}: {dn[j]:.3f} m from drone {i + 1} (out of the "
                            f"swarm), pushed to {r:.2f} m")
 
+    def _keep_off_hands(self, pos, hands, several, msgs, fixed=None):
+        """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place."""
+        r = self.params.min_hand_separation_m
+        for k, hand in enumerate(hands):
+            d = pos - hand
+            dn = _norm(d)
+            close = dn < r if fixed is None else (dn < r) & ~fixed
+            for i in _rows(close):
+                u = d[i] / dn[i] if dn[i] > 1e-9 else np.array([0.0, 0.0, 1.0])
+                pos[i] = hand + u * r
+                what = f"hand {k + 1}" if several else "the hand"
+                self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {what}, pushed out to {r:.2f} m")
+
     def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
         separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
@@ -165,6 +191,8 @@ class SafetyFilter:
         move; their own rows are not meant to be sent."""
         if fixed is not None and np.any(fixed):
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool))
+        if hand_pos is not None and np.size(hand_pos) > 3:
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s)
         if self._all_clear(setpoints, hand_pos, dt_s):
             pos, vel = setpoints.position, setpoints.velocity
             self._last_pos = pos.copy()
@@ -192,7 +220,7 @@ class SafetyFilter:
         all_finite = bool(np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(acc).all())
         bad = np.zeros(n, bool) if all_finite else ~np.all(np.isfinite(pos), axis=1)
         for i in _rows(bad):
-            if last is not None:
+            if last is not None and np.all(np.isfinite(last[i])):
                 pos[i], why = last[i], "holding the last good setpoint"
             elif np.all(np.isfinite(drone_pos[i])):
                 pos[i], why = drone_pos[i], "holding the current position"
@@ -232,18 +260,14 @@ class SafetyFilter:
             self._note(msgs, "accel", f"drone {i + 1}: acceleration feed-forward {an[i]:.1f} m/s² capped at "
                        f"{p.a_max_m_s2:.1f} m/s²")
 
-        # (3) separation from the hand, then between drones
-        hand = None if hand_pos is None else np.asarray(hand_pos, float).reshape(3)
-        if hand is None or not np.all(np.isfinite(hand)):
+        # (3) separation from the hand(s), then between drones
+        hands = np.empty((0, 3)) if hand_pos is None else np.asarray(hand_pos, float).reshape(-1, 3)
+        hands = hands[np.all(np.isfinite(hands), axis=1)]
+        several = hand_pos is not None and np.size(hand_pos) > 3
+        if not len(hands):
             self._note(msgs, "hand", "hand position unknown: hand separation not enforced")
         else:
-            d = pos - hand
-            dn = _norm(d)
-            for i in _rows(dn < p.min_hand_separation_m):
-                u = d[i] / dn[i] if dn[i] > 1e-9 else np.array([0.0, 0.0, 1.0])
-                pos[i] = hand + u * p.min_hand_separation_m
-                self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from the hand, pushed out to "
-                           f"{p.min_hand_separation_m:.2f} m")
+            self._keep_off_hands(pos, hands, several, msgs)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
             self._keep_off(pos, fixed, msgs)
@@ -279,6 +303,9 @@ class SafetyFilter:
 
         if fixed.any():
             self._keep_off(pos, fixed, msgs)
+        if several and len(hands):
+            # With several hands a push away from one drone or hand can land in another hand: once more.
+            self._keep_off_hands(pos, hands, several, msgs, fixed)
 
         # (4) geofence (last: the output is always inside the box)
         clipped = np.minimum(np.maximum(pos, self.lo), self.hi)

@@ -160,11 +160,13 @@ class DriverKind:
     LAND = "land"
     LAND_DRONE = "land_drone"
     EMERGENCY_STOP = "emergency_stop"
+    EMERGENCY_DRONE = "emergency_drone"   # one drone's motors off (several hands: one hand's land timed out)
 
 
 @dataclass(frozen=True)
 class DriverAction:
-    """What the ROS shell must ask the crazyflie node to do. drone: index, for TAKEOFF_DRONE and LAND_DRONE."""
+    """What the ROS shell must ask the crazyflie node to do. drone: index, for TAKEOFF_DRONE, LAND_DRONE and
+    EMERGENCY_DRONE."""
     kind: str
     reason: str
     drone: Optional[int] = None

@@ -41,6 +41,7 @@ class Barrier:
     t_s: float                     # script time at which the clock waits
     state: str                     # swarm state name to wait for
     timeout_s: float               # wall of the wait (in the caller's time), then the clock goes on
+    hand: str = ""                 # whose session's state ("" = the swarm's, i.e. the default hand's)
 
 
 @dataclass
@@ -151,8 +152,8 @@ class SessionBuilder:
         self.s.events.append(UnityEvent(self.t + duration_s, "hand_back"))
         return self.rest(duration_s)
 
-    def wait_for(self, state: str, timeout_s: float = 30.0) -> "SessionBuilder":
-        self.s.barriers.append(Barrier(self.t, state, float(timeout_s)))
+    def wait_for(self, state: str, timeout_s: float = 30.0, hand: str = "") -> "SessionBuilder":
+        self.s.barriers.append(Barrier(self.t, state, float(timeout_s), hand))
         return self
 
     def follow_trajectory(self, traj) -> "SessionBuilder":
@@ -209,12 +210,16 @@ def _all_patterns(b: SessionBuilder, distance_m: float) -> SessionBuilder:
 DEFAULT_OBJECT_M = (-0.5, 0.0, 0.7)   # where the hand meets the object: behind and below the drones' points
 
 
-def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> Session:
+def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0, hand: str = "",
+          hands: Sequence[str] = ("right", "left")) -> Session:
     """A named script. ``short``: the rostests' session (~20 s of script after the swarm follows);
     ``demo``: the same, with longer moves; ``patterns``: all 12 (3 surfaces x 4 directions, the Unity-session
     rostest); ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
     ``square``: the experiment's square (docs/control.md "Square experiment") with the session around it;
-    ``circle``; ``hold``: the hand stays at the object for ~50 s (the fault-injection tests)."""
+    ``circle``; ``hold``: the hand stays at the object for ~50 s (the fault-injection tests);
+    ``two_hands``: ``hand``'s part of the two-hand session (two_hands())."""
+    if name == "two_hands":
+        return two_hands(hand or hands[0], hands, start, follow_timeout_s)
     start = np.asarray(start, float)
     approach = np.array([0.3, 0.0, 0.0])
     b = SessionBuilder(name, start - approach)
@@ -237,13 +242,58 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
     elif name == "circle":
         b.follow_trajectory(Circle(center=start, radius_m=0.15, speed_mps=0.15, laps=1.0)).rest(1.0)
     else:
-        raise ValueError(f"unknown session script {name!r}: expected one of {', '.join(SCRIPTS)}")
+        raise ValueError(f"unknown session script {name!r}: expected one of {', '.join(SCRIPTS + HAND_SCRIPTS)}")
     # Leave: Unity reports the hand is no longer near the object, the hand withdraws.
     b.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
     return b.build()
 
 
-SCRIPTS = ("short", "demo", "patterns", "hand_dropout", "square", "circle", "hold")
+SCRIPTS = ("short", "demo", "patterns", "hand_dropout", "square", "circle", "hold")   # one hand
+HAND_SCRIPTS = ("two_hands",)    # one part per hand: build(name, hand=...)
+HAND_SPACING_M = 0.9     # two_hands: the objects of the two hands are this far apart in y, centred on ``start``
+
+
+def two_hands(hand: str, hands: Sequence[str] = ("right", "left"), start=DEFAULT_OBJECT_M,
+              follow_timeout_s: float = 40.0) -> Session:
+    """One hand's part of the two-hand session (``hands``: the first and the second hand's names; the first,
+    the right hand, meets its object HAND_SPACING_M/2 to the right of ``start``, the second as far to the left).
+    Each hand's script runs on its own clock; they meet at barriers on either hand's state:
+    the right hand comes, its drones follow, it touches alone; the left hand comes, touches alone; both touch
+    at once (each sliding outwards); the right hand leaves while the left stays and touches again; once the
+    right hand's drones are down, the left hand leaves."""
+    first, second = hands[0], hands[1]
+    if hand not in (first, second):
+        raise ValueError(f"two_hands: hand must be {first!r} or {second!r}, got {hand!r}")
+    start = np.asarray(start, float)
+    approach = np.array([0.3, 0.0, 0.0])
+    side = np.array([0.0, HAND_SPACING_M / 2, 0.0])
+    r = SessionBuilder("two_hands", start - side - approach)
+    left = SessionBuilder("two_hands", start + side - approach)
+
+    def span(b, fn):
+        t0 = b.t
+        fn(b)
+        return b.t - t0
+
+    # The right hand comes and touches alone; the left hand waits where it is (its drones on the floor).
+    r.rest(1.0).move(approach, accel_mps2=0.6, v_max_mps=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s,
+                                                                                       first)
+    left.wait_for("FOLLOW", follow_timeout_s, first)
+    d = span(r, lambda b: b.rest(1.0).touch("soft", "forward", 0.12).rest(1.0))
+    # The left hand comes (the right one stays, followed) and touches alone.
+    left.rest(d).move(approach, accel_mps2=0.6, v_max_mps=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s,
+                                                                                        second)
+    r.wait_for("FOLLOW", follow_timeout_s, second)
+    d = span(left, lambda b: b.rest(1.0).touch("rigid", "backward", 0.12).rest(1.0))
+    r.rest(d)
+    # Both at once, each sliding away from the other.
+    r.touch("elastic", "right", 0.12).rest(1.0)
+    left.touch("elastic", "left", 0.12).rest(1.0)
+    # The right hand leaves; the left stays and touches again while the right hand's drones land.
+    r.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
+    left.touch("soft", "right", 0.12).rest(1.0).wait_for("IDLE", follow_timeout_s, first).rest(1.0)
+    left.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
+    return (r if hand == first else left).build()
 
 
 class _SquareAdapter:
@@ -286,14 +336,16 @@ class ScriptClock:
             return self.session.barriers[self._next]
         return None
 
-    def advance(self, dt_s: float, swarm_state: str = "") -> float:
-        """Advance by dt_s (s) given the swarm's current state name; returns the new script time."""
+    def advance(self, dt_s: float, swarm_state="") -> float:
+        """Advance by dt_s (s) given the swarm's current state name, or every hand's ({hand: state name}, the
+        swarm's own under ""); returns the new script time."""
         remaining = max(0.0, float(dt_s))
         while remaining > 0:
             bars = self.session.barriers
             if self._next < len(bars) and self.t_s >= bars[self._next].t_s:
                 bar = bars[self._next]
-                if swarm_state == bar.state:
+                state = swarm_state.get(bar.hand, "") if isinstance(swarm_state, dict) else swarm_state
+                if state == bar.state:
                     self._next += 1
                     self._waited_s = 0.0
                     continue
