@@ -42,6 +42,10 @@ driver:                     # the crazyflie node's std_srvs/Trigger services the
                             # (with {name}) only to drive another node. Health is always the contract's
                             # /<name>/health topic.
 
+hands: {}                   # per hand of config/hands.yaml (the node's ~hands_yaml), optional: a hand's own
+                            # topology and formation, e.g.  left: {topology: ring, formation: {offsets_m: [...]}}
+                            # (unset: the ones above; a left hand's formation is the right's mirrored in y)
+
 markers:                    # RViz (/dandelion/markers)
   drone_diameter_m: 0.1
   hand_diameter_m: 0.08

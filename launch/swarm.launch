@@ -8,6 +8,7 @@
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward | paper | steady (follow.tracking, docs/control.md)"/>
   <arg name="mocap_timeout_s" default="" doc="override swarm.yaml's mocap.timeout_s (sim on a loaded host: 0.5)"/>
+  <arg name="hands_yaml" default="" doc="config/hands.yaml of the hands (a session per hand); empty: one hand, swarm.yaml's hand_subject"/>
   <node pkg="dandelion" type="swarm" name="swarm" output="screen" required="true">
     <rosparam file="$(arg swarm_yaml)" command="load"/>
     <param name="topology" value="$(arg topology)"/>
@@ -15,6 +16,7 @@
     <param name="follow/tracking" value="$(arg tracking)"/>
     <param name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <param name="n_drones" value="$(arg n_drones)" type="int"/>
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
     <param if="$(eval mocap_timeout_s != '')" name="mocap/timeout_s" value="$(arg mocap_timeout_s)" type="double"/>
   </node>
 </launch>

@@ -32,7 +32,8 @@ from dandelion.core.state_machine import (
 
 # ---------------------------------------------------------------------------------------------- parameters
 
-SWARM_KEYS = ("hand_subject", "topology", "mocap", "machine", "takeoff", "approach", "land", "driver", "markers")
+SWARM_KEYS = ("hand_subject", "topology", "mocap", "machine", "takeoff", "approach", "land", "driver", "markers",
+              "hands")
 CONTROL_KEYS = ("impedance", "apf", "safety", "formation", "graphs", "follow")   # dandelion.core.params
 
 
@@ -57,6 +58,9 @@ class SwarmParams:
     land_clear_speed_mps: float = 0.5
     driver: Dict[str, str] = field(default_factory=dict)   # overrides of the ROS contract's driver services
     markers: Dict[str, float] = field(default_factory=lambda: dict(MARKER_DEFAULTS))
+    # hands: {hand name: {topology, formation}} as written; checked against config/hands.yaml by
+    # dandelion.core.hands_supervisor.parse_hand_sections (the hands are known only there)
+    hand_sections: Dict[str, dict] = field(default_factory=dict)
 
     @property
     def rate_hz(self) -> float:
@@ -118,6 +122,9 @@ class SwarmParams:
             driver[k] = v
         markers = dict(MARKER_DEFAULTS)
         markers.update({k: num("markers", mk, k, MARKER_DEFAULTS[k], positive=True) for k in mk})
+        hand_sections = d.get("hands") or {}
+        if not isinstance(hand_sections, dict):
+            raise ConfigError(source, "hands", f"must be a mapping of hand name -> settings, got {hand_sections!r}")
         p = cls(
             control=control, source=source, hand_subject=subject, topology=topology.strip(),
             mocap_timeout_s=num("mocap", mo, "timeout_s", base.mocap_timeout_s, positive=True),
@@ -130,7 +137,7 @@ class SwarmParams:
             land_clear_radius_m=num("land", la, "clear_radius_m", base.land_clear_radius_m, nonneg=True),
             land_clear_timeout_s=num("land", la, "clear_timeout_s", base.land_clear_timeout_s, nonneg=True),
             land_clear_speed_mps=num("land", la, "clear_speed_mps", base.land_clear_speed_mps, positive=True),
-            driver=driver, markers=markers)
+            driver=driver, markers=markers, hand_sections=hand_sections)
         if p.mocap_timeout_s < 2.0 / p.rate_hz:
             raise ConfigError(source, "mocap.timeout_s", f"must cover at least two control periods "
                                                          f"({2.0 / p.rate_hz:.3f} s), got {p.mocap_timeout_s}")

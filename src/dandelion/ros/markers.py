@@ -36,13 +36,29 @@ def topology_edges(follow):
     return [(-1, i) for i in range(follow.n)]
 
 
+def _links(out, sup):
+    """(hand position, parent, child) of every follow link in swarm indices (parent -1: the hand)."""
+    sessions = getattr(sup, "sessions", None)
+    if sessions is None:
+        return [(out.hand_pos, a, b) for a, b in topology_edges(sup.follow)]
+    res = []
+    for name, s in sessions.items():
+        idx = sup.index[name]
+        hp = sup.hand_pos.get(name)
+        hp = hp if hp is not None else np.full(3, np.nan)
+        res += [(hp, -1 if a < 0 else int(idx[a]), int(idx[b])) for a, b in topology_edges(s.follow)]
+    return res
+
+
 def swarm_markers(out, sup, params, names) -> MarkerArray:
     import rospy
     stamp = rospy.Time.now()
     arr = MarkerArray()
-    rgb = STATE_COLOURS.get(out.state.value, (1, 1, 1))
     dd = params.markers["drone_diameter_m"]
+    sessions = getattr(sup, "sessions", None)
     for i, name in enumerate(names):
+        state = out.state if sessions is None else sessions[sup.session_of(i)[0]].machine.state
+        rgb = STATE_COLOURS.get(state.value, (1, 1, 1))
         m = _marker(i, "drones", Marker.SPHERE, dd, rgb)
         m.pose.position = _pt(out.drone_pos[i])
         arr.markers.append(m)
@@ -56,13 +72,25 @@ def swarm_markers(out, sup, params, names) -> MarkerArray:
         else:
             s.action = Marker.DELETE
         arr.markers.append(s)
-    h = _marker(0, "hand", Marker.SPHERE, params.markers["hand_diameter_m"], (1.0, 0.4, 0.7),
-                1.0 if out.hand_valid else 0.3)
-    h.pose.position = _pt(out.hand_pos)
-    arr.markers.append(h)
+    hands = getattr(out, "hands", None)
+    if hands is None:        # a plain Supervisor's result: one hand
+        h = _marker(0, "hand", Marker.SPHERE, params.markers["hand_diameter_m"], (1.0, 0.4, 0.7),
+                    1.0 if out.hand_valid else 0.3)
+        h.pose.position = _pt(out.hand_pos)
+        arr.markers.append(h)
+    else:                    # every hand (dandelion.core.hands_supervisor), its last known pose
+        for k, (name, r) in enumerate(hands):
+            pos = sup.hand_pos.get(name)
+            h = _marker(k, "hand", Marker.SPHERE, params.markers["hand_diameter_m"], (1.0, 0.4, 0.7),
+                        1.0 if r is not None and r.hand_valid else 0.3)
+            if pos is None:
+                h.action = Marker.DELETE
+            else:
+                h.pose.position = _pt(pos)
+            arr.markers.append(h)
     links = _marker(0, "links", Marker.LINE_LIST, 0.005, (0.8, 0.8, 1.0), 0.8)
-    for a, b in topology_edges(sup.follow):
-        links.points.append(_pt(out.hand_pos if a < 0 else out.drone_pos[a]))
+    for hand_pos, a, b in _links(out, sup):
+        links.points.append(_pt(hand_pos if a < 0 else out.drone_pos[a]))
         links.points.append(_pt(out.drone_pos[b]))
     arr.markers.append(links)
     sf = params.control.safety

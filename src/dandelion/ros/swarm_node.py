@@ -3,6 +3,7 @@
 Inputs (docs/design.md "The ROS contract", names from dandelion.ros.contract):
   /vicon/<hand>/<hand>, /vicon/cf<i>/cf<i>   geometry_msgs/TransformStamped (vicon_bridge or the simulated mocap)
   /dandelion/proximity                        std_msgs/Bool      (Unity: a session starts / ends after a grace)
+  (several hands, ~hands_yaml: each hand's vicon and proximity topics, contract.hand_topics; a session per hand)
   /dandelion/contact                          dandelion/Contact  (validated and logged; the haptics node plays it)
   /cf<i>/health                               dandelion/DroneHealth (crazyflie node: link, battery, flying)
   /cf<i>/vibration                            dandelion/VibrationCommand (what the haptics node switched)
@@ -16,7 +17,8 @@ Services: /dandelion/takeoff, /dandelion/land, /dandelion/emergency (std_srvs/Tr
 Takeoff and land are the crazyflie node's Trigger services (the drones' high-level commander flies them, so
 a landing completes even if this node dies); in between this node streams setpoints. On shutdown a flying
 swarm is landed first. Parameters: config/swarm.yaml loaded into ~ (validated once; a bad file stops the node
-with the file and key named), plus ~crazyflies_yaml and ~n_drones.
+with the file and key named), plus ~crazyflies_yaml, ~n_drones and ~hands_yaml (config/hands.yaml; "" = one
+hand, the vicon subject swarm.yaml's hand_subject).
 
 The loop runs on rospy time (a Rate), so it follows /clock under use_sim_time.
 """
@@ -35,18 +37,20 @@ from std_srvs.srv import Trigger, TriggerResponse
 from dandelion.config import ConfigError
 from dandelion.core.sentinels import finite_age, finite_or, finite_vec
 from dandelion.core.setpoint import SetpointMode
-from dandelion.core.state_machine import Event, EventKind, SwarmState
-from dandelion.core.supervisor import DriverKind, Supervisor, SwarmParams
+from dandelion.core.hands_supervisor import HandsSupervisor, parse_hand_sections
+from dandelion.core.state_machine import FLYING, Event, EventKind, SwarmState
+from dandelion.core.supervisor import DriverKind, SwarmParams
 from dandelion.drivers.base import LINK_DOWN
-from dandelion.msg import Contact, DroneCommand, DroneHealth, DroneState, SwarmState as SwarmStateMsg, \
-    VibrationCommand
+from dandelion.hands import DEFAULT_HAND, Hands, HandSpec, check_drones, load_hands
+from dandelion.msg import Contact, DroneCommand, DroneHealth, DroneState, HandState, \
+    SwarmState as SwarmStateMsg, VibrationCommand
 from dandelion.ros import contract
 from dandelion.ros.hand_relay import pose_problem
 from dandelion.ros.markers import swarm_markers
 from dandelion.srv import SetTopology, SetTopologyResponse
 
 PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
-NODE_KEYS = ("crazyflies_yaml", "n_drones")     # this node's own params, next to swarm.yaml's
+NODE_KEYS = ("crazyflies_yaml", "n_drones", "hands_yaml")     # this node's own params, next to swarm.yaml's
 DIRECTIONS = ("forward", "backward", "right", "left", "")
 
 
@@ -73,13 +77,18 @@ class SwarmNode:
         self.drones = self._load_drones(own)
         self.names = [c.name for c in self.drones]
         n = len(self.drones)
-        self.sup = Supervisor(self.params, n, now_s=rospy.get_time(), names=self.names)
+        self.hands = self._load_hands(own)
+        self.multi = len(self.hands.hands) > 1
+        per_hand, formation_set = parse_hand_sections(self.params, self.params.hand_sections, self.hands, source)
+        self.drone_hands = [self.hands.resolve(c.hand) for c in self.drones]
+        self.sup = HandsSupervisor(self.params, self.hands, self.drone_hands, now_s=rospy.get_time(),
+                                   names=self.names, hand_params=per_hand, formation_configured=formation_set)
         self.lock = threading.RLock()
         self.health = [None] * n
         self.vibration = [(False, 0.0, 0.0)] * n          # (on, freq_hz, off_at_s)
         self._link_down = [False] * n
         self._battery = [0] * n
-        self._proximity = None
+        self._proximity = {h: None for h in self.hands.names}
         self.rejected = {"pose": 0, "contact": 0}
         self._warned = {}
         self.contacts = 0
@@ -92,8 +101,17 @@ class SwarmNode:
         self.state_pub = rospy.Publisher(contract.STATE, SwarmStateMsg, queue_size=10)
         from visualization_msgs.msg import MarkerArray
         self.marker_pub = rospy.Publisher(contract.MARKERS, MarkerArray, queue_size=2)
-        self.subs = [rospy.Subscriber(contract.vicon_topic(self.params.hand_subject), TransformStamped,
-                                      self.on_hand, queue_size=5, tcp_nodelay=True)]
+        self.subs = []
+        self.hand_topics = {}                               # hand -> (vicon topic, proximity topic)
+        self.proximity_subs = {}
+        for k, spec in enumerate(self.hands.hands):
+            vicon, _, prox = contract.hand_topics(spec, k == 0)
+            self.hand_topics[spec.name] = (vicon, prox)
+            self.subs.append(rospy.Subscriber(vicon, TransformStamped, self.on_hand, callback_args=spec.name,
+                                              queue_size=5, tcp_nodelay=True))
+            self.proximity_subs[spec.name] = rospy.Subscriber(prox, Bool, self.on_proximity, callback_args=spec.name,
+                                                              queue_size=20)
+            self.subs.append(self.proximity_subs[spec.name])
         self.driver = dict(contract.DRIVER_SERVICES, **self.params.driver)   # swarm.yaml overrides the contract
         for i, c in enumerate(self.drones):
             self.subs.append(rospy.Subscriber(contract.vicon_topic(c.name), TransformStamped, self.on_drone,
@@ -102,9 +120,7 @@ class SwarmNode:
                                               self.on_health, callback_args=i, queue_size=10))
             self.subs.append(rospy.Subscriber(contract.drone_vibration_topic(c.id), VibrationCommand,
                                               self.on_vibration, callback_args=i, queue_size=10))
-        self.proximity_sub = rospy.Subscriber(contract.PROXIMITY, Bool, self.on_proximity, queue_size=20)
-        self.subs.append(self.proximity_sub)
-        self._proximity_sources = 0                        # publishers of proximity seen connected
+        self._proximity_sources = {h: 0 for h in self.hands.names}   # publishers of proximity seen connected
         self.subs.append(rospy.Subscriber(contract.CONTACT, Contact, self.on_contact, queue_size=20))
         self.srvs = [
             rospy.Service(contract.TAKEOFF, Trigger, lambda r: self.on_service(EventKind.TAKEOFF_REQUEST)),
@@ -120,6 +136,12 @@ class SwarmNode:
         rospy.loginfo("swarm: %d drones (%s), topology %s, %.0f Hz, setpoints %s, tracking %s; state %s", n,
                       ", ".join(f"{c.name}:{c.finger}" for c in self.drones), self.sup.topology,
                       self.params.rate_hz, follow.setpoint_mode.value, follow.tracking, self.sup.machine.state.value)
+        if self.multi:
+            for h in self.hands.names:
+                sup = self.sup.sessions.get(h)
+                rospy.loginfo("swarm: hand %s (%s, %s): %s", h, *self.hand_topics[h],
+                              f"drones {', '.join(self.names[i] for i in self.sup.index[h])}, topology {sup.topology}"
+                              if sup is not None else "no drones: its pose is an obstacle only")
 
     # ---- configuration --------------------------------------------------------------------------------
     def _load_drones(self, own):
@@ -130,7 +152,18 @@ class SwarmNode:
         n = own.get("n_drones", 0)
         if isinstance(n, bool) or not isinstance(n, int) or n < 0 or n > len(drones):
             raise ConfigError(path, "~n_drones", f"must be an integer 0..{len(drones)} (0: all), got {n!r}")
+        self._swarm_config = cfg
         return drones[:n] if n else drones
+
+    def _load_hands(self, own):
+        """config/hands.yaml (~hands_yaml); without one, the one default hand tracked as swarm.yaml's
+        hand_subject. Every drone's hand must exist and serve one of its fingers."""
+        path = own.get("hands_yaml") or ""
+        if not isinstance(path, str):
+            raise ConfigError("rosparam", "~hands_yaml", f"must be a path (or empty), got {path!r}")
+        hands = load_hands(path) if path else Hands("defaults", (HandSpec(DEFAULT_HAND, self.params.hand_subject),))
+        check_drones(hands, self._swarm_config)
+        return hands
 
     # ---- inputs (rospy threads) -------------------------------------------------------------------------
     def _warn_every(self, key, period_s, text):
@@ -150,11 +183,11 @@ class SwarmNode:
         t = msg.transform.translation
         return (t.x, t.y, t.z)
 
-    def on_hand(self, msg):
-        p = self._pose(msg, contract.vicon_topic(self.params.hand_subject))
+    def on_hand(self, msg, hand):
+        p = self._pose(msg, self.hand_topics[hand][0])
         if p is not None:
             with self.lock:
-                self.sup.set_hand(p, rospy.get_time())
+                self.sup.set_hand(hand, p, rospy.get_time())
 
     def on_drone(self, msg, i):
         p = self._pose(msg, contract.vicon_topic(self.names[i]))
@@ -162,30 +195,33 @@ class SwarmNode:
             with self.lock:
                 self.sup.set_drone(i, p, rospy.get_time())
 
-    def on_proximity(self, msg):
+    def on_proximity(self, msg, hand):
         v = bool(msg.data)
-        if v == self._proximity:
+        if v == self._proximity[hand]:
             return
-        self._proximity = v
+        self._proximity[hand] = v
         with self.lock:
-            self.sup.post(Event(EventKind.PROXIMITY_ENTER if v else EventKind.PROXIMITY_LEAVE), rospy.get_time())
+            self.sup.post(Event(EventKind.PROXIMITY_ENTER if v else EventKind.PROXIMITY_LEAVE), rospy.get_time(),
+                          hand)
 
     def watch_proximity_source(self):
         """Proximity is sent on change only, so there is nothing to time out; but its publisher can go: Unity
         disconnects from the bridge (which then drops the client's publishers) or the sim node dies. If the
         last one goes while proximity is true, nobody will ever say false: treat it as false now, so the
         session ends after the grace period instead of following forever. Called every tick."""
-        n = self.proximity_sub.get_num_connections()
-        gone = n == 0 and self._proximity_sources > 0
-        self._proximity_sources = n
-        if gone and self._proximity:
-            rospy.logwarn("swarm: the last publisher of %s went away (Unity disconnected?) while proximity was "
-                          "true: treating it as false, the session ends after the %.1f s grace period",
-                          contract.PROXIMITY, self.params.machine.grace_s)
-            self.on_proximity(Bool(False))
+        for hand, sub in self.proximity_subs.items():
+            n = sub.get_num_connections()
+            gone = n == 0 and self._proximity_sources[hand] > 0
+            self._proximity_sources[hand] = n
+            if gone and self._proximity[hand]:
+                rospy.logwarn("swarm: the last publisher of %s went away (Unity disconnected?) while proximity was "
+                              "true: treating it as false, the session ends after the %.1f s grace period",
+                              self.hand_topics[hand][1], self.params.machine.grace_s)
+                self.on_proximity(Bool(False), hand)
 
     def on_contact(self, msg):
-        why = contact_problem(msg)
+        why = contact_problem(msg) or (f"unknown hand {msg.hand!r} (hands: {', '.join(self.hands.names)})"
+                                       if self.hands.get(msg.hand) is None else "")
         if why:
             self.rejected["contact"] += 1
             self._warn_every(("contact", why.split(" ")[0]), 1.0,
@@ -193,8 +229,12 @@ class SwarmNode:
                              f"({self.rejected['contact']} ignored so far)")
             return
         self.contacts += 1
-        rospy.loginfo("swarm: contact %s surface=%s direction=%s in %s", "BEGIN" if msg.event == Contact.BEGIN
-                      else "END", msg.surface, msg.direction or "(from velocity)", self.sup.machine.state.value)
+        hand = self.hands.resolve(msg.hand)
+        sup = self.sup.sessions.get(hand)
+        state = (sup.machine.state.value if sup is not None else "IDLE")
+        rospy.loginfo("swarm: contact %s surface=%s direction=%s in %s%s", "BEGIN" if msg.event == Contact.BEGIN
+                      else "END", msg.surface, msg.direction or "(from velocity)", state,
+                      f" (hand {hand})" if self.multi else "")
 
     def on_health(self, msg, i):
         ev = []
@@ -228,8 +268,12 @@ class SwarmNode:
         self._after(out)
         after = out.state
         if out.transitions:
-            return TriggerResponse(success=True, message=f"{before.value} -> {after.value}")
-        why = "; ".join(out.log) or f"nothing to do in {after.value}"
+            if not self.multi:
+                return TriggerResponse(success=True, message=f"{before.value} -> {after.value}")
+            return TriggerResponse(success=True, message="; ".join(f"{h}: {a.value} -> {b.value}"
+                                                                   for h, a, b, _ in out.transitions))
+        why = "; ".join(line if not self.multi else f"{h}: {line}" for h, line in out.log) \
+            or f"nothing to do in {after.value}"
         # A takeoff refused because mocap is stale is still armed; say so honestly (not a success).
         return TriggerResponse(success=False, message=why)
 
@@ -250,6 +294,8 @@ class SwarmNode:
             return drv["emergency_service"]
         if a.kind == DriverKind.TAKEOFF_DRONE:
             return drv["drone_takeoff_service"].format(name=self.names[a.drone])
+        if a.kind == DriverKind.EMERGENCY_DRONE:
+            return contract.drone_service(self.names[a.drone], "emergency")
         return drv["drone_land_service"].format(name=self.names[a.drone])
 
     def call_driver(self, a, timeout_s=5.0) -> bool:
@@ -272,12 +318,12 @@ class SwarmNode:
 
     def _after(self, out):
         """Log transitions and hand driver actions to the worker (an emergency stop goes at once)."""
-        for frm, to, why in out.transitions:
-            rospy.loginfo(f"swarm: {frm.value} -> {to.value} ({why})")
-        for line in out.log:
-            rospy.loginfo(f"swarm: {line}")
+        for hand, frm, to, why in out.transitions:
+            rospy.loginfo(f"swarm: {hand + ': ' if self.multi else ''}{frm.value} -> {to.value} ({why})")
+        for hand, line in out.log:
+            rospy.loginfo(f"swarm: {hand + ': ' if self.multi else ''}{line}")
         for a in out.driver_actions:
-            if a.kind == DriverKind.EMERGENCY_STOP:
+            if a.kind in (DriverKind.EMERGENCY_STOP, DriverKind.EMERGENCY_DRONE):
                 threading.Thread(target=self.call_driver, args=(a, 1.0), daemon=True).start()
             else:
                 self._driver_q.put(a)
@@ -321,12 +367,12 @@ class SwarmNode:
         if sp is None:
             return
         stamp = rospy.Time.now()
-        mode = DroneCommand.FULL_STATE if sp.mode is SetpointMode.FULL_STATE else DroneCommand.POSITION
         for i in np.flatnonzero(out.commanded):
             m = DroneCommand()
             m.header.stamp = stamp
             m.header.frame_id = "world"
-            m.mode = mode
+            m.mode = DroneCommand.FULL_STATE if (out.modes[i] or sp.mode) is SetpointMode.FULL_STATE \
+                else DroneCommand.POSITION
             m.position = Point(*sp.position[i])
             m.velocity = Vector3(*sp.velocity[i])
             m.acceleration = Vector3(*sp.acceleration[i])
@@ -349,7 +395,7 @@ class SwarmNode:
         sp = out.setpoints
         for i, c in enumerate(self.drones):
             d = DroneState()
-            d.name, d.id, d.finger = c.name, c.id, c.finger
+            d.name, d.id, d.finger, d.hand = c.name, c.id, c.finger, self.drone_hands[i]
             d.position = Point(*finite_vec(out.drone_pos[i]))
             d.velocity = Vector3(*finite_vec(out.drone_vel[i]))
             if sp is not None and out.commanded[i]:
@@ -374,7 +420,30 @@ class SwarmNode:
             m.drones.append(d)
         m.min_drone_separation_m = finite_or(out.min_drone_separation_m)
         m.min_hand_separation_m = finite_or(out.min_hand_separation_m)
+        m.hands = [self._hand_msg(h, r, out) for h, r in out.hands]
         return m
+
+    def _hand_msg(self, name, r, out):
+        """One hand's session (r: its TickResult; None for a hand without drones, or on a service tick)."""
+        hs = HandState()
+        hs.name = name
+        sup = self.sup.sessions.get(name)
+        hs.drones = [self.names[i] for i in self.sup.index[name]]
+        hs.hand.orientation.w = 1.0
+        if sup is not None:
+            hs.state = sup.machine.state.value
+            hs.state_age_s = finite_or(out.now_s - sup.machine.since_s)
+            hs.topology, hs.last_event = sup.topology, sup.machine.last_event
+        else:
+            hs.state, hs.topology = SwarmState.IDLE.value, ""
+        if r is not None:
+            hs.hand_valid = r.hand_valid
+            hs.hand.position = Point(*finite_vec(r.hand_pos))
+            hs.hand_velocity = Vector3(*finite_vec(r.hand_vel))
+        elif self.sup.hand_pos.get(name) is not None:
+            hs.hand.position = Point(*finite_vec(self.sup.hand_pos[name]))
+        hs.min_hand_separation_m = finite_or(out.hand_min_separation_m.get(name, math.nan))
+        return hs
 
     # ---- shutdown --------------------------------------------------------------------------------------
     def shutdown(self):
@@ -382,9 +451,11 @@ class SwarmNode:
         if self._closing:
             return
         self._closing = True
-        state = self.sup.machine.state
-        if state in (SwarmState.TAKEOFF, SwarmState.APPROACH, SwarmState.FOLLOW, SwarmState.HOLD):
-            rospy.logwarn(f"swarm: shutting down in {state.value}: landing the swarm")
+        flying = [h for h, s in self.sup.sessions.items() if s.machine.state in FLYING]
+        if flying:
+            state = ", ".join(f"{h} {self.sup.sessions[h].machine.state.value}" for h in flying) if self.multi \
+                else self.sup.machine.state.value
+            rospy.logwarn(f"swarm: shutting down in {state}: landing the swarm")
             from dandelion.core.supervisor import DriverAction
             self.call_driver(DriverAction(DriverKind.LAND, "swarm node shutdown"), timeout_s=2.0)
         self._driver_q.put(None)
