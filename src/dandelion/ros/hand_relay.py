@@ -8,10 +8,15 @@ with a throttled warning: a bad input never reaches the controllers.
 Stamps: Unity stamps with its own machine's clock, which need not agree with the ROS machine's, so the
 relay stamps each pose with the time it received it (``~stamp: receive``, the default). ``~stamp: source``
 keeps the incoming stamp (a source on the ROS clock); a zero stamp is then replaced by the receive time.
+
+Several hands (config/hands.yaml): ~hands_yaml and ~hand (a hand's name) relay that hand's Unity pose topic to
+its mocap subject's vicon topic (dandelion.ros.contract.hand_topics); one relay per hand. ~input and ~subject
+still override.
 """
 import rospy
 from geometry_msgs.msg import PoseStamped, TransformStamped
 
+from dandelion.hands import load_hands
 from dandelion.mocap.frame import pose_problem as frame_pose_problem
 from dandelion.ros import contract
 
@@ -31,7 +36,13 @@ STAMP_CHOICES = ("receive", "source")
 
 class HandRelay:
     def __init__(self):
-        self.subject = rospy.get_param("~subject", contract.HAND_SUBJECT)
+        hands = load_hands(rospy.get_param("~hands_yaml", "") or "")
+        spec = hands.get(rospy.get_param("~hand", "") or "")
+        if spec is None:
+            raise ValueError(f"~hand {rospy.get_param('~hand')!r} is not a hand of {hands.source} "
+                             f"({', '.join(hands.names)})")
+        _, pose_topic, _ = contract.hand_topics(spec, spec.name == hands.default.name)
+        self.subject = rospy.get_param("~subject", spec.mocap_subject)
         self.frame_id = rospy.get_param("~frame_id", "world")
         self.stamp = rospy.get_param("~stamp", "receive")
         if self.stamp not in STAMP_CHOICES:
@@ -41,7 +52,7 @@ class HandRelay:
         self.dropped = 0
         self.relayed = 0
         self.pub = rospy.Publisher(contract.vicon_topic(self.subject), TransformStamped, queue_size=10)
-        self.sub = rospy.Subscriber(rospy.get_param("~input", contract.HAND_POSE), PoseStamped,
+        self.sub = rospy.Subscriber(rospy.get_param("~input", pose_topic), PoseStamped,
                                     self.on_pose, queue_size=10)
 
     def on_pose(self, msg: PoseStamped):
@@ -70,5 +81,9 @@ class HandRelay:
 
 def main():
     rospy.init_node("hand_relay")
-    HandRelay()
+    try:
+        HandRelay()
+    except ValueError as exc:
+        rospy.logfatal(f"hand_relay: {exc}")
+        raise SystemExit(2)
     rospy.spin()

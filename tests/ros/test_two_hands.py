@@ -1,0 +1,131 @@
+#!/usr/bin/env python3
+"""rostest: both hands, ten software Crazyflies (five per hand) through cflib, the crazyflie node and the swarm
+node's per-hand sessions, the two-hand script (dandelion.sim.session.two_hands): the right hand comes and
+touches alone, the left comes and touches alone, both touch at once, the right leaves while the left stays,
+then the left leaves. Asserted from /dandelion/state's hands[]: each hand's own session sequence; both hands
+followed at once, each by its own drones; the right hand's drones landed while the left hand's kept
+following; every contact named its hand; the separations held (all drones, both hands); all landed."""
+import math
+import unittest
+
+import numpy as np
+import rospy
+import rostest
+
+from dandelion.msg import VibrationEdge
+from swarm_watch import SwarmWatch, min_valid
+
+RIGHT = [f"cf{i}" for i in range(1, 6)]
+LEFT = [f"cf{i}" for i in range(6, 11)]
+EXPECTED = ["IDLE", "TAKEOFF", "APPROACH", "FOLLOW", "LAND", "IDLE"]
+
+
+def hand(m, name):
+    return next(h for h in m.hands if h.name == name)
+
+
+def session_sequence(states, name):
+    """A hand's state changes, and how many holds: a hold on a stall of the loaded host (HOLD, then back to
+    where it was, through APPROACH once it followed) is counted apart, not as a new phase."""
+    seq = [hand(m, name).state for m in states]
+    holds = sum(1 for a, b in zip(seq, seq[1:]) if b == "HOLD" and a != "HOLD")
+
+    def collapse(xs):
+        return [x for i, x in enumerate(xs) if i == 0 or x != xs[i - 1]]
+    clean = collapse([s for s in seq if s != "HOLD"])
+    resumed = []
+    for s in clean:
+        if s == "APPROACH" and "FOLLOW" in resumed and "LAND" not in resumed:
+            continue
+        resumed.append(s)
+    return collapse(resumed), holds
+
+
+class TwoHandsTest(unittest.TestCase):
+    def test_two_hands_session(self):
+        w = SwarmWatch(10)
+        edges = []
+        rospy.Subscriber("/sim/vibration", VibrationEdge, lambda m: edges.append((rospy.get_time(), m)),
+                         queue_size=500)
+        w.wait_state("IDLE", 90)
+        def over():
+            with w.lock:
+                states = [m for _, m in w.states if len(m.hands) == 2]
+            return all(session_sequence(states, h)[0][-2:] == ["LAND", "IDLE"] for h in ("right", "left"))
+        w.wait(over, 200, "both hands' sessions over")
+        w.wait(w.all_landed, 20, "every drone landed with motors off")
+        states = [m for _, m in w.states if len(m.hands) == 2]
+        self.assertEqual([h.name for h in states[-1].hands], ["right", "left"])
+        self.assertEqual(list(hand(states[-1], "right").drones), RIGHT)
+        self.assertEqual(list(hand(states[-1], "left").drones), LEFT)
+        for name in ("right", "left"):
+            seq, holds = session_sequence(states, name)
+            rospy.loginfo(f"two_hands: {name} sequence {seq}, {holds} hold(s) on stale mocap")
+            self.assertEqual(seq, EXPECTED, name)
+        # The top-level fields describe the default (right) hand.
+        self.assertTrue(all(m.state == hand(m, "right").state for m in states))
+        self.assertTrue(all(d.hand == ("right" if d.name in RIGHT else "left") for d in states[-1].drones))
+
+        # Both hands followed at once, each by its own drones (over its hand, in the formation's height).
+        both = [m for m in states if hand(m, "right").state == "FOLLOW" and hand(m, "left").state == "FOLLOW"]
+        both_s = both[-1].header.stamp.to_sec() - both[0].header.stamp.to_sec() if both else 0.0
+        self.assertGreater(both_s, 3.0, "both hands followed at once for the touch together")
+        for m in both[len(both) // 2:]:
+            for name, drones in (("right", RIGHT), ("left", LEFT)):
+                hp = hand(m, name).hand.position
+                for d in m.drones:
+                    if d.name in drones:
+                        self.assertLess(math.hypot(d.position.x - hp.x, d.position.y - hp.y), 0.5, (name, d.name))
+                        self.assertGreater(d.position.z, hp.z + 0.1, (name, d.name))
+
+        # The right hand left: its drones landed while the left hand's kept following.
+        right_down = [m for m in states if hand(m, "right").state == "IDLE" and hand(m, "left").state == "FOLLOW"
+                      and m.header.stamp.to_sec() > both[-1].header.stamp.to_sec()]
+        self.assertTrue(right_down, "the right hand's session ended while the left hand's followed")
+        m = right_down[-1]
+        z = {d.name: d.position.z for d in m.drones}
+        self.assertTrue(all(z[n] < 0.1 for n in RIGHT), z)
+        self.assertTrue(all(z[n] > 0.5 for n in LEFT), z)
+
+        # Separations over every drone and both hands, throughout.
+        dmin = rospy.get_param("/swarm/safety/min_drone_separation_m")
+        hmin = rospy.get_param("/swarm/safety/min_hand_separation_m")
+        dd = min_valid(m.min_drone_separation_m for m in states)
+        dh = min_valid(m.min_hand_separation_m for m in states)
+        per_hand = {n: min_valid(hand(m, n).min_hand_separation_m for m in states) for n in ("right", "left")}
+        rospy.loginfo(f"two_hands: min drone-drone {dd:.3f} m (limit {dmin}), min drone-hand {dh:.3f} m (limit "
+                      f"{hmin}), per hand {per_hand}; both hands followed for {both_s:.1f} s")
+        # On true positions the fault campaign's bounds (docs/safety.md): the setpoint limits less 5 cm.
+        self.assertGreater(dd, dmin - 0.05)
+        self.assertGreater(dh, hmin - 0.05)
+        self.assertTrue(all(v > hmin - 0.05 for v in per_hand.values()), per_hand)
+
+        # Every contact named its hand: right soft-forward and elastic-right, left rigid-backward, elastic-left
+        # and soft-right (BEGIN and END each).
+        by_hand = {}
+        for c in w.contacts:
+            by_hand.setdefault(c.hand, []).append((c.event, c.surface, c.direction))
+        self.assertEqual(sorted(by_hand), ["left", "right"])
+        self.assertEqual([s for e, s, _ in by_hand["right"] if e == 0], ["soft", "elastic"])
+        self.assertEqual([s for e, s, _ in by_hand["left"] if e == 0], ["rigid", "elastic", "soft"])
+        self.assertEqual(len(w.logged("swarm", "malformed")), 0)
+
+        if rospy.get_param("~check_haptics_routing", False):
+            # Each hand's contacts are rendered on that hand's drones only.
+            begins = [(c.header.stamp.to_sec(), c.hand) for c in w.contacts if c.event == 0]
+            for t0, name in begins:
+                others = LEFT if name == "right" else RIGHT
+                on = [m.drone for t, m in edges if m.on and t0 <= t <= t0 + 0.8]
+                self.assertTrue(on, (name, t0))
+                self.assertFalse([d for d in on if d in others and not self._other_touching(begins, t0, name)],
+                                 (name, t0, on))
+
+    @staticmethod
+    def _other_touching(begins, t0, name):
+        """The other hand began a contact within 1 s of t0 (the touch together)."""
+        return any(h != name and abs(t - t0) < 1.0 for t, h in begins)
+
+
+if __name__ == "__main__":
+    rospy.init_node("test_two_hands")
+    rostest.rosrun("dandelion", "two_hands", TwoHandsTest)
