@@ -52,3 +52,19 @@ def test_a_health_topic_key_left_in_the_yaml_stops_the_node_saying_what_to_do(ro
     p = run_node(roscore, d)
     assert p.returncode == 2, p.stdout
     assert "driver.drone_health_topic: is no longer configurable" in p.stdout and "delete the key" in p.stdout
+
+
+def test_a_hand_section_for_an_unknown_hand_stops_the_node_naming_it(roscore):
+    """swarm.yaml's hands: is checked against the node's hands (~hands_yaml; none: the one default hand)."""
+    d = good()
+    d["hands"] = {"left": {"topology": "ring"}}
+    p = run_node(roscore, d)
+    assert p.returncode == 2, p.stdout
+    assert "hands.left: unknown hand 'left'" in p.stdout, p.stdout
+    d = good()
+    d["hands"] = {"left": {"formation": {"offsets_m": [[0.1, 0.3]]}}}
+    d["hands_yaml"] = os.path.join(ROOT, "config", "hands_2.yaml")
+    d["crazyflies_yaml"] = os.path.join(ROOT, "config", "sim", "crazyflies_10.yaml")
+    p = run_node(roscore, d)
+    assert p.returncode == 2 and "hands.left.formation" in p.stdout and "1 offsets given for 5 drones" in p.stdout, \
+        p.stdout

@@ -392,3 +392,11 @@ def test_the_two_hand_script_meets_at_barriers_on_either_hand_s_state():
     assert on[0].value and on[0].t_s <= cl.t_s
     with pytest.raises(ValueError, match="hand must be"):
         build("two_hands", hand="middle")
+
+
+def test_a_hand_formation_of_the_wrong_size_names_the_key():
+    params = SwarmParams.from_dict({}, "swarm.yaml")
+    per, configured = parse_hand_sections(params, {"left": {"formation": {"offsets_m": [[0.1, 0.3]]}}}, HANDS,
+                                          "swarm.yaml")
+    with pytest.raises(ConfigError, match=r"hands\.left\.formation.*5 drones"):
+        HandsSupervisor(params, HANDS, DRONE_HANDS, names=NAMES, hand_params=per, formation_configured=configured)

@@ -122,7 +122,11 @@ class HandsSupervisor:
                 self.sessions[h] = Supervisor(p, len(idx), now_s=now_s, names=sub_names, factory=factory)
             else:
                 spec = hands.get(h)
-                off = hand_offsets(p, len(idx), spec.side, h in formation_configured)
+                try:
+                    off = hand_offsets(p, len(idx), spec.side, h in formation_configured)
+                except ValueError as exc:
+                    raise ConfigError(p.source, f"hands.{h}.formation" if h in formation_configured else "formation",
+                                      f"hand {h!r} has {len(idx)} drones: {exc}") from None
                 self.sessions[h] = Supervisor(p, len(idx), now_s=now_s, names=sub_names, offsets=off,
                                               factory=factory or _SessionFactory())
         if not self.sessions:
