@@ -14,8 +14,8 @@
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
-  <arg name="script" default="demo"
-       doc="session script: short | demo | patterns (all 12 contacts) | hand_dropout | square | circle | hold"/>
+  <arg name="script" default="$(eval 'two_hands' if int(hands) == 2 else 'demo')"
+       doc="session script: short | demo | patterns (all 12 contacts) | hand_dropout | square | circle | hold | two_hands (hands:=2: each hand alone, both at once, one leaves; the default then)"/>
   <arg name="hand" default="true"
        doc="run the scripted hand and Unity side; false: a client (Unity) drives them, its /dandelion/hand relayed to /vicon/hand/hand"/>
   <arg name="object_m" default="[-0.5, 0.0, 0.7]" doc="where the scripted hand meets the object (m, world)"/>
@@ -64,14 +64,29 @@
     <arg name="hands_yaml" value="$(eval '' if hands_yaml == find('dandelion') + '/config/hands.yaml' else hands_yaml)"/>
   </include>
 
+  <!-- One scripted hand per hand (hands:=2: config/hands_2.yaml's right and left); with two, each waits for its
+       drones' links before its script starts. -->
   <node if="$(arg hand)" pkg="dandelion" type="hand_source" name="hand_source" output="screen">
     <param name="script" value="$(arg script)"/>
     <rosparam param="object_m" subst_value="true">$(arg object_m)</rosparam>
     <param name="hands_yaml" value="$(arg hands_yaml)"/>
+    <param name="wait_links_s" value="$(eval 60 if int(hands) == 2 else 0)"/>
   </node>
-  <!-- hand:=false: the client's hand (Unity's HandPosePublisher) becomes the vicon_bridge hand subject. -->
+  <node if="$(eval hand and int(hands) == 2)" pkg="dandelion" type="hand_source" name="hand_source_left" output="screen">
+    <param name="script" value="$(arg script)"/>
+    <rosparam param="object_m" subst_value="true">$(arg object_m)</rosparam>
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
+    <param name="hand" value="left"/>
+    <param name="wait_links_s" value="60"/>
+  </node>
+  <!-- hand:=false: the client's hand (Unity's HandPosePublisher) becomes the vicon_bridge hand subject; hands:=2:
+       also /dandelion/left/hand becomes the left hand's subject. -->
   <node unless="$(arg hand)" pkg="dandelion" type="hand_relay" name="hand_relay" output="screen">
     <param name="hands_yaml" value="$(arg hands_yaml)"/>
+  </node>
+  <node if="$(eval not hand and int(hands) == 2)" pkg="dandelion" type="hand_relay" name="hand_relay_left" output="screen">
+    <param name="hands_yaml" value="$(arg hands_yaml)"/>
+    <param name="hand" value="left"/>
   </node>
 
   <node if="$(arg haptics)" pkg="dandelion" type="haptics" name="haptics" output="screen">

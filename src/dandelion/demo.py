@@ -49,15 +49,17 @@ def stop(proc, timeout_s=30.0):
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m dandelion.demo", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--script", default="demo")
+    ap.add_argument("--script", default=None, help="default: demo (one hand), two_hands (--hands 2)")
     ap.add_argument("--topology", default="star")
     ap.add_argument("--out", default="out/demo")
     ap.add_argument("--n-drones", type=int, default=3, help="config/sim/crazyflies_N.yaml: 1..6 or 10")
     ap.add_argument("--hands", type=int, default=1, choices=(1, 2), help="1: config/hands.yaml, 2: hands_2.yaml")
     a = ap.parse_args(argv)
-    from dandelion.sim.session import SCRIPTS
-    if a.script not in SCRIPTS:
-        print(f"error: unknown --script {a.script!r} (known: {', '.join(SCRIPTS)})", file=sys.stderr)
+    from dandelion.sim.session import HAND_SCRIPTS, SCRIPTS
+    if a.script is None:
+        a.script = "two_hands" if a.hands == 2 else "demo"
+    if a.script not in SCRIPTS + HAND_SCRIPTS:
+        print(f"error: unknown --script {a.script!r} (known: {', '.join(SCRIPTS + HAND_SCRIPTS)})", file=sys.stderr)
         return 2
     out = os.path.abspath(os.path.join(a.out, time.strftime("%Y%m%d-%H%M%S")))
     bag_dir = os.path.join(out, "bag")
