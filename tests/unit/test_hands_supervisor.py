@@ -20,7 +20,7 @@ from dandelion.drivers.config import load_crazyflies
 from dandelion.hands import ONE_HAND, load_hands
 from dandelion.sim.session import ScriptClock, build
 
-from test_supervisor import DT, START, Plant
+from test_supervisor import DT, START, Plant, carry_out
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", ".."))
 HANDS = load_hands(os.path.join(ROOT, "config", "hands_2.yaml"))
@@ -37,25 +37,6 @@ def make(overrides=None, rate_hz=1.0 / DT):
     cfg.update(overrides or {})
     params = SwarmParams.from_dict(cfg, "test")
     return HandsSupervisor(params, HANDS, DRONE_HANDS, now_s=0.0, names=NAMES)
-
-
-def carry_out(actions, plant, t, log=None):
-    for a in actions:
-        if log is not None:
-            log.append((t, a))
-        if a.kind == DriverKind.TAKEOFF:
-            plant.takeoff(t)
-        elif a.kind == DriverKind.TAKEOFF_DRONE:
-            plant.takeoff(t, a.drone)
-        elif a.kind == DriverKind.LAND:
-            plant.land(t)
-        elif a.kind == DriverKind.LAND_DRONE:
-            plant.land(t, a.drone)
-        elif a.kind == DriverKind.EMERGENCY_STOP:
-            plant.stop()
-        elif a.kind == DriverKind.EMERGENCY_DRONE:
-            plant.dyn.motors_on[a.drone] = False
-            plant.plan[a.drone] = None
 
 
 def step_plant(plant, out, t, dt):
@@ -194,21 +175,35 @@ def test_separations_hold_across_hands_throughout(two_hand_session):
             assert np.linalg.norm(sp[c] - hp[h], axis=1).min() >= sf.min_hand_separation_m - 1e-6
 
 
-def _fly_both(sup, plant, hands_at, t_end, dt=DT):
-    """Both hands still at hands_at {hand: (3,)}, proximity on for both; returns the last result."""
+def _fly(sup, plant, hands_at, t_end, near=None, watch=None):
+    """The hands still at hands_at {hand: (3,)}, proximity on for the hands in ``near`` (default: all), for
+    t_end s; watch(out) after every tick. Returns (last result, time)."""
     t, out = 0.0, None
-    for h in HANDS.names:
+    for h in (near or hands_at):
         sup.post(Event(EventKind.PROXIMITY_ENTER), 0.0, h)
     while t < t_end:
-        t = round(t + dt, 6)
+        t = round(t + DT, 6)
         for h, p in hands_at.items():
             sup.set_hand(h, p, t)
         for i in range(sup.n):
             sup.set_drone(i, plant.dyn.position[i].copy(), t)
         out = sup.tick(t)
         carry_out(out.driver_actions, plant, t)
-        step_plant(plant, out, t, dt)
+        step_plant(plant, out, t, DT)
+        if watch is not None:
+            watch(out)
     return out, t
+
+
+def _both_following(right_y=-0.45, left_y=0.45, t_end=6.0):
+    """Both hands still at x -0.5, z 0.7 (y given), proximity on for both, the approach cut to 1 s; returns
+    (supervisor, plant, last result, time) once both follow."""
+    sup = make({"machine": {"approach_timeout_s": 1.0}})
+    plant = Plant(PADS)
+    out, t = _fly(sup, plant, {"right": np.array([-0.5, right_y, 0.7]), "left": np.array([-0.5, left_y, 0.7])},
+                  t_end)
+    assert [r.state for _, r in out.hands] == [S.FOLLOW, S.FOLLOW]
+    return sup, plant, out, t
 
 
 def test_a_drone_whose_point_lies_in_the_other_hand_is_held_outside_it():
@@ -218,35 +213,22 @@ def test_a_drone_whose_point_lies_in_the_other_hand_is_held_outside_it():
     # The left hand sits where the right hand's thumb drone should be (its offset (0.2, 0.3, 0.3) on the arc).
     thumb_point = right + sup.sessions["right"].offsets[0]
     left = thumb_point + np.array([0.0, 0.0, -0.05])
-    sup.set_hand("left", left, 0.0)
-    sup.post(Event(EventKind.PROXIMITY_ENTER), 0.0, "right")
-    t, out = 0.0, None
-    closest = math.inf
-    while t < 12.0:
-        t = round(t + DT, 6)
-        sup.set_hand("right", right, t)
-        sup.set_hand("left", left, t)
-        for i in range(sup.n):
-            sup.set_drone(i, plant.dyn.position[i].copy(), t)
-        out = sup.tick(t)
-        carry_out(out.driver_actions, plant, t)
-        step_plant(plant, out, t, DT)
+    closest = [math.inf]
+
+    def watch(out):
         if out.setpoints is not None and out.commanded[0]:
-            closest = min(closest, float(np.linalg.norm(out.setpoints.position[0] - left)))
+            closest[0] = min(closest[0], float(np.linalg.norm(out.setpoints.position[0] - left)))
+    out, _ = _fly(sup, plant, {"right": right, "left": left}, 12.0, near=("right",), watch=watch)
     assert out.hands[0][1].state is S.FOLLOW and out.hands[1][1].state is S.IDLE
     r = sup.params.control.safety.min_hand_separation_m
-    assert closest >= r - 1e-6                              # never a setpoint inside the other hand
+    assert closest[0] >= r - 1e-6                           # never a setpoint inside the other hand
     assert np.linalg.norm(plant.dyn.position[0] - left) > r - 0.03
     assert any("from hand 2" in v for v in out.violations)  # and it says so
 
 
 def test_drones_of_both_hands_keep_apart_when_the_hands_come_close():
-    sup = make({"machine": {"approach_timeout_s": 1.0}})
-    plant = Plant(PADS)
     # 0.2 m apart: each hand's arc (0.6 m wide) crosses the other's.
-    out, _ = _fly_both(sup, plant, {"right": np.array([-0.5, -0.1, 0.7]), "left": np.array([-0.5, 0.1, 0.7])},
-                       10.0)
-    assert [r.state for _, r in out.hands] == [S.FOLLOW, S.FOLLOW]
+    sup, plant, out, _ = _both_following(-0.1, 0.1, 10.0)
     sp = out.setpoints.position[out.commanded]
     assert out.commanded.all()
     d = np.linalg.norm(sp[:, None] - sp[None], axis=2)
@@ -257,11 +239,7 @@ def test_drones_of_both_hands_keep_apart_when_the_hands_come_close():
 
 
 def test_emergency_stops_every_hand_at_once_and_reset_leaves_it_for_all():
-    sup = make({"machine": {"approach_timeout_s": 1.0}})
-    plant = Plant(PADS)
-    out, t = _fly_both(sup, plant, {"right": np.array([-0.5, -0.45, 0.7]), "left": np.array([-0.5, 0.45, 0.7])},
-                       6.0)
-    assert [r.state for _, r in out.hands] == [S.FOLLOW, S.FOLLOW]
+    sup, plant, out, t = _both_following()
     res = sup.handle(Event(EventKind.EMERGENCY_REQUEST, detail="service"), t)
     assert hand_states(sup) == {"right": "EMERGENCY", "left": "EMERGENCY"}
     assert [a.kind for a in res.driver_actions] == [DriverKind.EMERGENCY_STOP]   # one stop for all
@@ -277,10 +255,7 @@ def test_emergency_stops_every_hand_at_once_and_reset_leaves_it_for_all():
 
 
 def test_a_drone_s_battery_lands_it_within_its_own_hand():
-    sup = make({"machine": {"approach_timeout_s": 1.0}})
-    plant = Plant(PADS)
-    out, t = _fly_both(sup, plant, {"right": np.array([-0.5, -0.45, 0.7]), "left": np.array([-0.5, 0.45, 0.7])},
-                       6.0)
+    sup, plant, out, t = _both_following()
     sup.post(Event(EventKind.BATTERY_CRITICAL, drone=7, detail="cf8: 3.0 V"), t)
     out = sup.tick(t + DT)
     assert sup.sessions["left"].machine.active == frozenset({0, 1, 3, 4})     # local index 2 = swarm index 7

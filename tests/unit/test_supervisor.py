@@ -84,6 +84,26 @@ class Plant:
         self.dyn.step(DT, self.ref, self.vref, self.aff)
 
 
+def carry_out(actions, plant, t, log=None):
+    """Do what the driver actions ask of the plant (the crazyflie node's services); log: (t, action) appended."""
+    for a in actions:
+        if log is not None:
+            log.append((t, a))
+        if a.kind == DriverKind.TAKEOFF:
+            plant.takeoff(t)
+        elif a.kind == DriverKind.TAKEOFF_DRONE:
+            plant.takeoff(t, a.drone)
+        elif a.kind == DriverKind.LAND:
+            plant.land(t)
+        elif a.kind == DriverKind.LAND_DRONE:
+            plant.land(t, a.drone)
+        elif a.kind == DriverKind.EMERGENCY_STOP:
+            plant.stop()
+        elif a.kind == DriverKind.EMERGENCY_DRONE:
+            plant.dyn.motors_on[a.drone] = False
+            plant.plan[a.drone] = None
+
+
 def run_session(script="short", topology="star", overrides=None, faults=None, t_max=120.0, mode="full_state"):
     cfg = {"topology": topology, "follow": {"setpoint_mode": mode}}
     cfg.update(overrides or {})
@@ -117,18 +137,7 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
             faults["fault"][1](sup, plant, t)
             faults.pop("fault")
         out = sup.tick(t)
-        for a in out.driver_actions:
-            log["actions"].append((t, a))
-            if a.kind == DriverKind.TAKEOFF:
-                plant.takeoff(t)
-            elif a.kind == DriverKind.TAKEOFF_DRONE:
-                plant.takeoff(t, a.drone)
-            elif a.kind == DriverKind.LAND:
-                plant.land(t)
-            elif a.kind == DriverKind.LAND_DRONE:
-                plant.land(t, a.drone)
-            elif a.kind == DriverKind.EMERGENCY_STOP:
-                plant.stop()
+        carry_out(out.driver_actions, plant, t, log["actions"])
         if out.setpoints is not None:
             assert np.all(np.isfinite(out.setpoints.position[out.commanded]))
             for i in np.flatnonzero(out.commanded):
