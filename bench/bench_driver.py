@@ -202,7 +202,7 @@ def ros_latency(master, n, seconds, n_radios=1):
     import yaml
     import rospy
     from geometry_msgs.msg import TransformStamped
-    from std_srvs.srv import Trigger
+    from dandelion.srv import Land, Takeoff
     from dandelion.msg import DroneCommand
     from dandelion.ros import contract
     from dandelion.ros.waits import wait_for_connections
@@ -239,7 +239,7 @@ def ros_latency(master, n, seconds, n_radios=1):
         if not wait_for_connections(list(mocap.values()) + list(cmd.values()), 20):
             raise RuntimeError("the crazyflie node did not subscribe")
         for k in radios:
-            res = rospy.ServiceProxy(contract.crazyflie_service("takeoff", k), Trigger)()
+            res = rospy.ServiceProxy(contract.crazyflie_service("takeoff", k), Takeoff)(0, 0.0, rospy.Duration(0))
             assert res.success, res.message
         time.sleep(1.5)
         sim.call("clear")
@@ -260,7 +260,7 @@ def ros_latency(master, n, seconds, n_radios=1):
         time.sleep(0.3)
         rec = sim.call("records")
         for k in radios:
-            rospy.ServiceProxy(contract.crazyflie_service("land", k), Trigger)()
+            rospy.ServiceProxy(contract.crazyflie_service("land", k), Land)(0, 0.0, rospy.Duration(0))
         time.sleep(0.5)
     finally:
         for p in reversed(procs):

@@ -83,12 +83,15 @@ def drone_pose_topic(name: str) -> str:
     return f"/{name}/pose"
 
 
-# The crazyflie node's services (std_srvs/Trigger). Per drone, Crazyswarm's names /<name>/takeoff|land|emergency;
-# for all drones, the node's private ~takeoff|~land|~emergency, i.e. /crazyflie/... under the launch files'
-# node name `crazyflie` in the root namespace. One process may serve every drone (`crazyflie`, no ~radio) or
-# each radio its own (`crazyflie_radio<k>` with ~radio k): the same rule names the software Crazyflies' process
-# of each radio (`sim_crazyflies`, `sim_crazyflies_radio<k>`).
-DRONE_SERVICES = ("takeoff", "land", "emergency")
+# The crazyflie node's services, Crazyswarm's names and fields (dandelion/Takeoff, Land, GoTo, UploadTrajectory,
+# StartTrajectory, SetGroupMask, NotifySetpointsStop; emergency is std_srvs/Trigger). Per drone /<name>/<service>;
+# for all drones the node's private ~takeoff|~land|~go_to|~start_trajectory|~emergency, i.e. /crazyflie/... under
+# the launch files' node name `crazyflie` in the root namespace (Crazyswarm's node-level set). One process may
+# serve every drone (`crazyflie`, no ~radio) or each radio its own (`crazyflie_radio<k>` with ~radio k): the same
+# rule names the software Crazyflies' process of each radio (`sim_crazyflies`, `sim_crazyflies_radio<k>`).
+DRONE_SERVICES = ("takeoff", "land", "emergency", "go_to", "upload_trajectory", "start_trajectory",
+                  "set_group_mask", "notify_setpoints_stop")
+NODE_SERVICES = ("takeoff", "land", "emergency", "go_to", "start_trajectory")
 CRAZYFLIE_NODE = "crazyflie"
 SIM_NODE = "sim_crazyflies"
 
@@ -123,8 +126,8 @@ def drone_service(name: str, service: str) -> str:
 def crazyflie_service(service: str, radio=None) -> str:
     """The crazyflie node's service for all its drones: /crazyflie/<service>, or /crazyflie_radio<k>/<service>
     for the process of radio k."""
-    if service not in DRONE_SERVICES:
-        raise ValueError(f"unknown crazyflie node service {service!r} (known: {', '.join(DRONE_SERVICES)})")
+    if service not in NODE_SERVICES:
+        raise ValueError(f"unknown crazyflie node service {service!r} (known: {', '.join(NODE_SERVICES)})")
     return f"/{crazyflie_node_name(radio)}/{service}"
 
 
