@@ -78,14 +78,24 @@ class TwoHandsTest(unittest.TestCase):
                         self.assertLess(math.hypot(d.position.x - hp.x, d.position.y - hp.y), 0.5, (name, d.name))
                         self.assertGreater(d.position.z, hp.z + 0.1, (name, d.name))
 
-        # The right hand left: its drones landed while the left hand's kept following.
-        right_down = [m for m in states if hand(m, "right").state == "IDLE" and hand(m, "left").state == "FOLLOW"
-                      and m.header.stamp.to_sec() > both[-1].header.stamp.to_sec()]
-        self.assertTrue(right_down, "the right hand's session ended while the left hand's followed")
-        m = right_down[-1]
+        # The right hand left: its drones landed while the left hand's stayed with their hand (FOLLOW, or back on
+        # the way to it after a hold on a stall: APPROACH, HOLD; never LAND before the right hand's session ended).
+        after = [m for m in states if m.header.stamp.to_sec() > both[-1].header.stamp.to_sec()]
+        right_idle = next((k for k, m in enumerate(after) if hand(m, "right").state == "IDLE"), None)
+        self.assertIsNotNone(right_idle, "the right hand's session ended")
+        self.assertTrue(all(hand(m, "left").state in ("FOLLOW", "APPROACH", "HOLD") for m in after[:right_idle + 1]),
+                        "the left hand's drones kept following while the right hand's landed")
+        m = after[right_idle]
         z = {d.name: d.position.z for d in m.drones}
         self.assertTrue(all(z[n] < 0.1 for n in RIGHT), z)
         self.assertTrue(all(z[n] > 0.5 for n in LEFT), z)
+        lp = hand(m, "left").hand.position
+        self.assertTrue(all(math.hypot(d.position.x - lp.x, d.position.y - lp.y) < 0.5 for d in m.drones
+                            if d.name in LEFT), "the left hand's drones over the left hand")
+        left_follow_s = sum(1 for x in after[:right_idle + 1] if hand(x, "left").state == "FOLLOW") / max(
+            1, right_idle + 1)
+        rospy.loginfo(f"two_hands: while the right hand left, the left hand's session was in FOLLOW "
+                      f"{100 * left_follow_s:.0f} % of the time")
 
         # Separations over every drone and both hands, throughout.
         dmin = rospy.get_param("/swarm/safety/min_drone_separation_m")
