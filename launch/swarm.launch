@@ -8,7 +8,7 @@
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward | paper | steady (follow.tracking, docs/control.md)"/>
   <arg name="mocap_timeout_s" default="" doc="override swarm.yaml's mocap.timeout_s (sim on a loaded host: 0.5)"/>
-  <arg name="hands_yaml" default="" doc="config/hands.yaml or config/hands_2.yaml; empty: the one default hand"/>
+  <arg name="hands_yaml" default="" doc="config/hands.yaml or config/hands_2.yaml (a session per hand); empty: the one default hand, tracked as swarm.yaml's hand_subject"/>
   <node pkg="dandelion" type="swarm" name="swarm" output="screen" required="true">
     <rosparam file="$(arg swarm_yaml)" command="load"/>
     <param name="topology" value="$(arg topology)"/>

@@ -131,3 +131,11 @@ def test_the_swarm_nodes_driver_requests_take_the_crazyflie_nodes_defaults():
     assert got is Trigger and isinstance(req, Trigger._request_class)
     with pytest.raises(ValueError, match="unknown driver action"):
         driver_request("hover")
+
+
+def test_one_drone_s_emergency_stop_is_a_trigger_too():
+    """Several hands: a hand whose land did not finish stops its own drones (/<name>/emergency, std_srvs/Trigger)."""
+    from std_srvs.srv import Trigger
+    from dandelion.core.supervisor import DriverKind
+    from dandelion.ros.driver_requests import driver_request
+    assert driver_request(DriverKind.EMERGENCY_DRONE)[0] is Trigger
