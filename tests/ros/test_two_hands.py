@@ -12,11 +12,15 @@ import numpy as np
 import rospy
 import rostest
 
+from dandelion.core.formation import formation_offsets
 from dandelion.msg import VibrationEdge
 from swarm_watch import SwarmWatch, min_valid
 
 RIGHT = [f"cf{i}" for i in range(1, 6)]
 LEFT = [f"cf{i}" for i in range(6, 11)]
+# How far in xy a following drone may be from its hand: its formation point's reach plus 0.2 m of lag while the
+# hand moves (the drones lag a moving hand; more on a loaded host).
+REACH_M = float(np.linalg.norm(formation_offsets(len(RIGHT))[:, :2], axis=1).max()) + 0.2
 EXPECTED = ["IDLE", "TAKEOFF", "APPROACH", "FOLLOW", "LAND", "IDLE"]
 
 
@@ -75,7 +79,7 @@ class TwoHandsTest(unittest.TestCase):
                 hp = hand(m, name).hand.position
                 for d in m.drones:
                     if d.name in drones:
-                        self.assertLess(math.hypot(d.position.x - hp.x, d.position.y - hp.y), 0.5, (name, d.name))
+                        self.assertLess(math.hypot(d.position.x - hp.x, d.position.y - hp.y), REACH_M, (name, d.name))
                         self.assertGreater(d.position.z, hp.z + 0.1, (name, d.name))
 
         # The right hand left: its drones landed while the left hand's stayed with their hand (FOLLOW, or back on
@@ -90,7 +94,7 @@ class TwoHandsTest(unittest.TestCase):
         self.assertTrue(all(z[n] < 0.1 for n in RIGHT), z)
         self.assertTrue(all(z[n] > 0.5 for n in LEFT), z)
         lp = hand(m, "left").hand.position
-        self.assertTrue(all(math.hypot(d.position.x - lp.x, d.position.y - lp.y) < 0.5 for d in m.drones
+        self.assertTrue(all(math.hypot(d.position.x - lp.x, d.position.y - lp.y) < REACH_M for d in m.drones
                             if d.name in LEFT), "the left hand's drones over the left hand")
         left_follow_s = sum(1 for x in after[:right_idle + 1] if hand(x, "left").state == "FOLLOW") / max(
             1, right_idle + 1)
@@ -125,8 +129,9 @@ class TwoHandsTest(unittest.TestCase):
             begins = [(c.header.stamp.to_sec(), c.hand) for c in w.contacts if c.event == 0]
             for t0, name in begins:
                 others = LEFT if name == "right" else RIGHT
-                on = [m.drone for t, m in edges if m.on and t0 <= t <= t0 + 0.8]
-                self.assertTrue(on, (name, t0))
+                # The first sweep's onsets within 2 s of the BEGIN's stamp (host stalls here reach 1 s).
+                on = [m.drone for t, m in edges if m.on and t0 <= t <= t0 + 2.0]
+                self.assertTrue(on, (name, t0, len(edges), [round(t - t0, 2) for t, m in edges if m.on][:20]))
                 self.assertFalse([d for d in on if d in others and not self._other_touching(begins, t0, name)],
                                  (name, t0, on))
 

@@ -32,3 +32,13 @@ def test_bad_offsets():
         formation_offsets(1, [(float("nan"), 0)])
     with pytest.raises(ValueError, match="at least one drone"):
         formation_offsets(0)
+
+
+@pytest.mark.parametrize("n", [2, 4, 5])
+def test_up_to_a_hands_five_drones_sit_outside_each_others_repulsion(n):
+    from dandelion.core.params import ApfParams, SafetyParams
+    o = formation_offsets(n)
+    d = np.linalg.norm(o[:, None] - o[None], axis=2) + 10 * np.eye(n)
+    assert d.min() >= ApfParams().radius_m - 1e-9
+    # and every target keeps the hand separation (the hand at the origin) with a margin
+    assert np.linalg.norm(o, axis=1).min() > SafetyParams().min_hand_separation_m + 0.1

@@ -53,10 +53,9 @@ def hand_states(sup):
 
 @pytest.fixture(scope="module")
 def two_hand_session():
-    """The two-hand script, both hands' clocks, 10 drones, 100 Hz. Five drones on a hand's 0.6 m arc are 0.15 m
-    apart, inside the approach field's 0.3 m repulsion radius, so the approach settles short of the 5 cm
-    arrival tolerance: its timeout (4 s here) hands over to FOLLOW, as the state machine says."""
-    sup = make({"machine": {"approach_timeout_s": 4.0}})
+    """The two-hand script, both hands' clocks, 10 drones, 100 Hz. A hand's five drones sit in two staggered rows,
+    each neighbour 0.3 m away (outside the approach field's repulsion), so each approach arrives by itself."""
+    sup = make({})
     dt = 1.0 / sup.params.rate_hz
     plant = Plant(PADS)
     scripts = {h: build("two_hands", hand=h, hands=HANDS.names) for h in HANDS.names}
@@ -137,11 +136,14 @@ def test_both_hands_follow_at_once_each_by_its_own_drones(two_hand_session):
     pos, hands = np.array(log["pos"]), np.array(log["hands"])
     both = [k for k, st in enumerate(log["states"]) if st["right"] is S.FOLLOW and st["left"] is S.FOLLOW]
     assert len(both) > 100
+    from dandelion.core.formation import formation_offsets
+    reach_m = np.linalg.norm(formation_offsets(len(RIGHT))[:, :2], axis=1).max() + 0.1
     for k in both[50:]:
         for h, idx in ((0, RIGHT), (1, LEFT)):
-            # Each hand's drones hover over that hand (the formation's 0.3 m above, within ~0.35 m in xy).
+            # Each hand's drones hover over that hand (the formation's 0.3 m above; in xy within the formation's
+            # reach plus 0.1 m of following lag).
             d = pos[k, idx, :2] - hands[k, h, :2]
-            assert np.all(np.linalg.norm(d, axis=1) < 0.45)
+            assert np.all(np.linalg.norm(d, axis=1) < reach_m)
             assert np.all(pos[k, idx, 2] > hands[k, h, 2] + 0.15)
 
 
@@ -162,10 +164,8 @@ def test_separations_hold_across_hands_throughout(two_hand_session):
             if np.all(np.isfinite(hands[k, h])) and len(p):
                 worst_dh = min(worst_dh, np.linalg.norm(p - hands[k, h], axis=1).min())
     # The fault campaign's bounds on true positions (docs/safety.md): the setpoint limits less a 5 cm tracking
-    # allowance. Five drones on a hand's arc are 0.15 m apart, the limit itself, and in full-state mode the
-    # velocity feed-forward of two neighbours converging after the approach's timeout is not pushed apart
-    # with their positions: measured 0.105 m at the worst tick.
-    assert worst_dd > sf.min_drone_separation_m - 0.05
+    # allowance.
+    assert worst_dd > sf.min_drone_separation_m - 0.05, worst_dd
     assert worst_dh > sf.min_hand_separation_m - 0.05
     # On the setpoints, the filter's own limits hold exactly: every streamed row off every hand.
     for sp, c, hp in zip(log["sp"], log["commanded"], log["hands"]):
@@ -210,7 +210,7 @@ def test_a_drone_whose_point_lies_in_the_other_hand_is_held_outside_it():
     sup = make({"machine": {"approach_timeout_s": 1.0}})
     plant = Plant(PADS)
     right = np.array([-0.5, -0.45, 0.7])
-    # The left hand sits where the right hand's thumb drone should be (its offset (0.2, 0.3, 0.3) on the arc).
+    # The left hand sits where the right hand's thumb drone should be (its offset (0.2, 0.3, 0.3), the front row's end).
     thumb_point = right + sup.sessions["right"].offsets[0]
     left = thumb_point + np.array([0.0, 0.0, -0.05])
     closest = [math.inf]
@@ -227,7 +227,7 @@ def test_a_drone_whose_point_lies_in_the_other_hand_is_held_outside_it():
 
 
 def test_drones_of_both_hands_keep_apart_when_the_hands_come_close():
-    # 0.2 m apart: each hand's arc (0.6 m wide) crosses the other's.
+    # 0.2 m apart: each hand's formation (0.6 m wide) crosses the other's.
     sup, plant, out, _ = _both_following(-0.1, 0.1, 10.0)
     sp = out.setpoints.position[out.commanded]
     assert out.commanded.all()
