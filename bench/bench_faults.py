@@ -1,6 +1,8 @@
 """The headless fault campaign at scale (dandelion.faults): 10,000 seeded sessions by default. Prints the
 campaign's figures (sessions, faults injected, violations per invariant, minimum separations) and its cost
-(wall time, sessions/s, simulated seconds per wall second); never fails on time.
+(wall time, sessions/s, simulated seconds per wall second); never fails on time, but exits 1 when a session
+broke an invariant (the replay commands it prints say which). The test suite runs the first 16 sessions of seed 21
+at 20 Hz (tests/unit/test_faults.py); `--sessions 200 --seed 21 --rate-hz 20` is the same campaign, longer.
 
     python bench/bench_faults.py [--sessions 10000] [--seed 1] [--jobs 2] [--rate-hz 25] [--out DIR]
 """
@@ -40,7 +42,8 @@ def main():
           f"this process's CPU {time.process_time() - c0:.1f} s; summary: {os.path.join(out, 'summary.json')}")
     for cmd in s["replay"][:20]:
         print("  replay: " + cmd)
+    return 1 if s["violating_sessions"] else 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,6 +1,7 @@
 """The headless fault campaign (dandelion.faults): the plant's firmware rules, the invariant checker, the
-per-drone link-loss policies in whole sessions, replay, and a seeded 200-session campaign that must hold
-every invariant."""
+per-drone link-loss policies in whole sessions, replay, and a seeded 16-session campaign (every fault kind,
+both link-loss policies) that must hold every invariant. The campaign at scale (the same seed's 200 sessions,
+or 10,000) is bench/bench_faults.py: `python bench/bench_faults.py --sessions 200 --seed 21 --rate-hz 20`."""
 import json
 import math
 
@@ -126,13 +127,13 @@ def test_replay_command_prints_the_session(capsys):
     assert "link_hang" in out and "0 violation(s)" in out
 
 
-@pytest.mark.timeout(1200)     # ~35 s of two idle cores; far longer on a host shared with other test runs
-def test_seeded_campaign_of_200_sessions_holds_every_invariant(tmp_path):
-    s = campaign(200, seed=21, out_dir=str(tmp_path), rate_hz=20.0, jobs=2, progress=None)
+def test_seeded_campaign_holds_every_invariant(tmp_path):
+    # The first 16 sessions of seed 21 try every fault kind under both link-loss policies (the bench runs on).
+    s = campaign(16, seed=21, out_dir=str(tmp_path), rate_hz=20.0, jobs=1, progress=None)
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["sessions"] == 200 and set(summary["violations_per_invariant"]) == set(INVARIANTS)
+    assert summary["sessions"] == 16 and set(summary["violations_per_invariant"]) == set(INVARIANTS)
     assert all(summary["faults_per_kind"][k] > 0 for k in FAULT_KINDS)          # every kind was tried
     assert summary["link_loss"].keys() == {"land_swarm", "land_drone"}
-    assert summary["faults_injected"] > 300 and summary["totals"]["ticks"] > 40_000
+    assert summary["faults_injected"] > 30 and summary["totals"]["ticks"] > 5_000
     assert math.isfinite(summary["min_drone_separation_m"])
     assert s["violating_sessions"] == 0, "\n".join(s["replay"]) + "\n" + (tmp_path / "violations.jsonl").read_text()
