@@ -1,7 +1,7 @@
 # dandelion: one-command set-up, tests, demo and benchmarks.
 #   make setup   Debian ROS packages (only missing ones), .venv (pinned PyPI set), catkin workspace .ws
 #   make demo    the main job: the full system with simulated drones, headless
-#   make test    every test: pytest (unit, protocol, real clients) and the rostests, driven by pytest
+#   make test    every test: pytest (unit, protocol, real clients) and the rostests, on 2 workers (TEST_JOBS)
 #   make test-fast  the unit lane only (pure code and protocol cores, stepped time)
 #   make bench   the benchmarks under bench/ (figures and ratios, never pass/fail on time)
 SHELL := /bin/bash
@@ -15,6 +15,9 @@ SYSPY := /usr/bin/python3
 export PATH := $(VENV)/bin:/usr/bin:/bin:/usr/sbin:/sbin:$(PATH)
 ENV := source $(WS)/devel/setup.bash &&
 PYTEST_ARGS ?=
+# Parallel workers (pytest-xdist); tests/conftest.py says what stays together. TEST_JOBS=0: one process.
+TEST_JOBS ?= 2
+XDIST := $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgroup --no-loadscope-reorder)
 
 .PHONY: help setup apt venv ws ws-source test test-fast demo bench clean
 
@@ -62,11 +65,11 @@ $(WS)/devel/.built: $(VENV)/.installed $(WS_INPUTS) $(ROOT)/tools/ws-source.sh
 	@touch $@
 
 test: setup
-	@$(ENV) cd $(ROOT) && $(PY) -m pytest $(PYTEST_ARGS) tests
+	@$(ENV) cd $(ROOT) && $(PY) -m pytest $(XDIST) $(PYTEST_ARGS) tests
 
 # The fast lane: pure code and protocol cores in stepped time (markers: tests/conftest.py).
 test-fast: setup
-	@$(ENV) cd $(ROOT) && $(PY) -m pytest -m unit $(PYTEST_ARGS) tests
+	@$(ENV) cd $(ROOT) && $(PY) -m pytest -m unit $(XDIST) $(PYTEST_ARGS) tests
 
 demo: setup
 	@$(ENV) cd $(ROOT) && $(PY) -m dandelion.demo $(DEMO_ARGS)

@@ -7,8 +7,14 @@ Lanes (markers, given here by where a test lives and what it uses, so a new test
   ros       a ROS master: rostests, real clients against the bridge, nodes started by rosrun
   slow      longer runs inside any lane (whole simulated sessions, soaks); `-m "not slow"` skips them
 `make test-fast` runs `-m unit`; `make test` runs every lane and is the CI command.
+
+Parallel runs (pytest-xdist, `-n N --dist loadgroup`, as the Makefile runs them): a module's tests stay on one
+worker (its module-scoped roscore, bridge or session is made once), each rostest launch is a unit of its own,
+and the realtime lane is one unit: its modules run one after another, never beside each other. Units start
+longest first (ORDER below), so the long launches do not end the run alone. docs/testing.md says more.
 """
 import os
+import re
 
 import pytest
 
@@ -36,11 +42,44 @@ def lane(item) -> str:
     return "unit"
 
 
+def xdist_group(item, item_lane: str):
+    """The unit of work a parallel run keeps on one worker (see the module docstring)."""
+    if item_lane == "realtime":
+        return "realtime"
+    path = os.path.relpath(str(item.fspath), ROOT)
+    if os.path.basename(path) == "test_rostests.py":
+        return None                     # every launch a unit of its own (each has its own roscore)
+    return path
+
+
+REALTIME_ORDER_S = 240     # where the realtime lane (one unit) starts among the timed units: ~its length
+
+
+def order_s(item, item_lane: str) -> float:
+    """How long a unit may take, for starting the long ones first: a rostest's time-limit, a test's own
+    timeout marker, REALTIME_ORDER_S for the realtime lane, 0 for the rest (they keep collection order)."""
+    if item_lane == "realtime":
+        return REALTIME_ORDER_S
+    launch = getattr(item, "callspec", None) and item.callspec.params.get("launch")
+    if launch:
+        m = re.search(r'time-limit="([0-9.]+)"', open(launch).read())
+        return float(m.group(1)) if m else 0.0
+    mark = item.get_closest_marker("timeout")
+    return float(mark.args[0]) if mark and mark.args else 0.0
+
+
 def pytest_collection_modifyitems(config, items):
+    group, order = {}, {}
     for item in items:
-        item.add_marker(getattr(pytest.mark, lane(item)))
+        item_lane = lane(item)
+        item.add_marker(getattr(pytest.mark, item_lane))
         if os.path.basename(str(item.fspath)) in SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+        group[item.nodeid] = xdist_group(item, item_lane) or item.nodeid
+        item.add_marker(pytest.mark.xdist_group(group[item.nodeid]))
+        g = group[item.nodeid]
+        order[g] = max(order.get(g, 0.0), order_s(item, item_lane))
+    items.sort(key=lambda it: -order[group[it.nodeid]])     # stable: a unit's tests stay in collection order
 
 
 @pytest.fixture(scope="module")
