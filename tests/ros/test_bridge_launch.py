@@ -2,12 +2,15 @@
 """rostest: launch/bridge.launch brings up unity_bridge with its ~params (port, topics_glob); a roslibpy
 client publishes through it to this rospy node, which answers on another topic; the client reads a
 parameter and /client_count, and /rosapi/topics lists only what topics_glob allows. The launch file's
-tcp_endpoint_port brings up the ROS-TCP-Connector endpoint: a frame client publishes through it too."""
+tcp_endpoint_port brings up the ROS-TCP-Connector endpoint (a second bridge.launch, started here on a port
+the OS gave out a moment ago: 0 would turn the endpoint off): a frame client publishes through it too."""
 import io
 import json
+import os
 import queue
 import socket
 import struct
+import subprocess
 import time
 import unittest
 
@@ -15,6 +18,9 @@ import roslibpy
 import rospy
 import rostest
 from std_msgs.msg import String
+
+from dandelion.ros.waits import wait_for_param
+from dandelion.testing.processes import free_port, stop_process_group
 
 
 class BridgeLaunchTest(unittest.TestCase):
@@ -67,7 +73,15 @@ class BridgeLaunchTest(unittest.TestCase):
         self.assertTrue(all(t.startswith(("/bridge_rostest/", "/client_count", "/rosout")) for t in topics), topics)
 
     def test_tcp_endpoint(self):
-        port = rospy.get_param("/unity_bridge/tcp_endpoint_bound_port")  # set before bound_port
+        launch = subprocess.Popen(["roslaunch", "dandelion", "bridge.launch", "port:=0", "node_name:=unity_bridge_tcp",
+                                   f"tcp_endpoint_port:={free_port()}"], env=os.environ.copy(),
+                                  stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True)
+        try:
+            self.tcp_round_trip(wait_for_param("/unity_bridge_tcp/tcp_endpoint_bound_port", 60))
+        finally:
+            stop_process_group(launch)
+
+    def tcp_round_trip(self, port):
         got = queue.Queue()
         rospy.Subscriber("/bridge_rostest/tcp", String, got.put)
         sock = socket.create_connection(("127.0.0.1", port), timeout=10)

@@ -39,11 +39,13 @@ class HandRelayTest(unittest.TestCase):
         self.pub.publish(self.pose(float("nan"), 0.0, 1.0))
         self.pub.publish(self.pose(0.0, 0.0, 1.0, qw=3.0))
         self.pub.publish(self.pose(0.25, -0.5, 1.25))
-        got = self.wait_for(1)
+        # A last valid pose: one connection keeps the order, so once it is back, anything the relay wrongly
+        # let through has arrived before it.
+        self.pub.publish(self.pose(0.5, 0.5, 1.5))
+        got = self.wait_for(2)
         after = rospy.Time.now()
-        rospy.sleep(0.3)  # anything the relay wrongly let through would have arrived by now
-        got = list(self.received)
-        self.assertEqual(len(got), 1, f"expected exactly the valid pose, got {len(got)} messages")
+        self.assertEqual([m.transform.translation.x for m in got], [0.25, 0.5],
+                         f"expected exactly the two valid poses, got {len(got)} messages")
         t = got[0]
         self.assertEqual(t.child_frame_id, "hand")
         self.assertNotEqual(t.header.stamp, rospy.Time(100, 5))  # not the sender's clock
