@@ -84,7 +84,10 @@ class Plant:
         self.dyn.step(DT, self.ref, self.vref, self.aff)
 
 
-def run_session(script="short", topology="star", overrides=None, faults=None, t_max=120.0, mode="full_state"):
+def run_session(script="short", topology="star", overrides=None, faults=None, t_max=120.0, mode="full_state",
+                until_idle=False):
+    """The scripted session, stepped at DT; it ends at t_max or, once the script is done (with until_idle: at
+    once), when the swarm is back in IDLE."""
     cfg = {"topology": topology, "follow": {"setpoint_mode": mode}}
     cfg.update(overrides or {})
     params = SwarmParams.from_dict(cfg, "test")
@@ -139,7 +142,7 @@ def run_session(script="short", topology="star", overrides=None, faults=None, t_
         log["t"].append(t); log["hand"].append(hp); log["drones"].append(plant.dyn.position.copy())
         log["state"].append(out.state); log["error"].append(out.error); log["commanded"].append(out.commanded)
         log["min_dd"].append(out.min_drone_separation_m); log["min_dh"].append(out.min_hand_separation_m)
-        if clock.done and out.state is SwarmState.IDLE and len(log["states"]) > 1:
+        if (clock.done or until_idle) and out.state is SwarmState.IDLE and len(log["states"]) > 1:
             break
     for k in ("hand", "drones", "error", "min_dd", "min_dh"):
         log[k] = np.array(log[k])
@@ -207,7 +210,7 @@ def test_a_land_with_the_hand_below_moves_clear_of_it_first():
 
     def do(sup, plant, t):
         sup.post(Event(EventKind.LAND_REQUEST), t)
-    log = run_session(script="hold", faults={"fault": (when, do)}, t_max=60.0)
+    log = run_session(script="hold", faults={"fault": (when, do)}, t_max=60.0, until_idle=True)
     S = SwarmState
     assert log["states"][:5] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.LAND]
     land = np.array([s is S.LAND for s in log["state"]])
@@ -222,7 +225,7 @@ def test_a_land_with_the_hand_below_moves_clear_of_it_first():
     assert 0.1 < t_land - t_enter <= log["sup"].params.land_clear_timeout_s + 0.02
     # Without the clearing (radius 0) the land starts at once and the middle drone (offset 0.2 m ahead of the
     # hand's centre, ~0.1 m beyond the fingertips) comes down past the hand far closer.
-    log0 = run_session(script="hold", faults={"fault": (when, do)}, t_max=60.0,
+    log0 = run_session(script="hold", faults={"fault": (when, do)}, t_max=60.0, until_idle=True,
                        overrides={"land": {"clear_radius_m": 0.0}})
     land0 = np.array([s is S.LAND for s in log0["state"]])
     assert np.nanmin(log["min_dh"][land]) > np.nanmin(log0["min_dh"][land0]) + 0.1
@@ -290,7 +293,7 @@ def test_a_drone_landing_alone_moves_clear_of_the_hand_first():
 def test_with_one_drone_s_mocap_gone_the_others_still_move_clear_before_landing():
     """Found by the fault campaign: one stale drone made the land skip moving clear of the hand for all of
     them, and the middle drone came straight down 0.148 m from the hand. Only the stale one holds now."""
-    log = run_session(faults={"drone_gone_at": 24.0}, script="hold", t_max=60.0)
+    log = run_session(faults={"drone_gone_at": 24.0}, script="hold", t_max=60.0, until_idle=True)
     S = SwarmState
     assert log["states"][:6] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.HOLD, S.LAND]
     st = np.array([s is S.LAND for s in log["state"]])
@@ -325,7 +328,7 @@ def test_link_lost_lands_the_swarm():
     def do(sup, plant, t):
         plant.link[1] = False
         sup.post(Event(EventKind.LINK_LOST, drone=1), t)
-    log = run_session(faults={"fault": (when, do)}, t_max=60.0)
+    log = run_session(faults={"fault": (when, do)}, t_max=60.0, until_idle=True)
     S = SwarmState
     assert log["states"][:5] == [S.IDLE, S.TAKEOFF, S.APPROACH, S.FOLLOW, S.LAND]
 
