@@ -113,7 +113,7 @@ def test_websocket_clients_on_the_same_port_are_unaffected(bridge):
         ros.close()
 
 
-def test_the_token_guards_the_websocket_and_web_off_serves_nothing():
+def test_the_token_guards_the_websocket_and_web_off_serves_nothing(roscore):   # the bridge needs a master
     b = start_bridge("--token", "s3cret", "--web", "false")
     try:
         status, _, body = get(b.port, "/")
