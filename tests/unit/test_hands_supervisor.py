@@ -164,8 +164,9 @@ def test_separations_hold_across_hands_throughout(two_hand_session):
             if np.all(np.isfinite(hands[k, h])) and len(p):
                 worst_dh = min(worst_dh, np.linalg.norm(p - hands[k, h], axis=1).min())
     # The fault campaign's bounds on true positions (docs/safety.md): the setpoint limits less a 5 cm tracking
-    # allowance.
-    assert worst_dd > sf.min_drone_separation_m - 0.05, worst_dd
+    # allowance. Between drones the configured minimum itself holds (measured 0.166 m: a hand's five drones sit
+    # 0.3 m apart in the formation).
+    assert worst_dd > sf.min_drone_separation_m, worst_dd
     assert worst_dh > sf.min_hand_separation_m - 0.05
     # On the setpoints, the filter's own limits hold exactly: every streamed row off every hand.
     for sp, c, hp in zip(log["sp"], log["commanded"], log["hands"]):
