@@ -39,7 +39,7 @@ def sim_process(n, conn):
     from dandelion.sim.server import SimServer
     sim = SimServer(n, base_port=0, initial_positions=[[0.6 * i, 0.0, 0.0] for i in range(n)])
     rec = []
-    orig = sim._receive
+    orig = sim.io.receive
 
     def receive(k, data, addr):
         t = time.monotonic()
@@ -51,7 +51,7 @@ def sim_process(n, conn):
                 z = struct.unpack_from("<f", data, 10)[0]
                 rec.append((t, k, 1, int(round((z - EXT_Z0) / EXT_STEP))))
         orig(k, data, addr)
-    sim._receive = receive
+    sim.io.receive = receive
     sim.start()
     conn.send(sim.uris)
     while True:

@@ -137,13 +137,13 @@ def test_five_percent_packet_loss_with_resending(monkeypatch):
     # resending or not (a property of cflib over UDP, not of the driver).
     from dandelion.sim import server as sim_server
     from dandelion.sim import protocol as P
-    orig_process = sim_server.SimServer._process
+    orig_handle = sim_server.SimServer._handle_datagram
 
-    def process(self, k, data, addr):
-        orig_process(self, k, data, addr)
+    def handle(self, k, data, addr):
+        orig_handle(self, k, data, addr)
         if data[:2] == bytes([P.header(P.PORT_PLATFORM, 1), 0]) and self.links[k].drop == 0:
             self.set_fault(self.names[k], drop=0.05)       # the protocol version was asked: handshake done
-    monkeypatch.setattr(sim_server.SimServer, "_process", process)
+    monkeypatch.setattr(sim_server.SimServer, "_handle_datagram", handle)
     # The stock TOCs are ~1150 round trips uncached; every lost one waits cflib's 0.2 s resend, so an
     # uncached connect through 5 % loss takes ~30 s per drone: allow two minutes.
     f = Flight(3, land_duration_s=1.0, connect_timeout_s=120.0, params_timeout_s=120.0)

@@ -220,13 +220,13 @@ def test_connect_through_packet_loss_with_resending(sim, monkeypatch, tmp_path):
         orig(self)
         self.needs_resending = True
     monkeypatch.setattr(UdpDriver, "__init__", init)
-    orig_process = s._process
+    orig_handle = s._handle_datagram
 
-    def process(k, data, addr):
-        orig_process(k, data, addr)
+    def handle(k, data, addr):
+        orig_handle(k, data, addr)
         if data[:2] == bytes([P.header(P.PORT_PLATFORM, 1), 0]):
             s.set_fault(1, drop=0.1)
-    monkeypatch.setattr(s, "_process", process)
+    monkeypatch.setattr(s, "_handle_datagram", handle)
     with SyncCrazyflie(s.uris[0], cf=Crazyflie(rw_cache=cache)) as scf:
         scf.wait_for_params()
         assert scf.cf.param.get_value("sound.freq") == "4000"

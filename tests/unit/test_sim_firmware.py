@@ -525,3 +525,15 @@ def test_vibro_bad_values_are_clamped_or_refused_with_a_warning(caplog):
     st = new(firmware="stock")
     (r,) = st.inject(1, P.packet(2, 2, struct.pack("<Hf", len(st.param_toc), 8.0)))
     assert r[3] == P.ENOENT and not st.vibration_edges(1)
+
+
+def test_fault_command_parser_reads_each_action_and_names_the_problem():
+    from dandelion.sim.fault_injection import FaultCommand, parse_fault_command
+    assert parse_fault_command("cf2 drop 0.2") == FaultCommand("cf2", "drop", 0.2)
+    assert parse_fault_command("3 LATENCY 0.05") == FaultCommand(3, "latency", 0.05)
+    assert parse_fault_command("cf1 kill") == FaultCommand("cf1", "die")
+    assert parse_fault_command("cf1 battery 0.3").describe() == "cf1: battery 0.3"
+    for bad, msg in (("cf1 explode", "unknown action 'explode'"), ("cf1 battery", "battery needs a value"),
+                     ("cf1 latency soon", "'soon' is not a number"), ("hang", "expected")):
+        with pytest.raises(ValueError, match=msg):
+            parse_fault_command(bad)
