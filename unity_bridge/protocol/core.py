@@ -18,6 +18,7 @@ import threading
 import time
 
 from . import frames, rosapi, services, topics
+from .clients import ClientRegistry
 from .convert import NONFINITE_CHOICES, ConversionError, Converters
 from .fields import OpError, require
 from .frames import FrameError
@@ -50,8 +51,8 @@ class Bridge:
         self.publishers = {}     # topic -> topics.PubEntry
         self.subscribers = {}    # topic -> topics.SubEntry
         self.services = {}       # service -> services.ClientService
-        self.sessions = {}       # id -> Session
-        self._ids = itertools.count(1)
+        self._clients = ClientRegistry(self.lock)
+        self.sessions = self._clients.by_id      # id -> Session
         self.service_call_seq = itertools.count(1)
 
     def _nonfinite(self, type_name, path):
@@ -67,7 +68,7 @@ class Bridge:
     def open_session(self, outbox, peer="?", token=None, nonfinite=None):
         """A new client. ``token``: a token given out of band (the URL's ?token=), checked like auth.
         ``nonfinite``: the URL's ?nonfinite= (how NaN/Inf reach this client: null, finite, literal)."""
-        s = Session(self, next(self._ids), outbox, peer)
+        s = Session(self, self._clients.new_id(), outbox, peer)
         if nonfinite is not None:
             if nonfinite in NONFINITE_CHOICES:
                 s.nonfinite = nonfinite
@@ -78,25 +79,19 @@ class Bridge:
                                                 f"{', '.join(NONFINITE_CHOICES)}; NaN/Inf are sent as null"))
         if not self.config.token or (token is not None and hmac.compare_digest(str(token), self.config.token)):
             s.authenticated = True
-        with self.lock:
-            self.sessions[s.id] = s
-            n = len(self.sessions)
+        n = self._clients.add(s)
         self.on_client_count(n)
         log.info("client %d connected from %s (%d connected)", s.id, peer, n)
         return s
 
     def close_session(self, session):
-        session.close()
-        with self.lock:
-            self.sessions.pop(session.id, None)
-            n = len(self.sessions)
+        n = self._clients.remove(session)
         self.on_client_count(n)
         log.info("client %d (%s) left (%d connected; it had %d frames dropped, at most %d queued)", session.id,
                  session.peer, n, session.outbox.dropped, session.outbox.peak)
 
     def client_count(self):
-        with self.lock:
-            return len(self.sessions)
+        return self._clients.count()
 
 
 # Ops that never block on the master; handled inline when nothing of this client is queued before them.

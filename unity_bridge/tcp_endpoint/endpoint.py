@@ -16,6 +16,7 @@ import itertools
 import logging
 import threading
 
+from ..protocol.clients import ClientRegistry
 from ..protocol.names import GlobList, resolve_name, ros1_type
 from ..protocol.serial import SerialQueue
 from . import frames
@@ -109,31 +110,25 @@ class Endpoint:
         self.subscribers = {}     # topic -> _Sub
         self.publishers = {}      # topic -> _Pub
         self.unity_services = {}  # service -> _UnityService
-        self.connections = {}     # id -> Connection
-        self._ids = itertools.count(1)
+        self._clients = ClientRegistry(self.lock)
+        self.connections = self._clients.by_id   # id -> Connection
 
     def open(self, outbox, peer="?"):
         """A new Unity connection; its first frame out is the handshake."""
-        conn = Connection(self, next(self._ids), outbox, peer)
-        with self.lock:
-            self.connections[conn.id] = conn
-            n = len(self.connections)
+        conn = Connection(self, self._clients.new_id(), outbox, peer)
+        n = self._clients.add(conn)
         conn.send_command("__handshake", HANDSHAKE)
         log.info("tcp endpoint: Unity %d connected from %s (%d connected)", conn.id, peer, n)
         return conn
 
     def close(self, conn):
         """The connection is gone: everything it registered goes. Blocking (master calls)."""
-        conn.close()
-        with self.lock:
-            self.connections.pop(conn.id, None)
-            n = len(self.connections)
+        n = self._clients.remove(conn)
         log.info("tcp endpoint: Unity %d (%s) left (%d connected; %d frames dropped for it)", conn.id,
                  conn.peer, n, conn.outbox.dropped)
 
     def count(self):
-        with self.lock:
-            return len(self.connections)
+        return self._clients.count()
 
     # ----------------------------------------------------------------- names and types
     def topic_name(self, raw, what):
