@@ -12,10 +12,26 @@ def finite_diff_speed(traj, t, h=1e-4):
 
 
 def test_rest_to_rest_trapezoid_and_triangle():
-    dur, vp = hand.rest_to_rest(0.4, 1.2, 0.61)
+    from dandelion.core.motion_profile import along, rest_to_rest
+    dur, vp = rest_to_rest(0.4, 1.2, 0.61)
     assert vp == 0.61 and dur == pytest.approx(0.4 / 0.61 + 0.61 / 1.2)
-    dur, vp = hand.rest_to_rest(0.1, 1.2, 0.61)          # too short for the plateau
+    dur, vp = rest_to_rest(0.1, 1.2, 0.61)          # too short for the plateau
     assert vp == pytest.approx(np.sqrt(0.12)) and dur == pytest.approx(2 * np.sqrt(0.1 / 1.2))
+    assert along(dur, 0.1, 1.2, vp, dur) == (pytest.approx(0.1), pytest.approx(0.0))
+    s, v = along(np.array([0.0, dur / 2, 2 * dur]), 0.1, 1.2, vp, dur)   # arrays in, arrays out; clamped
+    assert np.allclose(s, [0.0, 0.05, 0.1]) and np.allclose(v, [0.0, vp, 0.0])
+
+
+def test_the_sessions_square_is_the_experiments_leader():
+    from dandelion.experiment.trajectory import SquareTrajectory
+    from dandelion.sim.session import experiment_square
+    start = (-0.5, 0.1, 0.7)
+    ours, theirs = experiment_square(start), SquareTrajectory(start_m=start, lead_in_s=0.0)
+    assert ours.duration_s == pytest.approx(theirs.duration_s)
+    t = np.arange(0.0, theirs.duration_s + 1.0, 0.037)
+    p, v = theirs.sample(t)
+    assert np.allclose([ours.sample(x)[0] for x in t], p, atol=1e-9)
+    assert np.allclose([ours.sample(x)[1] for x in t], v, atol=1e-9)
 
 
 def test_square_matches_the_spec_figures():

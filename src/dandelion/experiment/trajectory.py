@@ -5,9 +5,9 @@ UR default tool acceleration (1.2 m/s²) up to a plateau of ~0.61 m/s, then a pa
 3 laps, counter-clockwise from the start corner (+x, +y, −x, −y). Positions in m, world frame.
 """
 from dataclasses import dataclass
-import math
-
 import numpy as np
+
+from dandelion.core.motion_profile import along, rest_to_rest
 
 
 @dataclass(frozen=True)
@@ -30,10 +30,7 @@ class SquareTrajectory:
     @property
     def move_s(self) -> float:
         """Duration of one rest-to-rest side (trapezoid, or triangle when the plateau is not reached)."""
-        a, v, d = self.accel_m_s2, self.plateau_m_s, self.side_m
-        if v * v / a >= d:
-            return 2 * math.sqrt(d / a)
-        return 2 * v / a + (d - v * v / a) / v
+        return rest_to_rest(self.side_m, self.accel_m_s2, self.plateau_m_s)[0]
 
     @property
     def duration_s(self) -> float:
@@ -41,15 +38,8 @@ class SquareTrajectory:
 
     def _along(self, tau):
         """Distance (m) and speed (m/s) along a side at time tau (s) into its move."""
-        a, d = self.accel_m_s2, self.side_m
-        v = min(self.plateau_m_s, math.sqrt(a * d))
-        ta = v / a
-        T = self.move_s
-        tau = np.clip(tau, 0.0, T)
-        s = np.where(tau < ta, 0.5 * a * tau ** 2,
-                     np.where(tau < T - ta, 0.5 * a * ta ** 2 + v * (tau - ta), d - 0.5 * a * (T - tau) ** 2))
-        sp = np.where(tau < ta, a * tau, np.where(tau < T - ta, v, a * (T - tau)))
-        return s, sp
+        duration_s, peak = rest_to_rest(self.side_m, self.accel_m_s2, self.plateau_m_s)
+        return along(np.asarray(tau, float), self.side_m, self.accel_m_s2, peak, duration_s)
 
     def sample(self, t_s):
         """(position (T, 3), velocity (T, 3)) at times t_s (T,) s."""

@@ -4,10 +4,11 @@ A trajectory maps time since its start ``t_s`` to the hand's position (3,) in th
 velocity (3,) (m/s); before 0 it rests at its start, after ``duration_s`` at its end. The hand source node
 (`nodes/hand_source`) publishes one as the vicon_bridge subject /vicon/hand/hand.
 
-- ``Path``: rest-to-rest moves through waypoints with a trapezoidal speed profile (acceleration a, plateau v)
+- ``Path``: rest-to-rest moves through waypoints with a trapezoidal speed profile (acceleration a, plateau v;
+  ``dandelion.core.motion_profile``)
   and a pause at each waypoint, like a UR arm's moveL (docs/control.md "Square experiment").
 - ``square``: the experiment's leader trajectory (side 0.4 m, 1.2 m/s², 0.61 m/s plateau, 1.17 s corner
-  pauses, 3 laps), built on ``Path``.
+  pauses, 3 laps), built on ``Path``: the same path as ``experiment.trajectory.SquareTrajectory``.
 - ``Circle``: constant speed on a horizontal circle, for an always-moving target.
 """
 from dataclasses import dataclass, field
@@ -16,26 +17,7 @@ from typing import List, Sequence, Tuple
 
 import numpy as np
 
-
-def rest_to_rest(distance_m: float, accel_mps2: float, v_max_mps: float) -> Tuple[float, float]:
-    """Duration (s) and peak speed (m/s) of a trapezoidal rest-to-rest move (triangular when short)."""
-    if distance_m <= 0:
-        return 0.0, 0.0
-    if distance_m <= v_max_mps ** 2 / accel_mps2:
-        return 2.0 * math.sqrt(distance_m / accel_mps2), math.sqrt(distance_m * accel_mps2)
-    return distance_m / v_max_mps + v_max_mps / accel_mps2, v_max_mps
-
-
-def _profile(t: float, distance_m: float, accel: float, v_peak: float, duration_s: float) -> Tuple[float, float]:
-    """Arc length (m) and speed (m/s) at time t into a trapezoidal move."""
-    t = min(max(t, 0.0), duration_s)
-    t_acc = v_peak / accel
-    if t < t_acc:
-        return 0.5 * accel * t * t, accel * t
-    if t <= duration_s - t_acc:
-        return 0.5 * accel * t_acc * t_acc + v_peak * (t - t_acc), v_peak
-    tr = duration_s - t
-    return distance_m - 0.5 * accel * tr * tr, accel * tr
+from dandelion.core.motion_profile import along, rest_to_rest
 
 
 @dataclass
@@ -74,7 +56,7 @@ class Path:
             if d == 0 or t_s >= t0 + dur:
                 pos, vel = b.copy(), np.zeros(3)
                 continue
-            s, v = _profile(t_s - t0, d, self.accel_mps2, vp, dur)
+            s, v = along(t_s - t0, d, self.accel_mps2, vp, dur)
             u = (b - a) / d
             return a + u * s, u * v
         return pos, vel

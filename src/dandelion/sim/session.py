@@ -17,7 +17,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from dandelion.sim.hand import _profile, rest_to_rest, Circle
+from dandelion.core.motion_profile import along, rest_to_rest
+from dandelion.sim.hand import Circle, square
 
 BEGIN, END = 0, 1      # dandelion/Contact.BEGIN / END
 DIRECTIONS = {"forward": (1.0, 0.0, 0.0), "backward": (-1.0, 0.0, 0.0),
@@ -54,7 +55,7 @@ class _Move:
     v_peak: float
 
     def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]:
-        s, v = _profile(t, self.dist, self.accel, self.v_peak, self.dur)
+        s, v = along(t, self.dist, self.accel, self.v_peak, self.dur)
         u = (self.b - self.a) / self.dist
         return self.a + u * s, u * v
 
@@ -246,27 +247,11 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
 SCRIPTS = ("short", "demo", "patterns", "hand_dropout", "square", "circle", "hold")
 
 
-class _SquareAdapter:
-    """The square experiment's leader (dandelion.experiment.trajectory.SquareTrajectory, the one the headless
-    experiment flies) with the scalar sample(t) -> (pos, vel) of this module's trajectories."""
-
-    def __init__(self, traj):
-        self.traj = traj
-        self.duration_s = traj.duration_s
-
-    def sample(self, t_s):
-        p, v = self.traj.sample(np.array([t_s]))
-        return p[0], v[0]
-
-    def position(self, t_s):
-        return self.sample(t_s)[0]
-
-
-def experiment_square(start=DEFAULT_OBJECT_M, **kw) -> _SquareAdapter:
-    """The experiment's square (docs/control.md "Square experiment") starting at ``start``;
-    kw: SquareTrajectory fields."""
-    from dandelion.experiment.trajectory import SquareTrajectory
-    return _SquareAdapter(SquareTrajectory(start_m=tuple(map(float, start)), lead_in_s=0.0, **kw))
+def experiment_square(start=DEFAULT_OBJECT_M, side_m: float = 0.4, **kw):
+    """The experiment's square (docs/control.md "Square experiment") from its first corner ``start``, +x first:
+    the path ``experiment.trajectory.SquareTrajectory(start_m=start, lead_in_s=0)`` flies. kw: hand.square's."""
+    h = side_m / 2.0
+    return square(center=np.asarray(start, float) + [h, h, 0.0], side_m=side_m, start_pause_s=0.0, **kw)
 
 
 class ScriptClock:
