@@ -35,6 +35,7 @@ sys.path[:0] = [HERE, os.path.join(ROOT, "tests", "bridge")]
 
 from bench_bridge import Bench  # noqa: E402
 from tcp_unity import TcpUnity  # noqa: E402  (the protocol client the endpoint tests use)
+from dandelion.testing.processes import free_port  # noqa: E402
 
 
 def ser_string(text):
@@ -208,12 +209,6 @@ def cpu_s(pid):
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def run(args):

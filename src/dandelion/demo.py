@@ -12,19 +12,14 @@ import argparse
 import glob
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 
+from dandelion.testing.processes import free_port
+
 
 TIMEOUT_S = 240.0
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def stop(proc, timeout_s=30.0):
@@ -57,8 +52,8 @@ def main(argv=None):
     out = os.path.abspath(os.path.join(a.out, time.strftime("%Y%m%d-%H%M%S")))
     bag_dir = os.path.join(out, "bag")
     os.makedirs(bag_dir, exist_ok=True)
-    port = free_tcp_port()
-    bridge_port = free_tcp_port()
+    port = free_port()
+    bridge_port = free_port()
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
                ROS_HOME=os.path.join(out, "ros"))
     env.pop("ROS_HOSTNAME", None)

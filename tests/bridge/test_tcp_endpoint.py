@@ -3,7 +3,6 @@ node and a client written from the protocol (tcp_unity.py): handshake, topics bo
 ways, the topic list, two connections at once, the __remove_* commands, cleanup, a connection dropped
 mid-call, and malformed frames and lengths."""
 import json
-import socket
 import struct
 import threading
 import time
@@ -16,14 +15,9 @@ from std_srvs.srv import SetBoolRequest, SetBoolResponse, TriggerRequest, Trigge
 
 from bridge_support import start_bridge
 from tcp_unity import TcpUnity, frame, ser
+from dandelion.testing.processes import free_port
 
 MAX_FRAME = 200_000
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")

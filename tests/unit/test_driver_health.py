@@ -100,8 +100,15 @@ def test_scheduler_orders_and_cancels():
 
 def test_decompress_quaternion_inverts_cflibs_compression():
     from cflib.utils.encoding import compress_quaternion
-    from dandelion.drivers.cflib_driver import decompress_quaternion
+    from dandelion.compressed_quaternion import decompress_quaternion
     for q in [(0.0, 0.0, 0.0, 1.0), (0.1, -0.2, 0.3, math.sqrt(1 - 0.14)), (0.5, 0.5, -0.5, 0.5)]:
         back = decompress_quaternion(compress_quaternion(q))
         dot = abs(sum(a * b for a, b in zip(q, back)))  # q and -q are the same rotation
         assert dot == pytest.approx(1.0, abs=2e-3)
+
+
+def test_link_state_groups_take_members_and_the_values_messages_carry():
+    from dandelion.drivers.base import LINK_DOWN, LINK_OPEN, LinkState
+    assert LinkState.LOST in LINK_DOWN and "lost" in LINK_DOWN and "failed" in LINK_DOWN
+    assert "up" not in LINK_DOWN and "connecting" not in LINK_DOWN
+    assert "dead" in LINK_OPEN and LinkState.UP in LINK_OPEN and "lost" not in LINK_OPEN

@@ -5,7 +5,7 @@ import socket
 import subprocess
 import sys
 
-from dandelion.sim.udp_io import free_port_block
+from dandelion.testing.processes import free_port_block
 
 
 def test_cli_serves_drones_and_exits_cleanly_on_sigint():

@@ -31,7 +31,10 @@ class SwarmState(str, Enum):
     EMERGENCY = "EMERGENCY"
 
 
-FLYING = frozenset({SwarmState.TAKEOFF, SwarmState.APPROACH, SwarmState.FOLLOW, SwarmState.HOLD})
+# The states with the drones in the air past takeoff (at or on the way to the fingers), and all that fly.
+# Frozensets of members: a state *name* (a str from a message) is tested as SwarmState(name) in ...
+FLYING_AFTER_TAKEOFF = frozenset({SwarmState.APPROACH, SwarmState.FOLLOW, SwarmState.HOLD})
+FLYING = frozenset({SwarmState.TAKEOFF}) | FLYING_AFTER_TAKEOFF
 
 
 class EventKind(str, Enum):

@@ -23,8 +23,11 @@ class LinkState(str, enum.Enum):
     FAILED = "failed"              # the connect did not complete within its timeout
 
 
-# The link states in which nothing reaches the drone (DroneHealth.link_state carries the value).
-LINK_DOWN = (LinkState.DEAD.value, LinkState.LOST.value, LinkState.FAILED.value)
+# The link states in which nothing reaches the drone, and those in which cflib's link is open (packets may
+# flow: DEAD is our watchdog's verdict on an open link). Tuples of members, so a state or its value (a str from
+# a DroneHealth message) tests alike with `in` (a str-Enum member hashes unlike its value: no sets here).
+LINK_DOWN = (LinkState.DEAD, LinkState.LOST, LinkState.FAILED)
+LINK_OPEN = (LinkState.UP, LinkState.DEAD)
 
 
 class BatteryState(enum.IntEnum):
@@ -121,7 +124,7 @@ class DroneHealth:
     @property
     def summary(self) -> str:
         """One word for dandelion/DroneState.health: the worst problem, or ok."""
-        if self.link_state in (LinkState.DEAD, LinkState.LOST, LinkState.FAILED):
+        if self.link_state in LINK_DOWN:
             return "link_" + self.link_state.value
         if self.flight_mode is FlightMode.STOPPED:
             return "stopped"

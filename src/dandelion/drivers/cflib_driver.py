@@ -7,7 +7,8 @@
 | vibration.py | Vibromotor, VibrationMode, VibrationActuator: the vibromotor interfaces |
 | crazyflie.py | init_cflib, CrazyflieFactory and the DeferredLinkErrorCrazyflie it makes |
 """
-from dandelion.drivers.cflib_drone import CflibDrone, decompress_quaternion
+from dandelion.compressed_quaternion import decompress_quaternion
+from dandelion.drivers.cflib_drone import CflibDrone
 from dandelion.drivers.cflib_swarm import CflibSwarm
 from dandelion.drivers.crazyflie import CrazyflieFactory, init_cflib
 from dandelion.drivers.vibration import VibrationActuator, VibrationMode, Vibromotor

@@ -20,12 +20,13 @@ import time
 from typing import Callable, Optional, Sequence
 
 from dandelion.core.setpoint import SetpointMode
-from dandelion.drivers.base import (BatteryState, DroneHealth, DroneLink, DronePose, EventKind, FlightMode,
-                                    HealthEvent, LinkState)
+from dandelion.drivers.base import (LINK_OPEN, BatteryState, DroneHealth, DroneLink, DronePose, EventKind,
+                                    FlightMode, HealthEvent, LinkState)
 from dandelion.drivers.config import CrazyflieConfig, DriverSettings
 from dandelion.drivers.crazyflie import CrazyflieFactory
 from dandelion.drivers.health import HealthMonitor
 from dandelion.drivers.vibration import VibrationMode, Vibromotor
+from dandelion.compressed_quaternion import decompress_quaternion
 
 log = logging.getLogger(__name__)
 
@@ -45,25 +46,6 @@ def _toc_has(toc, name: str) -> bool:
 
 def _finite(values) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
-
-
-def decompress_quaternion(comp: int):
-    """Inverse of cflib.utils.encoding.compress_quaternion (firmware quatdecompress): (x, y, z, w)."""
-    mask = (1 << 9) - 1
-    i_largest = comp >> 30
-    sum_squares = 0.0
-    q = [0.0] * 4
-    for i in range(3, -1, -1):
-        if i != i_largest:
-            mag = comp & mask
-            negbit = (comp >> 9) & 0x1
-            comp >>= 10
-            q[i] = (mag / mask) / math.sqrt(2)
-            if negbit:
-                q[i] = -q[i]
-            sum_squares += q[i] * q[i]
-    q[i_largest] = math.sqrt(max(0.0, 1.0 - sum_squares))
-    return tuple(q)
 
 
 class CflibDrone(DroneLink):
@@ -140,7 +122,7 @@ class CflibDrone(DroneLink):
         self._fully_ev.set()
 
     def _on_packet(self, pk):
-        if self.monitor.link_state in (LinkState.UP, LinkState.DEAD):
+        if self.monitor.link_state in LINK_OPEN:
             changes = self.monitor.packet(self.clock())
             if changes:
                 self._emit_all(changes)
@@ -317,7 +299,7 @@ class CflibDrone(DroneLink):
             self._setpoint = None
             if self._mode_job:
                 self._mode_job.cancel()
-        if self.monitor.link_state in (LinkState.UP, LinkState.DEAD) and self.cf.link is not None:
+        if self.monitor.link_state in LINK_OPEN and self.cf.link is not None:
             if self.vibration.running and self.vibration.write_motor(False):
                 time.sleep(0.05)  # let cflib's param thread send it before the socket closes
             for lc in self._log_configs:  # the drone would keep streaming them to whoever connects next
@@ -331,7 +313,7 @@ class CflibDrone(DroneLink):
     # ---- flight --------------------------------------------------------------------------------------
     @property
     def usable(self) -> bool:
-        return self.monitor.link_state in (LinkState.UP, LinkState.DEAD) and self.cf.link is not None
+        return self.monitor.link_state in LINK_OPEN and self.cf.link is not None
 
     def _set_mode(self, mode: FlightMode, after_s: Optional[float] = None, then: Optional[FlightMode] = None):
         """Set the flight mode; optionally switch to `then` after `after_s` unless the mode changed meanwhile."""

@@ -17,10 +17,14 @@ import sys
 
 import numpy as np
 
+from dandelion.core.state_machine import FLYING_AFTER_TAKEOFF, SwarmState
 from dandelion.experiment import report
 from dandelion.experiment.metrics import RunLog, run_metrics
 
 from dandelion.ros import contract
+
+
+_AFTER_TAKEOFF_NAMES = frozenset(st.value for st in FLYING_AFTER_TAKEOFF)
 
 
 def summarize(states, contacts, played, health) -> dict:
@@ -36,7 +40,7 @@ def summarize(states, contacts, played, health) -> dict:
     time_in = {}
     for k in range(1, len(t)):
         time_in[names[k - 1]] = time_in.get(names[k - 1], 0.0) + float(t[k] - t[k - 1])
-    flying = np.array([n in ("APPROACH", "FOLLOW", "HOLD") for n in names])
+    flying = np.array([n in _AFTER_TAKEOFF_NAMES for n in names])
     dd = np.array([m.min_drone_separation_m for _, m in states])
     dh = np.array([m.min_hand_separation_m for _, m in states])
     follow = np.array([n == "FOLLOW" for n in names])
@@ -102,7 +106,7 @@ def plot_session(path, states):
     import matplotlib.pyplot as plt
     t0 = states[0][0]
     t = np.array([s for s, _ in states]) - t0
-    order = ["IDLE", "TAKEOFF", "APPROACH", "FOLLOW", "HOLD", "LAND", "EMERGENCY"]
+    order = [s.value for s in SwarmState]
     lvl = [order.index(m.state) if m.state in order else -1 for _, m in states]
     err = np.array([[np.linalg.norm([d.error.x, d.error.y, d.error.z]) for d in m.drones] for _, m in states])
     z = np.array([[d.position.z for d in m.drones] for _, m in states])

@@ -42,6 +42,7 @@ from .params import ParamPort, PersistentStore, stock_entries
 from .platform import PlatformPort, boot_text, console_packets
 from .planner import Planner, PlannerState
 from . import stock_toc
+from dandelion.compressed_quaternion import decompress_quaternion
 
 log = logging.getLogger(__name__)
 
@@ -106,23 +107,6 @@ def build_tocs(extra_log=(), extra_params=(), firmware: str = "stock"):
     param_toc = P.Toc("param", [e for e, _ in pe])
     P.distinct_crcs(log_toc, param_toc)
     return log_toc, param_toc, [d for _, d in pe]
-
-
-def decompress_quaternion(comp: int):
-    """[x, y, z, w] from the firmware's 32-bit compressed quaternion (quatcompress.h)."""
-    q = [0.0] * 4
-    mask = (1 << 9) - 1
-    i_largest = comp >> 30
-    ss = 0.0
-    for i in range(3, -1, -1):
-        if i != i_largest:
-            mag = comp & mask
-            neg = (comp >> 9) & 1
-            comp >>= 10
-            q[i] = mag / mask / math.sqrt(2.0) * (-1.0 if neg else 1.0)
-            ss += q[i] * q[i]
-    q[i_largest] = math.sqrt(max(0.0, 1.0 - ss))
-    return q
 
 
 def yaw_from_quaternion_deg(qx, qy, qz, qw) -> float:

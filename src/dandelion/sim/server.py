@@ -29,10 +29,10 @@ from . import protocol as P
 from .firmware import DroneFirmware, build_tocs, check_firmware
 from .params import PersistentStore
 from .physics import COLLISION_DISTANCE_M, CollisionEvent, LoopStats, SwarmPhysics, Truth, run_on_deadline_grid
-from .udp_io import DEFAULT_BASE_PORT, UdpIo, UdpLink, free_port_block
+from .udp_io import DEFAULT_BASE_PORT, UdpIo, UdpLink
 from .vibromotor import DEFAULT_FELT_THRESHOLD
 
-__all__ = ["DEFAULT_BASE_PORT", "CollisionEvent", "SimServer", "Truth", "free_port_block"]
+__all__ = ["DEFAULT_BASE_PORT", "CollisionEvent", "SimServer", "Truth"]
 
 log = logging.getLogger(__name__)
 

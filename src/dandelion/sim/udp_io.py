@@ -7,12 +7,9 @@ the I/O thread (``call_in_io``) so they never race its ``select()``. No CRTP her
 """
 from dataclasses import dataclass
 import heapq
-import os
-import random
 import selectors
 import socket
 import threading
-import time
 
 DEFAULT_BASE_PORT = 19850
 MAX_DATAGRAM = 64             # a CRTP packet over UDP is at most 32 bytes; more is cut
@@ -265,23 +262,3 @@ class UdpIo:
                     self._deliver(k, data, addr)
             else:
                 self._sendto(k, data, addr)
-
-
-def free_port_block(count: int, host: str = "127.0.0.1", start: int = 20000, stop: int = 60000) -> int:
-    """A base port with ``count`` consecutive free UDP ports (for tests that want consecutive ports)."""
-    rnd = random.Random(os.getpid() ^ int(time.time() * 1000))
-    for _ in range(200):
-        base = rnd.randrange(start, stop - count)
-        socks = []
-        try:
-            for k in range(count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind((host, base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise OSError(f"no block of {count} free UDP ports found")

@@ -1,8 +1,10 @@
-"""Local helper processes for tests and benchmarks: a free port, and stopping a process group for good."""
+"""Local helper processes for tests and benchmarks: free ports, and stopping a process group for good."""
 import os
+import random
 import signal
 import socket
 import subprocess
+import time
 
 
 def free_port() -> int:
@@ -10,6 +12,26 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def free_port_block(count: int, host: str = "127.0.0.1", start: int = 20000, stop: int = 60000) -> int:
+    """A base port with ``count`` consecutive free UDP ports (for tests that want consecutive ports)."""
+    rnd = random.Random(os.getpid() ^ int(time.time() * 1000))
+    for _ in range(200):
+        base = rnd.randrange(start, stop - count)
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind((host, base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError(f"no block of {count} free UDP ports found")
 
 
 def stop_process_group(proc: subprocess.Popen, timeout_s: float = 15.0) -> None:
