@@ -1,6 +1,6 @@
 """The websocket transport: a ``websockets`` asyncio server feeding the protocol core.
 
-Per client: one reader (frames -> Session.receive, with read backpressure when the client's serial
+Per client: one reader (frames -> ClientSession.receive, with read backpressure when the client's serial
 backlog is full) and one writer draining the client's Outbox; a frame for a client with nothing queued
 goes out at once from the thread that made it (BridgeConnection.try_send_now). A slow client only ever
 blocks its own writer (its Outbox drops oldest and counts), never the ROS callbacks or the other clients.

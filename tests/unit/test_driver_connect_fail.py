@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from dandelion.drivers.base import EventKind, LinkState
+from dandelion.drivers.base import HealthEventKind, LinkState
 from dandelion.drivers.cflib_driver import CflibSwarm
 from dandelion.drivers.config import DriverSettings, load_crazyflies
 
@@ -38,7 +38,7 @@ def test_refused_and_silent_peers_fail_within_the_timeout(ports):
         while not swarm.events.empty():
             events.append(swarm.events.get())
         kinds = {(e.drone, e.kind) for e in events}
-        assert ("cf1", EventKind.CONNECT_FAILED) in kinds and ("cf2", EventKind.CONNECT_FAILED) in kinds
+        assert ("cf1", HealthEventKind.CONNECT_FAILED) in kinds and ("cf2", HealthEventKind.CONNECT_FAILED) in kinds
         assert any("not ready within 1.0 s" in e.message for e in events if e.drone == "cf2")
         for d in swarm.drones.values():
             assert d.health().link_state is LinkState.FAILED and d.health().summary == "link_failed"

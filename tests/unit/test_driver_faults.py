@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from dandelion.drivers.base import EventKind, FlightMode, LinkState
+from dandelion.drivers.base import HealthEventKind, FlightMode, LinkState
 from test_driver_sim import HOVER_M, Flight, wait_until
 
 
@@ -89,26 +89,26 @@ def test_die_hang_and_battery_critical_the_others_keep_flying(flight4):
         # cf2 dies: its port closes (cflib sees connection refused).
         t_kill = time.monotonic()
         f.sim.kill("cf2")
-        d = event_delay(f, "cf2", (EventKind.LINK_LOST, EventKind.LINK_DEAD), t_kill, 5.0)
+        d = event_delay(f, "cf2", (HealthEventKind.LINK_LOST, HealthEventKind.LINK_DEAD), t_kill, 5.0)
         assert d is not None and d < 2.0, (d, why(f, ["cf2"]))
         assert f.swarm.drones["cf2"].health().summary in ("link_lost", "link_dead")
 
         # cf3 hangs: the port stays open and silent; cflib never notices, the watchdog must.
         t_hang = time.monotonic()
         f.sim.set_fault("cf3", hang=True)
-        d = event_delay(f, "cf3", (EventKind.LINK_DEAD,), t_hang, 5.0)
+        d = event_delay(f, "cf3", (HealthEventKind.LINK_DEAD,), t_hang, 5.0)
         assert d is not None and 0.4 < d < 2.0, (d, why(f, ["cf3"]))   # not before the 0.5 s timeout (minus log-period jitter)
         assert f.swarm.drones["cf3"].health().link_state is LinkState.DEAD
-        assert EventKind.LINK_LOST not in f.kinds("cf3")
+        assert HealthEventKind.LINK_LOST not in f.kinds("cf3")
         f.sim.set_fault("cf3", hang=False)
-        assert event_delay(f, "cf3", (EventKind.LINK_RESTORED,), t_hang, 5.0) is not None
+        assert event_delay(f, "cf3", (HealthEventKind.LINK_RESTORED,), t_hang, 5.0) is not None
 
         # cf4's battery nearly empty: under hover load it sags below 3.2 V -> critical -> the driver lands it.
         t_bat = time.monotonic()
         f.sim.set_battery("cf4", 0.08)
-        d = event_delay(f, "cf4", (EventKind.BATTERY_CRITICAL,), t_bat, 10.0)
+        d = event_delay(f, "cf4", (HealthEventKind.BATTERY_CRITICAL,), t_bat, 10.0)
         assert d is not None and d < 8.0, (d, why(f, ["cf4"]))
-        assert event_delay(f, "cf4", (EventKind.AUTO_LAND,), t_bat, 2.0) is not None
+        assert event_delay(f, "cf4", (HealthEventKind.AUTO_LAND,), t_bat, 2.0) is not None
         assert wait_until(lambda: not f.sim.truth().motors_on[3], 4.0), "cf4 must have landed"
         assert f.swarm.drones["cf4"].send_setpoint((1.8, 0, HOVER_M)) is False  # landing: streams ignored
 
@@ -116,7 +116,7 @@ def test_die_hang_and_battery_critical_the_others_keep_flying(flight4):
         assert len(f.kinds("cf2")) < 8, f.kinds("cf2")
         # Through all of it cf1 kept flying, untouched: no event but its connect.
         assert flying(f, ["cf1"]), why(f, ["cf1"])
-        assert f.kinds("cf1") == [EventKind.CONNECTED], why(f, ["cf1"])
+        assert f.kinds("cf1") == [HealthEventKind.CONNECTED], why(f, ["cf1"])
         assert f.swarm.drones["cf1"].health().summary == "ok"
     f.swarm.land(1.0, ["cf1", "cf3"])
 
@@ -165,7 +165,7 @@ def test_five_percent_packet_loss_with_resending(monkeypatch):
         assert edges[:1] == [True] and edges[-1] is False and len(edges) >= 4, edges
         assert all(a != b for a, b in zip(edges, edges[1:])), edges
         assert sum(f.sim.link_stats(n)["dropped"] for n in f.sim.names) > 0
-        bad = [e for e in f.events if e.kind in (EventKind.LINK_DEAD, EventKind.LINK_LOST)]
+        bad = [e for e in f.events if e.kind in (HealthEventKind.LINK_DEAD, HealthEventKind.LINK_LOST)]
         assert not bad, bad
     finally:
         f.close()
@@ -186,20 +186,20 @@ def test_setpoints_stop_hold_and_emergency_stop():
                 cf1.send_setpoint(target)
                 time.sleep(0.02)
             t_stop = time.monotonic()   # the swarm node "dies" for cf1
-            d = event_delay(f, "cf1", (EventKind.SETPOINT_TIMEOUT,), t_stop, 3.0)
+            d = event_delay(f, "cf1", (HealthEventKind.SETPOINT_TIMEOUT,), t_stop, 3.0)
             assert d is not None and 0.25 < d < 1.5, d
             assert cf1.mode is FlightMode.HOLD
             time.sleep(0.5)
             # Held at the last setpoint by the HL commander (not dropped, not back at the takeoff point).
             assert np.allclose(f.sim.truth().position[0], target, atol=0.08), f.sim.truth().position[0]
-            assert f.sim.truth().motors_on[0] and EventKind.AUTO_LAND not in f.kinds("cf1")
+            assert f.sim.truth().motors_on[0] and HealthEventKind.AUTO_LAND not in f.kinds("cf1")
             assert flying(f, ["cf2"])
             # Emergency stop of cf2: motors off at once.
             f.swarm.emergency_stop(["cf2"])
             assert wait_until(lambda: not f.sim.truth().motors_on[1], 1.0)
             assert f.swarm.drones["cf2"].mode is FlightMode.STOPPED
             assert f.swarm.drones["cf2"].send_setpoint((0.6, 0, HOVER_M)) is False
-        assert EventKind.EMERGENCY_STOP in f.kinds("cf2")
+        assert HealthEventKind.EMERGENCY_STOP in f.kinds("cf2")
     finally:
         f.close()
 
@@ -229,7 +229,7 @@ def test_a_send_error_inside_cflib_send_lock_does_not_deadlock():
         # Generous bounds: without the hand-off this never returns (the test would hang without them).
         assert returned.wait(10.0), "the link-error report deadlocked inside cflib's send lock"
         th.join(5.0)
-        d = event_delay(f, "cf1", (EventKind.LINK_LOST,), t_err, 10.0)
+        d = event_delay(f, "cf1", (HealthEventKind.LINK_LOST,), t_err, 10.0)
         assert d is not None, f.events
         assert drone.monitor.link_state is LinkState.LOST
     finally:

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from dandelion.drivers.base import BatteryState, EventKind, LinkState
+from dandelion.drivers.base import BatteryState, HealthEventKind, LinkState
 from dandelion.drivers.health import HealthMonitor
 from dandelion.drivers.scheduler import GatePlan, Scheduler
 
@@ -22,16 +22,16 @@ def test_watchdog_declares_dead_after_timeout_and_restores():
     m.packet(0.45)
     assert m.check(0.9) == []  # 0.45 s since the last packet
     (kind, msg), = m.check(0.96)
-    assert kind is EventKind.LINK_DEAD and "0.51 s" in msg and m.link_state is LinkState.DEAD
+    assert kind is HealthEventKind.LINK_DEAD and "0.51 s" in msg and m.link_state is LinkState.DEAD
     assert m.check(2.0) == []  # reported once
     (kind, _), = m.packet(2.1)
-    assert kind is EventKind.LINK_RESTORED and m.link_state is LinkState.UP
+    assert kind is HealthEventKind.LINK_RESTORED and m.link_state is LinkState.UP
 
 
 def test_connection_lost_is_final_and_reported_once():
     m = mon()
     (kind, msg), = m.lost("UdpDriver: Could not send\nException: refused")
-    assert kind is EventKind.LINK_LOST and msg == "UdpDriver: Could not send"
+    assert kind is HealthEventKind.LINK_LOST and msg == "UdpDriver: Could not send"
     assert m.lost("again") == [] and m.check(10.0) == [] and m.link_state is LinkState.LOST
 
 
@@ -41,26 +41,26 @@ def test_battery_needs_consecutive_samples_and_only_escalates():
     assert m.battery(3.9, 0, 0.2) == []              # one good sample resets the count (a load dip)
     assert m.battery(3.35, 0, 0.3) == [] and m.battery(3.35, 0, 0.4) == []
     (kind, msg), = m.battery(3.35, 0, 0.5)
-    assert kind is EventKind.BATTERY_LOW and "3.35 V" in msg and m.battery_state is BatteryState.LOW
+    assert kind is HealthEventKind.BATTERY_LOW and "3.35 V" in msg and m.battery_state is BatteryState.LOW
     assert m.battery(4.1, 0, 0.6) == [] and m.battery_state is BatteryState.LOW
     for t in (0.7, 0.8):
         assert m.battery(3.0, 0, t) == []
     (kind, _), = m.battery(3.0, 0, 0.9)
-    assert kind is EventKind.BATTERY_CRITICAL and m.battery_state is BatteryState.CRITICAL
+    assert kind is HealthEventKind.BATTERY_CRITICAL and m.battery_state is BatteryState.CRITICAL
     assert m.battery(3.0, 0, 1.0) == []
 
 
 def test_pm_state_shutdown_is_critical_even_with_good_voltage():
     m = mon(confirm=1)
     (kind, _), = m.battery(3.7, 4, 0.0)
-    assert kind is EventKind.BATTERY_CRITICAL
+    assert kind is HealthEventKind.BATTERY_CRITICAL
 
 
 def test_supervisor_bits_appearing():
     m = mon()
     assert m.supervisor(1 << 4, 0.0) == []           # flying is not a problem
     (kind, msg), = m.supervisor((1 << 4) | (1 << 7), 0.1)
-    assert kind is EventKind.SUPERVISOR and "crashed" in msg
+    assert kind is HealthEventKind.SUPERVISOR and "crashed" in msg
     assert m.supervisor((1 << 4) | (1 << 7), 0.2) == []
 
 

@@ -13,7 +13,7 @@ import pytest
 from cflib.utils.callbacks import Caller
 from cflib.utils.encoding import compress_quaternion
 
-from dandelion.drivers.base import EventKind, FlightMode, LinkState
+from dandelion.drivers.base import HealthEventKind, FlightMode, LinkState
 from dandelion.drivers.cflib_drone import CflibDrone
 from dandelion.drivers.cflib_swarm import CflibSwarm
 from dandelion.drivers.config import ConfigError, DriverSettings, load_crazyflies
@@ -197,7 +197,7 @@ def test_connect_sets_kalman_and_hl_commander_confirmed_and_starts_both_log_bloc
     blocks = {lc.name: [v.name for v in lc.variables] + list(lc.default_fetch_as) for lc in r.cf.log.blocks}
     assert blocks["dandelion_pose"] == ["stateEstimate.x", "stateEstimate.y", "stateEstimate.z", "stateEstimate.yaw"]
     assert blocks["dandelion_status"] == ["pm.vbat", "pm.state", "supervisor.info"]
-    assert r.kinds() == [EventKind.CONNECTED] and r.drone.monitor.link_state is LinkState.UP
+    assert r.kinds() == [HealthEventKind.CONNECTED] and r.drone.monitor.link_state is LinkState.UP
     assert r.drone.health().vibration_actuator == "stock"
 
 
@@ -205,14 +205,14 @@ def test_a_refused_link_fails_with_its_reason_and_is_closed():
     r = Rig(connect=False, answer="refuse")
     assert r.drone.connect() is False
     assert r.drone.monitor.link_state is LinkState.FAILED and r.cf.closed == 1
-    assert r.kinds() == [EventKind.CONNECT_FAILED] and r.events[0].message.endswith("Connection refused")
+    assert r.kinds() == [HealthEventKind.CONNECT_FAILED] and r.events[0].message.endswith("Connection refused")
 
 
 def test_a_param_write_without_echo_fails_within_its_timeout_and_the_connect_still_completes():
     r = Rig(connect=False, param_set_timeout_s=0.01)
     r.cf.param.echo = False
     assert r.drone.connect()
-    failed = [e.message for e in r.events if e.kind is EventKind.COMMAND_FAILED]
+    failed = [e.message for e in r.events if e.kind is HealthEventKind.COMMAND_FAILED]
     assert any("stabilizer.estimator=2: no echo" in m for m in failed), failed
 
 
@@ -284,7 +284,7 @@ def test_streams_are_refused_until_takeoff_while_landing_and_after_an_emergency_
     assert [n for _, n, _ in r.cf.sent[-3:]] == ["supervisor.send_emergency_stop", "commander.send_stop_setpoint",
                                                  "high_level_commander.stop"]
     assert r.drone.mode is FlightMode.STOPPED and r.drone.send_setpoint((0, 0, 0.5)) is False
-    assert EventKind.EMERGENCY_STOP in r.kinds()
+    assert HealthEventKind.EMERGENCY_STOP in r.kinds()
 
 
 def test_malformed_and_out_of_range_setpoints_are_refused_with_an_event():
@@ -294,7 +294,7 @@ def test_malformed_and_out_of_range_setpoints_are_refused_with_an_event():
     assert r.drone.send_setpoint((0, 0)) is False
     assert r.drone.send_setpoint("abc") is False
     assert r.drone.send_setpoint((0, 0, 0.5), (33.0, 0, 0), mode="full_state") is False   # int16 mm/s would wrap
-    assert r.kinds().count(EventKind.COMMAND_FAILED) == 4
+    assert r.kinds().count(HealthEventKind.COMMAND_FAILED) == 4
     assert r.drone.takeoff(-1, 1.0) is False and r.drone.land(0.0) is False
     assert r.drone.send_setpoint((0, 0, 0.5), (31.0, 0, 0), mode="full_state")
     assert r.cf.calls("commander.send_full_state_setpoint")[-1][1][1] == (31.0, 0, 0)
@@ -333,7 +333,7 @@ def test_setpoints_stop_hold_at_the_last_one_then_land():
     assert r.drone.mode is FlightMode.STREAMING            # not before the timeout
     r.step(TICK_S)
     ev = r.events[-1]
-    assert ev.kind is EventKind.SETPOINT_TIMEOUT and ev.t_s - t_last == pytest.approx(0.31)
+    assert ev.kind is HealthEventKind.SETPOINT_TIMEOUT and ev.t_s - t_last == pytest.approx(0.31)
     assert r.drone.mode is FlightMode.HOLD
     goto = r.cf.sent[-1][2]
     assert [n for _, n, _ in r.cf.sent[-2:]] == ["commander.send_notify_setpoint_stop", "high_level_commander.go_to"]
@@ -341,9 +341,9 @@ def test_setpoints_stop_hold_at_the_last_one_then_land():
     r.step(1.0)
     assert r.drone.mode is FlightMode.HOLD
     r.step(TICK_S)
-    assert r.kinds()[-1] is EventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
+    assert r.kinds()[-1] is HealthEventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
     assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 2.0)
-    assert r.kinds().count(EventKind.AUTO_LAND) == 1
+    assert r.kinds().count(HealthEventKind.AUTO_LAND) == 1
 
 
 def test_battery_critical_lands_from_the_scheduler_not_from_cflibs_thread():
@@ -351,10 +351,10 @@ def test_battery_critical_lands_from_the_scheduler_not_from_cflibs_thread():
     r.take_off()
     for _ in range(3):   # three consecutive samples below battery_critical_v
         r.cf.log.deliver("dandelion_status", {"pm.vbat": 3.0, "pm.state": 0, "supervisor.info": 0})
-    assert EventKind.BATTERY_CRITICAL in r.kinds() and not r.cf.calls("high_level_commander.land")
+    assert HealthEventKind.BATTERY_CRITICAL in r.kinds() and not r.cf.calls("high_level_commander.land")
     r.step(TICK_S)
     assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 1.5)
-    assert r.kinds()[-1] is EventKind.AUTO_LAND
+    assert r.kinds()[-1] is HealthEventKind.AUTO_LAND
 
 
 # ------------------------------------------------------------------ the link watchdog
@@ -365,21 +365,21 @@ def test_watchdog_declares_a_silent_link_dead_restores_it_and_a_lost_link_forget
     assert r.drone.monitor.link_state is LinkState.UP
     t_quiet = r.clock.t_s
     r.step(0.5, packets=False)
-    assert EventKind.LINK_DEAD not in r.kinds()
+    assert HealthEventKind.LINK_DEAD not in r.kinds()
     r.step(TICK_S, packets=False)
-    dead = [e for e in r.events if e.kind is EventKind.LINK_DEAD]
+    dead = [e for e in r.events if e.kind is HealthEventKind.LINK_DEAD]
     assert len(dead) == 1 and dead[0].t_s - t_quiet == pytest.approx(0.51)
     r.step(1.0, packets=False)
-    assert r.kinds().count(EventKind.LINK_DEAD) == 1                       # reported once, not every tick
+    assert r.kinds().count(HealthEventKind.LINK_DEAD) == 1                       # reported once, not every tick
     assert r.drone.usable                                                  # a dead link is still open
     r.step(TICK_S)
-    assert r.kinds()[-1] is EventKind.LINK_RESTORED and r.drone.monitor.link_state is LinkState.UP
+    assert r.kinds()[-1] is HealthEventKind.LINK_RESTORED and r.drone.monitor.link_state is LinkState.UP
     r.drone.send_setpoint((0, 0, 0.5))
     r.cf.connection_lost.call(r.drone.uri, "Connection refused")
-    assert r.kinds()[-1] is EventKind.LINK_LOST and r.drone.mode is FlightMode.IDLE
+    assert r.kinds()[-1] is HealthEventKind.LINK_LOST and r.drone.mode is FlightMode.IDLE
     n = len(r.cf.sent)
     r.step(1.0, packets=False)
-    assert len(r.cf.sent) == n and EventKind.SETPOINT_TIMEOUT not in r.kinds()   # nothing sent on a lost link
+    assert len(r.cf.sent) == n and HealthEventKind.SETPOINT_TIMEOUT not in r.kinds()   # nothing sent on a lost link
 
 
 # ------------------------------------------------------------------ the vibromotor
@@ -490,7 +490,8 @@ def test_swarm_connects_through_the_factory_and_one_refused_drone_does_not_stop_
         swarm.add_listener(events.append)
         assert swarm.connect() == {"cf1": True, "cf2": False, "cf3": True}
         assert sorted((e.drone, e.kind) for e in events) == [
-            ("cf1", EventKind.CONNECTED), ("cf2", EventKind.CONNECT_FAILED), ("cf3", EventKind.CONNECTED)]
+            ("cf1", HealthEventKind.CONNECTED), ("cf2", HealthEventKind.CONNECT_FAILED),
+            ("cf3", HealthEventKind.CONNECTED)]
         assert swarm.events.qsize() == 3
         factory.made[cfg.crazyflies[1].uri].answer = "ok"
         assert swarm.reconnect() == {"cf2": True}

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from dandelion.drivers.base import BatteryState, EventKind, FlightMode, LinkState
+from dandelion.drivers.base import BatteryState, HealthEventKind, FlightMode, LinkState
 from dandelion.drivers.cflib_driver import CflibSwarm
 from dandelion.drivers.config import DriverSettings, load_crazyflies
 from dandelion.sim.server import SimServer
@@ -113,7 +113,7 @@ def test_connect_3_sets_params_and_logs(flight3):
         assert wait_until(lambda: math.isfinite(d.health().battery_v), 3.0)
         h = d.health()
         assert h.link_up and h.battery_state is BatteryState.OK and h.supervisor_info >= 0
-    assert [k for n in f.swarm.drones for k in f.kinds(n)] == [EventKind.CONNECTED] * 3
+    assert [k for n in f.swarm.drones for k in f.kinds(n)] == [HealthEventKind.CONNECTED] * 3
 
 
 def test_connect_10_uncached_then_cached():
@@ -282,9 +282,9 @@ def test_modified_firmware_is_detected_and_renders_every_frequency_directly(flig
     d = f.swarm.drones["cf1"]
     assert all(f.connected.values())
     assert d.health().vibration_actuator == "modified"
-    assert "modified firmware" in f.first("cf1", EventKind.CONNECTED).message
+    assert "modified firmware" in f.first("cf1", HealthEventKind.CONNECTED).message
     # The drive shaping is written (and confirmed) at connect: the settings' defaults, 40 ms each.
-    assert "vibro.kick=40 ms, vibro.brake=40 ms" in f.first("cf1", EventKind.CONNECTED).message
+    assert "vibro.kick=40 ms, vibro.brake=40 ms" in f.first("cf1", HealthEventKind.CONNECTED).message
     assert (f.sim.param("cf1", "vibro.kick"), f.sim.param("cf1", "vibro.brake")) == (40, 40)
     for freq in (3.3, 100.0):   # 3.3 Hz: gated on the stock firmware; 100 Hz: the texture range
         t0 = time.monotonic()

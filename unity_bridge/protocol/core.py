@@ -2,7 +2,7 @@
 Outbox). No sockets, no rospy, no event loop; threads only through the injected ``spawn``.
 
 ``Bridge`` holds what clients share (one rospy publisher/subscriber per topic, client-advertised services);
-``Session`` is one client: it parses and dispatches its frames (ops in topics.py, services.py, rosapi.py),
+``ClientSession`` is one client: it parses and dispatches its frames (ops in topics.py, services.py, rosapi.py),
 reassembles its fragments, and owns its registrations so that ``close()`` removes every one of them.
 
 Threading: a session's frames are handled in arrival order. Cheap ops (publish to an advertised topic,
@@ -52,7 +52,7 @@ class Bridge:
         self.subscribers = {}    # topic -> topics.SubEntry
         self.services = {}       # service -> services.ClientService
         self._clients = ClientRegistry(self.lock)
-        self.sessions = self._clients.by_id      # id -> Session
+        self.sessions = self._clients.by_id      # id -> ClientSession
         self.service_call_seq = itertools.count(1)
 
     def _nonfinite(self, type_name, path):
@@ -68,7 +68,7 @@ class Bridge:
     def open_session(self, outbox, peer="?", token=None, nonfinite=None):
         """A new client. ``token``: a token given out of band (the URL's ?token=), checked like auth.
         ``nonfinite``: the URL's ?nonfinite= (how NaN/Inf reach this client: null, finite, literal)."""
-        s = Session(self, self._clients.new_id(), outbox, peer)
+        s = ClientSession(self, self._clients.new_id(), outbox, peer)
         if nonfinite is not None:
             if nonfinite in NONFINITE_CHOICES:
                 s.nonfinite = nonfinite
@@ -98,7 +98,7 @@ class Bridge:
 INLINE_OPS = {"service_response", "status", "set_level", "fragment", "auth"}
 
 
-class Session:
+class ClientSession:
     def __init__(self, bridge, session_id, outbox, peer):
         self.bridge = bridge
         self.id = session_id

@@ -1,6 +1,6 @@
 """One client's slow work in arrival order: items wait in a deque and one worker (started by ``spawn`` when
 the first item arrives, ended when none is left) handles them one at a time. Shared by the websocket
-Session and the ROS-TCP-Connector Connection. No I/O."""
+ClientSession and the ROS-TCP-Connector Connection. No I/O."""
 import collections
 
 

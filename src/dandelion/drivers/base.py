@@ -48,7 +48,7 @@ class FlightMode(str, enum.Enum):
     STOPPED = "stopped"      # emergency stop: motors off
 
 
-class EventKind(str, enum.Enum):
+class HealthEventKind(str, enum.Enum):
     CONNECTED = "connected"
     CONNECT_FAILED = "connect_failed"
     LINK_DEAD = "link_dead"
@@ -63,15 +63,16 @@ class EventKind(str, enum.Enum):
     COMMAND_FAILED = "command_failed"  # a param write or command could not be sent
 
 
-SEVERITY = {EventKind.CONNECTED: "info", EventKind.LINK_RESTORED: "info", EventKind.BATTERY_LOW: "warn",
-            EventKind.SETPOINT_TIMEOUT: "warn", EventKind.AUTO_LAND: "warn", EventKind.COMMAND_FAILED: "warn"}
+SEVERITY = {HealthEventKind.CONNECTED: "info", HealthEventKind.LINK_RESTORED: "info",
+            HealthEventKind.BATTERY_LOW: "warn", HealthEventKind.SETPOINT_TIMEOUT: "warn",
+            HealthEventKind.AUTO_LAND: "warn", HealthEventKind.COMMAND_FAILED: "warn"}
 
 
 @dataclass(frozen=True)
 class HealthEvent:
     """A change in a drone's health. t_s is on the driver's monotonic clock."""
     drone: str
-    kind: EventKind
+    kind: HealthEventKind
     t_s: float
     message: str
 
@@ -92,8 +93,9 @@ class DronePose:
 
 
 @dataclass(frozen=True)
-class DroneHealth:
-    """A snapshot of one drone's link, battery and control state; ages are None before the first sample."""
+class HealthSnapshot:
+    """A snapshot of one drone's link, battery and control state; ages are None before the first sample.
+    The crazyflie node publishes it as the dandelion/DroneHealth message."""
     name: str
     link_state: LinkState
     last_packet_age_s: Optional[float]
@@ -179,7 +181,7 @@ class DroneLink(abc.ABC):
         """Motors off now (supervisor emergency stop, stop setpoint, HL stop)."""
 
     @abc.abstractmethod
-    def health(self) -> DroneHealth:
+    def health(self) -> HealthSnapshot:
         ...
 
     @abc.abstractmethod
@@ -217,7 +219,7 @@ class DroneSwarm(abc.ABC):
         for n in self._select(names):
             self.drones[n].emergency_stop()
 
-    def health(self) -> Dict[str, DroneHealth]:
+    def health(self) -> Dict[str, HealthSnapshot]:
         return {n: d.health() for n, d in self.drones.items()}
 
     def _select(self, names):

@@ -20,8 +20,8 @@ import time
 from typing import Callable, Optional, Sequence
 
 from dandelion.core.setpoint import SetpointMode
-from dandelion.drivers.base import (LINK_OPEN, BatteryState, DroneHealth, DroneLink, DronePose, EventKind,
-                                    FlightMode, HealthEvent, LinkState)
+from dandelion.drivers.base import (LINK_OPEN, BatteryState, DroneLink, DronePose, FlightMode, HealthEvent,
+                                    HealthEventKind, HealthSnapshot, LinkState)
 from dandelion.drivers.config import CrazyflieConfig, DriverSettings
 from dandelion.drivers.crazyflie import CrazyflieFactory
 from dandelion.drivers.health import HealthMonitor
@@ -87,7 +87,7 @@ class CflibDrone(DroneLink):
         self.cf.packet_received.add_callback(self._on_packet)
 
     # ---- events ---------------------------------------------------------------------------------------
-    def _emit(self, kind: EventKind, message: str):
+    def _emit(self, kind: HealthEventKind, message: str):
         ev = HealthEvent(self.name, kind, self.clock(), message)
         self._last_event = f"{kind.value}: {message}"
         try:
@@ -152,13 +152,13 @@ class CflibDrone(DroneLink):
         if "supervisor.info" in data:
             changes += self.monitor.supervisor(int(data["supervisor.info"]), now)
         self._emit_all(changes)
-        if any(k is EventKind.BATTERY_CRITICAL for k, _ in changes) and self.settings.land_on_battery_critical:
+        if any(k is HealthEventKind.BATTERY_CRITICAL for k, _ in changes) and self.settings.land_on_battery_critical:
             # Not from this (cflib) thread: land from the scheduler thread.
             self.sched.call_later(0.0, self._battery_land)
 
     def _battery_land(self):
         if self.mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.STREAMING, FlightMode.HOLD):
-            self._emit(EventKind.AUTO_LAND, "battery critical: landing")
+            self._emit(HealthEventKind.AUTO_LAND, "battery critical: landing")
             self.land(self.settings.land_duration_s)
 
     # ---- connect -------------------------------------------------------------------------------------
@@ -189,7 +189,7 @@ class CflibDrone(DroneLink):
             why = self._failed_msg.strip().splitlines()[0] if self._failed_msg else why
             self.monitor.link_state = LinkState.FAILED
             self._safe_close_link()
-            self._emit(EventKind.CONNECT_FAILED, f"{self.uri}: {why}")
+            self._emit(HealthEventKind.CONNECT_FAILED, f"{self.uri}: {why}")
             return False
         self.monitor.link_up(self.clock())
         # Kalman (extpos is fused only by the Kalman estimator) and the high-level commander (crtp.md).
@@ -198,7 +198,7 @@ class CflibDrone(DroneLink):
         self._start_logs()
         self.connect_time_s = self.clock() - t0
         why = self.vibration.pick(self.has_param) + self._shape_vibration()
-        self._emit(EventKind.CONNECTED, f"{self.uri} in {self.connect_time_s * 1e3:.0f} ms; vibromotor: {why}")
+        self._emit(HealthEventKind.CONNECTED, f"{self.uri} in {self.connect_time_s * 1e3:.0f} ms; vibromotor: {why}")
         return True
 
     def _shape_vibration(self) -> str:
@@ -227,7 +227,7 @@ class CflibDrone(DroneLink):
     def set_param_confirmed(self, name: str, value, timeout_s: float) -> bool:
         """Write a param and wait (bounded) for the drone's echo. Never call from a cflib callback."""
         if not self.has_param(name):
-            self._emit(EventKind.COMMAND_FAILED, f"param {name} not in the drone's TOC")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"param {name} not in the drone's TOC")
             return False
         group, pname = name.split(".", 1)
         done = threading.Event()
@@ -241,9 +241,9 @@ class CflibDrone(DroneLink):
             if done.wait(timeout_s):
                 self._params_ok.add(name)
                 return True
-            self._emit(EventKind.COMMAND_FAILED, f"param {name}={value}: no echo within {timeout_s:.1f} s")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"param {name}={value}: no echo within {timeout_s:.1f} s")
         except Exception as exc:
-            self._emit(EventKind.COMMAND_FAILED, f"param {name}={value}: {exc}")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"param {name}={value}: {exc}")
         finally:
             self.cf.param.remove_update_callback(group=group, name=pname, cb=on_update)
         return False
@@ -255,7 +255,7 @@ class CflibDrone(DroneLink):
             self.counters["param_writes"] += 1
             return True
         except Exception as exc:
-            self._emit(EventKind.COMMAND_FAILED, f"param {name}={value}: {exc}")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"param {name}={value}: {exc}")
             return False
 
     def _start_logs(self):
@@ -276,7 +276,7 @@ class CflibDrone(DroneLink):
                 pose.add_variable("stateEstimate.yaw", "float")
             blocks.append((pose, self._on_pose))
         else:
-            self._emit(EventKind.COMMAND_FAILED, f"no pose log: {POSE_VARS} not all in the log TOC")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"no pose log: {POSE_VARS} not all in the log TOC")
         status_vars = [v for v in STATUS_VARS if have(v)]
         if status_vars:
             status = LogConfig(name="dandelion_status",
@@ -291,7 +291,7 @@ class CflibDrone(DroneLink):
                 lc.start()
                 self._log_configs.append(lc)
             except (KeyError, AttributeError) as exc:
-                self._emit(EventKind.COMMAND_FAILED, f"log block {lc.name}: {exc}")
+                self._emit(HealthEventKind.COMMAND_FAILED, f"log block {lc.name}: {exc}")
 
     def close(self) -> None:
         with self._lock:
@@ -336,11 +336,12 @@ class CflibDrone(DroneLink):
 
     def takeoff(self, height_m: float, duration_s: float) -> bool:
         if not (_finite((height_m, duration_s)) and height_m > 0 and duration_s > 0):
-            self._emit(EventKind.COMMAND_FAILED, f"takeoff refused: height {height_m!r} m, duration {duration_s!r} s")
+            self._emit(HealthEventKind.COMMAND_FAILED,
+                       f"takeoff refused: height {height_m!r} m, duration {duration_s!r} s")
             return False
         with self._lock:
             if not self.usable:
-                self._emit(EventKind.COMMAND_FAILED, f"takeoff refused: link {self.monitor.link_state.value}")
+                self._emit(HealthEventKind.COMMAND_FAILED, f"takeoff refused: link {self.monitor.link_state.value}")
                 return False
             self._hand_back_to_hl()
             self.cf.high_level_commander.takeoff(float(height_m), float(duration_s))
@@ -349,11 +350,11 @@ class CflibDrone(DroneLink):
 
     def land(self, duration_s: float, height_m: float = 0.0) -> bool:
         if not (_finite((height_m, duration_s)) and duration_s > 0):
-            self._emit(EventKind.COMMAND_FAILED, f"land refused: duration {duration_s!r} s")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"land refused: duration {duration_s!r} s")
             return False
         with self._lock:
             if not self.usable:
-                self._emit(EventKind.COMMAND_FAILED, f"land refused: link {self.monitor.link_state.value}")
+                self._emit(HealthEventKind.COMMAND_FAILED, f"land refused: link {self.monitor.link_state.value}")
                 return False
             self._hand_back_to_hl()
             self.cf.high_level_commander.land(float(height_m), float(duration_s))
@@ -382,14 +383,14 @@ class CflibDrone(DroneLink):
             a = tuple(float(x) for x in (acceleration_mps2 if acceleration_mps2 is not None else (0, 0, 0)))
             yaw = float(yaw_deg)
         except (TypeError, ValueError) as exc:
-            self._emit(EventKind.COMMAND_FAILED, f"setpoint refused: {exc}")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: {exc}")
             return False
         if len(p) != 3 or len(v) != 3 or len(a) != 3 or not _finite(p + v + a + (yaw,)):
-            self._emit(EventKind.COMMAND_FAILED, f"setpoint refused: non-finite or malformed {p} {v} {a} {yaw}")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: non-finite or malformed {p} {v} {a} {yaw}")
             return False
         if mode is SetpointMode.FULL_STATE and max(abs(x) for x in v + a) > FULL_STATE_LIMIT:
             # send_full_state_setpoint packs mm/s and mm/s² as int16: beyond ±32.767 it would wrap.
-            self._emit(EventKind.COMMAND_FAILED, f"setpoint refused: velocity/acceleration beyond int16 mm range")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: velocity/acceleration beyond int16 mm range")
             return False
         with self._lock:
             if self.mode in (FlightMode.STOPPED, FlightMode.LANDING, FlightMode.IDLE) or not self.usable:
@@ -471,7 +472,7 @@ class CflibDrone(DroneLink):
                     self.cf.high_level_commander.stop()
                 except Exception as exc:
                     log.warning("%s: emergency stop send failed: %s", self.name, exc)
-        self._emit(EventKind.EMERGENCY_STOP, "motors stopped on request")
+        self._emit(HealthEventKind.EMERGENCY_STOP, "motors stopped on request")
         if self.vibration.running and self.usable:
             self.vibration.stop_later()
 
@@ -491,7 +492,7 @@ class CflibDrone(DroneLink):
                     self._send_current_setpoint(now)
                     self.counters["keepalive"] += 1
             elif self.mode is FlightMode.HOLD and now - self._hold_since_s > s.hold_land_timeout_s:
-                self._emit(EventKind.AUTO_LAND, f"no setpoint for {s.hold_land_timeout_s:.1f} s in hold: landing")
+                self._emit(HealthEventKind.AUTO_LAND, f"no setpoint for {s.hold_land_timeout_s:.1f} s in hold: landing")
                 if not self.land(s.land_duration_s):
                     self._set_mode(FlightMode.IDLE)  # nothing more the host can do; do not retry every tick
 
@@ -505,8 +506,8 @@ class CflibDrone(DroneLink):
         self._setpoint = None
         self._set_mode(FlightMode.HOLD)
         self._hold_since_s = now
-        self._emit(EventKind.SETPOINT_TIMEOUT, f"no setpoint for {age:.2f} s: holding at "
-                                               f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m")
+        self._emit(HealthEventKind.SETPOINT_TIMEOUT, f"no setpoint for {age:.2f} s: holding at "
+                                                     f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m")
 
     # ---- vibration -----------------------------------------------------------------------------------
     def set_vibration(self, on: bool, freq_hz: float = 0.0, duration_s: float = 0.0) -> VibrationMode:
@@ -536,10 +537,10 @@ class CflibDrone(DroneLink):
     def pose(self) -> Optional[DronePose]:
         return self._pose
 
-    def health(self) -> DroneHealth:
+    def health(self) -> HealthSnapshot:
         now = self.clock()
         m = self.monitor
-        return DroneHealth(
+        return HealthSnapshot(
             name=self.name, link_state=m.link_state, last_packet_age_s=m.packet_age_s(now),
             battery_v=m.battery_v, battery_state=BatteryState(m.battery_state), pm_state=m.pm_state,
             supervisor_info=m.supervisor_info, flight_mode=self.mode,

@@ -6,12 +6,12 @@ ping echoes) arrived for link_timeout_s. Every method takes `now_s` so tests dri
 """
 from typing import List, Optional, Tuple
 
-from dandelion.drivers.base import BatteryState, EventKind, LinkState
+from dandelion.drivers.base import BatteryState, HealthEventKind, LinkState
 
 PM_LOW_POWER, PM_SHUTDOWN = 3, 4          # firmware pm.state values (pm.h: PMStates)
 SUPERVISOR_BITS = {5: "tumbled", 6: "locked", 7: "crashed"}  # supervisor.info (crtp.md: 4 flying, 6 locked, 7 crashed)
 
-Change = Tuple[EventKind, str]
+Change = Tuple[HealthEventKind, str]
 
 
 class HealthMonitor:
@@ -52,7 +52,7 @@ class HealthMonitor:
         self.last_packet_s = now_s
         if self.link_state is LinkState.DEAD:
             self.link_state = LinkState.UP
-            return [(EventKind.LINK_RESTORED, "packets arrive again")]
+            return [(HealthEventKind.LINK_RESTORED, "packets arrive again")]
         return []
 
     def check(self, now_s: float) -> List[Change]:
@@ -60,7 +60,7 @@ class HealthMonitor:
         age = self.packet_age_s(now_s)
         if self.link_state is LinkState.UP and age is not None and age > self.link_timeout_s:
             self.link_state = LinkState.DEAD
-            return [(EventKind.LINK_DEAD, f"no packet for {age:.2f} s (watchdog {self.link_timeout_s:.2f} s)")]
+            return [(HealthEventKind.LINK_DEAD, f"no packet for {age:.2f} s (watchdog {self.link_timeout_s:.2f} s)")]
         return []
 
     def lost(self, message: str) -> List[Change]:
@@ -68,7 +68,7 @@ class HealthMonitor:
         if self.link_state is LinkState.LOST:
             return []
         self.link_state = LinkState.LOST
-        return [(EventKind.LINK_LOST, message.strip().splitlines()[0] if message else "connection lost")]
+        return [(HealthEventKind.LINK_LOST, message.strip().splitlines()[0] if message else "connection lost")]
 
     def battery(self, vbat_v: float, pm_state: int, now_s: float) -> List[Change]:
         self.battery_v, self.pm_state = float(vbat_v), int(pm_state)
@@ -83,7 +83,7 @@ class HealthMonitor:
             new = max(new, BatteryState.LOW)
         if new > self.battery_state:
             self.battery_state = new
-            kind = EventKind.BATTERY_CRITICAL if new is BatteryState.CRITICAL else EventKind.BATTERY_LOW
+            kind = HealthEventKind.BATTERY_CRITICAL if new is BatteryState.CRITICAL else HealthEventKind.BATTERY_LOW
             limit = self.battery_critical_v if new is BatteryState.CRITICAL else self.battery_low_v
             return [(kind, f"battery {vbat_v:.2f} V (threshold {limit:.2f} V, pm.state {pm_state})")]
         return []
@@ -92,5 +92,5 @@ class HealthMonitor:
         old = self.supervisor_info if self.supervisor_info >= 0 else 0
         self.supervisor_info = int(info)
         appeared = [name for bit, name in SUPERVISOR_BITS.items() if info & (1 << bit) and not old & (1 << bit)]
-        return [(EventKind.SUPERVISOR, f"supervisor reports {', '.join(appeared)} (info 0x{info:04X})")] \
+        return [(HealthEventKind.SUPERVISOR, f"supervisor reports {', '.join(appeared)} (info 0x{info:04X})")] \
             if appeared else []

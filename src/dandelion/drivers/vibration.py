@@ -15,7 +15,7 @@ import threading
 from collections import deque
 from typing import Callable
 
-from dandelion.drivers.base import EventKind
+from dandelion.drivers.base import HealthEventKind
 from dandelion.drivers.config import DriverSettings
 from dandelion.drivers.scheduler import GatePlan
 
@@ -59,7 +59,7 @@ class Vibromotor:
     and emits command_failed). ``sent`` records (t_s, on, freq_hz) of every edge written, for tests/bench."""
 
     def __init__(self, settings: DriverSettings, scheduler, clock: Callable[[], float],
-                 write: Callable[[str, object], bool], emit: Callable[[EventKind, str], None]):
+                 write: Callable[[str, object], bool], emit: Callable[[HealthEventKind, str], None]):
         self.settings, self.sched, self.clock, self._write, self._emit = settings, scheduler, clock, write, emit
         self._lock = threading.RLock()
         self.actuator = VibrationActuator.UNKNOWN
@@ -80,8 +80,8 @@ class Vibromotor:
             return f"modified firmware ({VIBRO_FREQ_PARAM} in the param TOC): every frequency set directly"
         if want == "modified":
             self.actuator = VibrationActuator.NONE
-            self._emit(EventKind.COMMAND_FAILED, f"vibration_actuator=modified but {VIBRO_FREQ_PARAM} is not in "
-                                                 f"the param TOC (stock firmware?): no vibration")
+            self._emit(HealthEventKind.COMMAND_FAILED, f"vibration_actuator=modified but {VIBRO_FREQ_PARAM} is not in "
+                                                       f"the param TOC (stock firmware?): no vibration")
             return "none (modified firmware required, not found)"
         self.actuator = VibrationActuator.STOCK if has_sound else VibrationActuator.NONE
         if not has_sound:
@@ -107,15 +107,16 @@ class Vibromotor:
         s = self.settings
         if self.actuator not in (VibrationActuator.MODIFIED, VibrationActuator.STOCK):
             self.mode = VibrationMode.UNAVAILABLE
-            self._emit(EventKind.COMMAND_FAILED, "vibration: no vibromotor interface (vibro.freq or "
-                                                 "sound.effect/sound.freq) in the param TOC")
+            self._emit(HealthEventKind.COMMAND_FAILED, "vibration: no vibromotor interface (vibro.freq or "
+                                                       "sound.effect/sound.freq) in the param TOC")
             return VibrationMode.UNAVAILABLE
         try:
             freq_hz, duration_s = float(freq_hz), float(duration_s)
         except (TypeError, ValueError):
             return VibrationMode.REFUSED
         if not (math.isfinite(freq_hz) and math.isfinite(duration_s)) or duration_s < 0 or (on and freq_hz <= 0):
-            self._emit(EventKind.COMMAND_FAILED, f"vibration refused: freq {freq_hz!r} Hz, duration {duration_s!r} s")
+            self._emit(HealthEventKind.COMMAND_FAILED,
+                       f"vibration refused: freq {freq_hz!r} Hz, duration {duration_s!r} s")
             return VibrationMode.REFUSED
         now = self.clock()
         with self._lock:
@@ -128,8 +129,8 @@ class Vibromotor:
             if self.actuator is VibrationActuator.MODIFIED:
                 lo, hi = s.vibration_modified_min_hz, s.vibration_modified_max_hz
                 if not lo <= freq_hz <= hi:
-                    self._emit(EventKind.COMMAND_FAILED, f"vibration refused: {freq_hz:g} Hz outside the modified "
-                                                         f"firmware's {lo:g}..{hi:g} Hz")
+                    self._emit(HealthEventKind.COMMAND_FAILED, f"vibration refused: {freq_hz:g} Hz outside the "
+                                                               f"modified firmware's {lo:g}..{hi:g} Hz")
                     return VibrationMode.REFUSED
                 self.mode = VibrationMode.MODIFIED
                 self._on_for(gen, now, freq_hz, duration_s)

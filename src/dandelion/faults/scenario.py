@@ -11,7 +11,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from dandelion.sim.session import BEGIN, END, Session, SessionBuilder
+from dandelion.sim.session import BEGIN, END, ScriptedSession, SessionBuilder
 
 # Mocap faults name a subject: "hand" or a drone index.
 FAULT_KINDS = (
@@ -64,7 +64,7 @@ class Scenario:
     link_loss: str
     rate_hz: float
     object_m: np.ndarray
-    session: Session
+    session: ScriptedSession
     faults: List[Fault] = field(default_factory=list)
 
     @property
@@ -94,7 +94,7 @@ class Scenario:
         return [head] + ["  " + f.describe() for f in self.faults]
 
 
-def _interaction(rng, obj) -> Session:
+def _interaction(rng, obj) -> ScriptedSession:
     approach = np.array([0.3, 0.0, 0.0])
     b = SessionBuilder("campaign", obj - approach)
     b.rest(rng.uniform(0.2, 1.0)).move(approach, v_max_mps=rng.uniform(0.15, 0.35)).proximity(True)

@@ -1,6 +1,6 @@
 """Scripted interaction sessions: the hand's path and the Unity side (proximity, contact) on one script clock.
 
-Pure: a ``Session`` answers "where is the hand at script time t" and "which Unity events fall in (t0, t1]";
+Pure: a ``ScriptedSession`` answers "where is the hand at script time t" and "which Unity events fall in (t0, t1]";
 the hand source node (``nodes/hand_source``) runs the clock and publishes. So a whole session runs with no
 Unity: approach an object (proximity on), touch surfaces while moving forward, backward, right and left
 (contact begin/end with the surface and the direction), leave (proximity off).
@@ -61,7 +61,7 @@ class _Move:
 
 
 @dataclass
-class Session:
+class ScriptedSession:
     name: str
     start: np.ndarray
     moves: List[_Move] = field(default_factory=list)
@@ -111,7 +111,7 @@ class SessionBuilder:
     """Builds a session step by step on its script clock (each step starts where the previous one ended)."""
 
     def __init__(self, name: str, start=(-0.8, 0.0, 0.7)):
-        self.s = Session(name=name, start=np.asarray(start, float))
+        self.s = ScriptedSession(name=name, start=np.asarray(start, float))
         self.t = 0.0
         self.pos = self.s.start.copy()
 
@@ -167,7 +167,7 @@ class SessionBuilder:
         # Later moves start from the trajectory's end.
         return self
 
-    def build(self) -> Session:
+    def build(self) -> ScriptedSession:
         self.s.duration_s = self.t
         self.s.events.sort(key=lambda e: e.t_s)
         return self.s
@@ -210,7 +210,7 @@ def _all_patterns(b: SessionBuilder, distance_m: float) -> SessionBuilder:
 DEFAULT_OBJECT_M = (-0.5, 0.0, 0.7)   # where the hand meets the object: behind and below the drones' points
 
 
-def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> Session:
+def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> ScriptedSession:
     """A named script. ``short``: the rostests' session (~20 s of script after the swarm follows);
     ``demo``: the same, with longer moves; ``patterns``: all 12 (3 surfaces x 4 directions, the Unity-session
     rostest); ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
@@ -258,7 +258,7 @@ class ScriptClock:
     """The session's clock: advances with the caller's time, but stops at a barrier until the swarm is in the
     barrier's state (or the barrier's timeout passed, counted in the caller's time)."""
 
-    def __init__(self, session: Session):
+    def __init__(self, session: ScriptedSession):
         self.session = session
         self.t_s = 0.0
         self._next = 0               # index of the next barrier
