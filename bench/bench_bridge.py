@@ -155,7 +155,7 @@ def publisher(ws_port, duration_s, rates):
 
 async def raw_client_figures(ws_port, pings, n_flood):
     """The same paths with websockets' asyncio client (no roslibpy/twisted thread hand-offs): what the bridge
-    itself sustains. -> (p50_ms, p99_ms, msg_per_s, received, sent)"""
+    itself sustains. -> (p50_ms, p99_ms, msg_rate_hz, received, sent)"""
     import asyncio
     import json
     from websockets.asyncio.client import connect

@@ -225,7 +225,7 @@ def phase_flood(bridge, args):
         t0 = time.monotonic()
         load = await serve_phase(bridge.url, args.phase_s, 200, flood)
         load["flood_sent"] = sent[0]
-        load["flood_sent_per_s"] = sent[0] / (time.monotonic() - t0)
+        load["flood_sent_hz"] = sent[0] / (time.monotonic() - t0)
         return {"idle": base, "flood": load}
     return asyncio.run(main())
 

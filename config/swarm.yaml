@@ -22,19 +22,19 @@ machine:                    # dandelion.core.state_machine.MachineParams
 
 takeoff:                    # the crazyflie node flies the takeoff (its ~takeoff_height_m, ~takeoff_duration_s)
   done_height_m: 0.35       # every drone above this ...
-  settle_speed_mps: 0.15    # ... and slower than this: takeoff done
+  settle_speed_m_s: 0.15    # ... and slower than this: takeoff done
 
 approach:
   arrive_tol_m: 0.05        # every drone this close to its point above the finger: follow
 
 land:
-  landed_height_m: 0.05     # every drone below this (and slower than takeoff.settle_speed_mps): landed
+  landed_height_m: 0.05     # every drone below this (and slower than takeoff.settle_speed_m_s): landed
   # The drones land straight down and hover over the fingers: before landing, drones above the hand and
-  # within clear_radius_m of it (horizontally) move out to that radius (at clear_speed_mps, for at most
+  # within clear_radius_m of it (horizontally) move out to that radius (at clear_speed_m_s, for at most
   # clear_timeout_s). 0 switches it off.
   clear_radius_m: 0.35
   clear_timeout_s: 3.0
-  clear_speed_mps: 0.5
+  clear_speed_m_s: 0.5
 
 driver:                     # the crazyflie node's std_srvs/Trigger services the swarm node calls. Unset keys
   {}                        # take the ROS contract's names (README "ROS interface"); set takeoff_service,

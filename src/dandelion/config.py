@@ -1,6 +1,7 @@
 """YAML configuration: loaded once, validated once, errors that name the file and the key."""
 import math
 import os
+import warnings
 
 import yaml
 
@@ -59,3 +60,20 @@ def unknown_keys(source: str, section: str, data: dict, allowed) -> None:
     if extra:
         raise ConfigError(source, f"{section}.{extra[0]}" if section else extra[0],
                           f"unknown key (known: {', '.join(sorted(allowed))})")
+
+
+def renamed_keys(source: str, section: str, data: dict, renames: dict) -> dict:
+    """data with each old key of ``renames`` (old -> new) under its new name: a lab's file written with the
+    old spelling keeps working, with a DeprecationWarning naming the new key; both spellings is an error."""
+    out = dict(data)
+    for old, new in renames.items():
+        if old not in out:
+            continue
+        where = f"{section}.{{}}" if section else "{}"
+        if new in out:
+            raise ConfigError(source, where.format(old), f"is the old spelling of {where.format(new)}, which is "
+                                                         "also given; keep only the new one")
+        warnings.warn(f"{source}: {where.format(old)} is deprecated, use {where.format(new)}", DeprecationWarning,
+                      stacklevel=2)
+        out[new] = out.pop(old)
+    return out

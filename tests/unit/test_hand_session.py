@@ -55,7 +55,7 @@ def test_square_matches_the_spec_figures():
 
 
 def test_circle_speed_and_continuity():
-    c = hand.Circle(center=(0, 0, 1), radius_m=0.2, speed_mps=0.3, laps=2, ramp_s=1.0)
+    c = hand.Circle(center=(0, 0, 1), radius_m=0.2, speed_m_s=0.3, laps=2, ramp_s=1.0)
     assert np.allclose(c.position(0), [0, 0, 1])
     mid = c.duration_s / 2
     assert np.linalg.norm(c.sample(mid)[1]) == pytest.approx(0.3)

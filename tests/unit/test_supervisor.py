@@ -173,13 +173,13 @@ def test_session_keeps_the_separations(star_session):
     assert np.nanmin(log["min_dh"]) > sp.min_hand_separation_m - 0.03
 
 
-def tracking_bound_m(params, v_hand_mps, move_m):
+def tracking_bound_m(params, v_hand_m_s, move_m):
     """Steady-state lag of a star link in full-state mode: K_v/K seconds behind a hand moving at v (spec
     control §1), so the error is at most v·K_v/K, and never more than one whole move (the hand stops after
     each); plus ~3σ of hover jitter (1 cm) and the approach tolerance the follow starts from."""
     imp = params.control.impedance
     lag_s = imp.velocity_gain_ns_m / imp.stiffness_n_m
-    return min(v_hand_mps * lag_s, move_m) + 0.03 + params.approach_arrive_tol_m
+    return min(v_hand_m_s * lag_s, move_m) + 0.03 + params.approach_arrive_tol_m
 
 
 def test_tracking_error_is_bounded_by_the_link_lag(star_session):
@@ -425,3 +425,17 @@ def test_driver_names_are_overrides_only_and_health_is_not_configurable():
     assert p.driver == {"land_service": "/other/land"}
     with pytest.raises(ConfigError, match=r"t.yaml.*driver.drone_health_topic: is no longer configurable.*delete"):
         SwarmParams.from_dict({"driver": {"drone_health_topic": "/{name}/health"}}, "t.yaml")
+
+
+def test_old_unit_spellings_of_swarm_keys_still_read_with_a_deprecation():
+    import warnings
+    from dandelion.config import ConfigError
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        p = SwarmParams.from_dict({"takeoff": {"settle_speed_mps": 0.2}, "land": {"clear_speed_mps": 0.4}}, "lab.yaml")
+    assert (p.takeoff_settle_speed_m_s, p.land_clear_speed_m_s) == (0.2, 0.4)
+    texts = [str(w.message) for w in caught if issubclass(w.category, DeprecationWarning)]
+    assert "lab.yaml: takeoff.settle_speed_mps is deprecated, use takeoff.settle_speed_m_s" in texts
+    assert "lab.yaml: land.clear_speed_mps is deprecated, use land.clear_speed_m_s" in texts
+    with pytest.raises(ConfigError, match="takeoff.settle_speed_mps: is the old spelling of takeoff.settle_speed_m_s"):
+        SwarmParams.from_dict({"takeoff": {"settle_speed_mps": 0.2, "settle_speed_m_s": 0.1}}, "lab.yaml")

@@ -9,7 +9,7 @@ the whole loop against the drone model faster than real time.
 Per state (docs/swarm.md "What the node does per state"):
 - IDLE, LAND, EMERGENCY: no setpoints are streamed (on the ground, or the drones' high-level commander lands).
 - TAKEOFF: the crazyflie node's takeoff (the drones' high-level commander); done when every active drone is
-  above ``takeoff.done_height_m`` and slower than ``takeoff.settle_speed_mps``.
+  above ``takeoff.done_height_m`` and slower than ``takeoff.settle_speed_m_s``.
 - APPROACH: the APF approach (docs/control.md "Potential field") from where the drones are to the points
   above the fingers, with the other drones and the hand as obstacles; done when every active drone is
   within ``approach.arrive_tol_m`` of its point.
@@ -24,7 +24,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from dandelion.config import ConfigError, number, unknown_keys
+from dandelion.config import ConfigError, number, renamed_keys, unknown_keys
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
     LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState,
@@ -49,12 +49,12 @@ class SwarmParams:
     mocap_timeout_s: float = 0.25
     machine: MachineParams = MachineParams()
     takeoff_done_height_m: float = 0.35
-    takeoff_settle_speed_mps: float = 0.15
+    takeoff_settle_speed_m_s: float = 0.15
     approach_arrive_tol_m: float = 0.05
     landed_height_m: float = 0.05
     land_clear_radius_m: float = 0.35
     land_clear_timeout_s: float = 3.0
-    land_clear_speed_mps: float = 0.5
+    land_clear_speed_m_s: float = 0.5
     driver: Dict[str, str] = field(default_factory=dict)   # overrides of the ROS contract's driver services
     markers: Dict[str, float] = field(default_factory=lambda: dict(MARKER_DEFAULTS))
 
@@ -77,10 +77,11 @@ class SwarmParams:
         unknown_keys(source, "", d, SWARM_KEYS + CONTROL_KEYS)
         control = ControlParams.from_dict({k: v for k, v in d.items() if k in CONTROL_KEYS}, source)
 
-        def sec(name, keys):
+        def sec(name, keys, renames=None):
             s = d.get(name, {}) or {}
             if not isinstance(s, dict):
                 raise ConfigError(source, name, f"must be a mapping, got {s!r}")
+            s = renamed_keys(source, name, s, renames or {})
             unknown_keys(source, name, s, keys)
             return s
 
@@ -90,9 +91,10 @@ class SwarmParams:
         base = cls(control=control)
         mo = sec("mocap", ("timeout_s",))
         ma = sec("machine", tuple(MachineParams.__dataclass_fields__))
-        to = sec("takeoff", ("done_height_m", "settle_speed_mps"))
+        to = sec("takeoff", ("done_height_m", "settle_speed_m_s"), {"settle_speed_mps": "settle_speed_m_s"})
         ap = sec("approach", ("arrive_tol_m",))
-        la = sec("land", ("landed_height_m", "clear_radius_m", "clear_timeout_s", "clear_speed_mps"))
+        la = sec("land", ("landed_height_m", "clear_radius_m", "clear_timeout_s", "clear_speed_m_s"),
+                 {"clear_speed_mps": "clear_speed_m_s"})
         if isinstance(d.get("driver"), dict) and "drone_health_topic" in d["driver"]:
             raise ConfigError(source, "driver.drone_health_topic", "is no longer configurable: every node uses the "
                               "drones' health topics of the ROS contract (dandelion.ros.contract); delete the key")
@@ -123,13 +125,13 @@ class SwarmParams:
             mocap_timeout_s=num("mocap", mo, "timeout_s", base.mocap_timeout_s, positive=True),
             machine=machine,
             takeoff_done_height_m=num("takeoff", to, "done_height_m", base.takeoff_done_height_m, positive=True),
-            takeoff_settle_speed_mps=num("takeoff", to, "settle_speed_mps", base.takeoff_settle_speed_mps,
+            takeoff_settle_speed_m_s=num("takeoff", to, "settle_speed_m_s", base.takeoff_settle_speed_m_s,
                                          positive=True),
             approach_arrive_tol_m=num("approach", ap, "arrive_tol_m", base.approach_arrive_tol_m, positive=True),
             landed_height_m=num("land", la, "landed_height_m", base.landed_height_m, positive=True),
             land_clear_radius_m=num("land", la, "clear_radius_m", base.land_clear_radius_m, nonneg=True),
             land_clear_timeout_s=num("land", la, "clear_timeout_s", base.land_clear_timeout_s, nonneg=True),
-            land_clear_speed_mps=num("land", la, "clear_speed_mps", base.land_clear_speed_mps, positive=True),
+            land_clear_speed_m_s=num("land", la, "clear_speed_m_s", base.land_clear_speed_m_s, positive=True),
             driver=driver, markers=markers)
         if p.mocap_timeout_s < 2.0 / p.rate_hz:
             raise ConfigError(source, "mocap.timeout_s", f"must cover at least two control periods "
@@ -299,7 +301,7 @@ class Supervisor:
             out.driver_actions.append(DriverAction(DriverKind.LAND, reason + (
                 "" if done else f"; not clear of the hand after {self.params.land_clear_timeout_s:g} s")))
             return None
-        step = self.params.land_clear_speed_mps * dt
+        step = self.params.land_clear_speed_m_s * dt
         delta = targets - self._clear_sp
         dist = np.linalg.norm(delta, axis=1, keepdims=True)
         self._clear_sp = self._clear_sp + delta * np.minimum(1.0, step / np.maximum(dist, 1e-9))
@@ -382,7 +384,7 @@ class Supervisor:
 
     def _drone_clear_step(self, now_s, dt, sp, pos, out):
         """Advance the drones moving clear of the hand before landing alone: their rows of the setpoints step
-        toward their targets at land.clear_speed_mps; once there (or after land.clear_timeout_s, or when
+        toward their targets at land.clear_speed_m_s; once there (or after land.clear_timeout_s, or when
         nothing streams any more) their land goes to the driver. Returns (setpoints, drones still moving)."""
         if not self._drone_clearing:
             return sp, []
@@ -402,7 +404,7 @@ class Supervisor:
                 continue
             delta = target - spi
             dist = float(np.linalg.norm(delta))
-            spi = spi + delta * min(1.0, p.land_clear_speed_mps * dt / max(dist, 1e-9))
+            spi = spi + delta * min(1.0, p.land_clear_speed_m_s * dt / max(dist, 1e-9))
             self._drone_clearing[i] = (t0, target, reason, spi)
             sp.position[i], sp.velocity[i], sp.acceleration[i] = spi, 0.0, 0.0
             moving.append(i)
@@ -477,14 +479,14 @@ class Supervisor:
         s = self.machine.state
         goals = self.factory.targets(hand_pos, self.offsets) if hand_valid else None
         if s is SwarmState.TAKEOFF and self.mocap_ok and np.all(pos[active, 2] >= p.takeoff_done_height_m) \
-                and np.all(speed[active] <= p.takeoff_settle_speed_mps):
+                and np.all(speed[active] <= p.takeoff_settle_speed_m_s):
             self._fire(Event(EventKind.TAKEOFF_DONE), now_s, out)
         elif s is SwarmState.APPROACH and self.mocap_ok and self.approach is not None:
             arrived = np.asarray(self.approach.arrived(pos, goals, p.approach_arrive_tol_m), bool)
             if np.all(arrived[active]):
                 self._fire(Event(EventKind.APPROACH_DONE), now_s, out)
         elif s is SwarmState.LAND and np.all(np.isfinite(pos[:, 2])) and np.all(pos[:, 2] <= p.landed_height_m) \
-                and np.all(speed <= p.takeoff_settle_speed_mps):
+                and np.all(speed <= p.takeoff_settle_speed_m_s):
             self._fire(Event(EventKind.LANDED), now_s, out)
         self._fire(Event(EventKind.TICK), now_s, out)
 

@@ -162,8 +162,8 @@ class DroneLink(abc.ABC):
         """High-level commander land; the motors stop when it ends."""
 
     @abc.abstractmethod
-    def send_setpoint(self, position_m: Sequence[float], velocity_mps: Optional[Sequence[float]] = None,
-                      acceleration_mps2: Optional[Sequence[float]] = None, yaw_deg: float = 0.0,
+    def send_setpoint(self, position_m: Sequence[float], velocity_m_s: Optional[Sequence[float]] = None,
+                      acceleration_m_s2: Optional[Sequence[float]] = None, yaw_deg: float = 0.0,
                       mode: SetpointMode = SetpointMode.POSITION) -> bool:
         """Stream one setpoint (world frame); the driver keeps re-sending the latest at setpoint_rate_hz."""
 

@@ -374,13 +374,13 @@ class CflibDrone(DroneLink):
             self._set_mode(FlightMode.HOVER)
         return True
 
-    def send_setpoint(self, position_m, velocity_mps=None, acceleration_mps2=None, yaw_deg=0.0,
+    def send_setpoint(self, position_m, velocity_m_s=None, acceleration_m_s2=None, yaw_deg=0.0,
                       mode=SetpointMode.POSITION) -> bool:
         try:
             mode = SetpointMode.parse(mode)
             p = tuple(float(v) for v in position_m)
-            v = tuple(float(x) for x in (velocity_mps if velocity_mps is not None else (0, 0, 0)))
-            a = tuple(float(x) for x in (acceleration_mps2 if acceleration_mps2 is not None else (0, 0, 0)))
+            v = tuple(float(x) for x in (velocity_m_s if velocity_m_s is not None else (0, 0, 0)))
+            a = tuple(float(x) for x in (acceleration_m_s2 if acceleration_m_s2 is not None else (0, 0, 0)))
             yaw = float(yaw_deg)
         except (TypeError, ValueError) as exc:
             self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: {exc}")

@@ -30,7 +30,7 @@ class HandOnCircle:
         self.duration_s = float(duration_s)
         self.start_m = np.asarray(start_m, float)
         laps = (duration_s + 2 * ramp_s) * speed_m_s / (2 * math.pi * radius_m)
-        self._circle = (Circle(center=self.start_m, radius_m=radius_m, speed_mps=speed_m_s, laps=laps,
+        self._circle = (Circle(center=self.start_m, radius_m=radius_m, speed_m_s=speed_m_s, laps=laps,
                                ramp_s=ramp_s) if speed_m_s > 0 else None)
 
     def sample(self, t_s):

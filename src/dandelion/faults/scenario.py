@@ -97,13 +97,13 @@ class Scenario:
 def _interaction(rng, obj) -> ScriptedSession:
     approach = np.array([0.3, 0.0, 0.0])
     b = SessionBuilder("campaign", obj - approach)
-    b.rest(rng.uniform(0.2, 1.0)).move(approach, v_max_mps=rng.uniform(0.15, 0.35)).proximity(True)
+    b.rest(rng.uniform(0.2, 1.0)).move(approach, v_max_m_s=rng.uniform(0.15, 0.35)).proximity(True)
     b.wait_for("FOLLOW", 15.0).rest(rng.uniform(0.3, 1.5))
     for _ in range(int(rng.integers(1, 5))):
         surface = str(rng.choice(SURFACES[:3]))
-        b.touch(surface, str(rng.choice(DIRECTIONS)), rng.uniform(0.04, 0.18), v_max_mps=rng.uniform(0.08, 0.3))
+        b.touch(surface, str(rng.choice(DIRECTIONS)), rng.uniform(0.04, 0.18), v_max_m_s=rng.uniform(0.08, 0.3))
         b.rest(rng.uniform(0.1, 1.0))
-    b.proximity(False).move(-approach, v_max_mps=rng.uniform(0.15, 0.35)).rest(1.0)
+    b.proximity(False).move(-approach, v_max_m_s=rng.uniform(0.15, 0.35)).rest(1.0)
     return b.build()
 
 

@@ -23,10 +23,10 @@ from dandelion.core.motion_profile import along, rest_to_rest
 @dataclass
 class Path:
     """Rest-to-rest moves through ``waypoints`` (K, 3) m, starting with a pause of ``start_pause_s`` at the first
-    one and pausing ``pause_s`` after each move. accel_mps2 and v_max_mps shape every move."""
+    one and pausing ``pause_s`` after each move. accel_m_s2 and v_max_m_s shape every move."""
     waypoints: Sequence[Sequence[float]]
-    accel_mps2: float = 1.2
-    v_max_mps: float = 0.61
+    accel_m_s2: float = 1.2
+    v_max_m_s: float = 0.61
     pause_s: float = 1.17
     start_pause_s: float = 0.0
     _segments: List[tuple] = field(init=False, repr=False)
@@ -35,13 +35,13 @@ class Path:
         w = np.array(self.waypoints, dtype=float).reshape(-1, 3)
         if w.shape[0] < 1 or not np.all(np.isfinite(w)):
             raise ValueError(f"hand path: need at least one finite waypoint, got {self.waypoints!r}")
-        if not (self.accel_mps2 > 0 and self.v_max_mps > 0 and self.pause_s >= 0 and self.start_pause_s >= 0):
-            raise ValueError("hand path: accel_mps2 and v_max_mps must be > 0, pauses >= 0")
+        if not (self.accel_m_s2 > 0 and self.v_max_m_s > 0 and self.pause_s >= 0 and self.start_pause_s >= 0):
+            raise ValueError("hand path: accel_m_s2 and v_max_m_s must be > 0, pauses >= 0")
         self.waypoints = w
         segs, t = [], self.start_pause_s
         for a, b in zip(w[:-1], w[1:]):
             d = float(np.linalg.norm(b - a))
-            dur, vp = rest_to_rest(d, self.accel_mps2, self.v_max_mps)
+            dur, vp = rest_to_rest(d, self.accel_m_s2, self.v_max_m_s)
             segs.append((t, dur, a, b, d, vp))
             t += dur + self.pause_s
         self._segments = segs
@@ -56,7 +56,7 @@ class Path:
             if d == 0 or t_s >= t0 + dur:
                 pos, vel = b.copy(), np.zeros(3)
                 continue
-            s, v = along(t_s - t0, d, self.accel_mps2, vp, dur)
+            s, v = along(t_s - t0, d, self.accel_m_s2, vp, dur)
             u = (b - a) / d
             return a + u * s, u * v
         return pos, vel
@@ -65,15 +65,15 @@ class Path:
         return self.sample(t_s)[0]
 
 
-def square(center=(0.0, 0.0, 0.8), side_m: float = 0.4, laps: int = 3, accel_mps2: float = 1.2,
-           v_max_mps: float = 0.61, pause_s: float = 1.17, start_pause_s: float = 1.0) -> Path:
+def square(center=(0.0, 0.0, 0.8), side_m: float = 0.4, laps: int = 3, accel_m_s2: float = 1.2,
+           v_max_m_s: float = 0.61, pause_s: float = 1.17, start_pause_s: float = 1.0) -> Path:
     """The square-following experiment's leader (docs/control.md "Square experiment"): starts at the square's
     (−x, −y) corner and goes +x, +y, −x, −y, ``laps`` times, rest-to-rest with a pause at every corner."""
     c = np.asarray(center, float)
     h = side_m / 2.0
     corners = [c + [-h, -h, 0], c + [h, -h, 0], c + [h, h, 0], c + [-h, h, 0]]
     pts = [corners[0]] + [corners[(i + 1) % 4] for _ in range(int(laps)) for i in range(4)]
-    return Path(pts, accel_mps2, v_max_mps, pause_s, start_pause_s)
+    return Path(pts, accel_m_s2, v_max_m_s, pause_s, start_pause_s)
 
 
 @dataclass
@@ -82,15 +82,15 @@ class Circle:
     (period 2πr/speed), ramped in and out over ``ramp_s`` so the speed is continuous at the ends."""
     center: Sequence[float] = (0.0, 0.0, 0.8)
     radius_m: float = 0.2
-    speed_mps: float = 0.2
+    speed_m_s: float = 0.2
     laps: float = 2.0
     ramp_s: float = 1.0
 
     def __post_init__(self):
-        if not (self.radius_m > 0 and self.speed_mps > 0 and self.laps > 0 and self.ramp_s >= 0):
-            raise ValueError("hand circle: radius_m, speed_mps and laps must be > 0, ramp_s >= 0")
+        if not (self.radius_m > 0 and self.speed_m_s > 0 and self.laps > 0 and self.ramp_s >= 0):
+            raise ValueError("hand circle: radius_m, speed_m_s and laps must be > 0, ramp_s >= 0")
         self.center = np.asarray(self.center, float)
-        omega = self.speed_mps / self.radius_m
+        omega = self.speed_m_s / self.radius_m
         self._omega = omega
         # Phase runs at full rate between the ramps; each ramp (linear speed change) covers half its time.
         self._full_s = 2 * math.pi * self.laps / omega - self.ramp_s

@@ -119,12 +119,12 @@ class SessionBuilder:
         self.t += float(duration_s)
         return self
 
-    def move(self, delta_m, accel_mps2: float = 0.6, v_max_mps: float = 0.2) -> "SessionBuilder":
+    def move(self, delta_m, accel_m_s2: float = 0.6, v_max_m_s: float = 0.2) -> "SessionBuilder":
         b = self.pos + np.asarray(delta_m, float)
         d = float(np.linalg.norm(b - self.pos))
-        dur, vp = rest_to_rest(d, accel_mps2, v_max_mps)
+        dur, vp = rest_to_rest(d, accel_m_s2, v_max_m_s)
         if d > 0:
-            self.s.moves.append(_Move(self.t, dur, self.pos.copy(), b, d, accel_mps2, vp))
+            self.s.moves.append(_Move(self.t, dur, self.pos.copy(), b, d, accel_m_s2, vp))
         self.t += dur
         self.pos = b
         return self
@@ -220,7 +220,7 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
     approach = np.array([0.3, 0.0, 0.0])
     b = SessionBuilder(name, start - approach)
     # Approach the object: the hand comes 0.3 m closer, then Unity reports proximity.
-    b.rest(1.0).move(approach, accel_mps2=0.6, v_max_mps=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s)
+    b.rest(1.0).move(approach, accel_m_s2=0.6, v_max_m_s=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s)
     b.rest(1.0)
     if name == "short":
         _interaction(b, 0.12)
@@ -234,13 +234,13 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0) -> 
         b.follow_trajectory(experiment_square(start)).rest(1.0)
     elif name == "hold":
         # The hand stays at the object (a slow 2 cm sway) for a long while: tests inject faults meanwhile.
-        b.follow_trajectory(Circle(center=start, radius_m=0.02, speed_mps=0.01, laps=4.0)).rest(1.0)
+        b.follow_trajectory(Circle(center=start, radius_m=0.02, speed_m_s=0.01, laps=4.0)).rest(1.0)
     elif name == "circle":
-        b.follow_trajectory(Circle(center=start, radius_m=0.15, speed_mps=0.15, laps=1.0)).rest(1.0)
+        b.follow_trajectory(Circle(center=start, radius_m=0.15, speed_m_s=0.15, laps=1.0)).rest(1.0)
     else:
         raise ValueError(f"unknown session script {name!r}: expected one of {', '.join(SCRIPTS)}")
     # Leave: Unity reports the hand is no longer near the object, the hand withdraws.
-    b.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
+    b.proximity(False).move(-approach, accel_m_s2=0.6, v_max_m_s=0.3).rest(5.0)
     return b.build()
 
 
