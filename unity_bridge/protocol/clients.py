@@ -32,3 +32,15 @@ class ClientRegistry:
     def count(self) -> int:
         with self.lock:
             return len(self.by_id)
+
+
+def begin_close(client) -> bool:
+    """The first step of closing a client, shared by both front ends: mark it closed (under its lock), drop
+    its queued slow work and stop its outbox. False if it was closed already (close is then a no-op)."""
+    with client.lock:
+        if client.closed:
+            return False
+        client.closed = True
+        client._serial.clear()
+    client.outbox.shutdown()
+    return True

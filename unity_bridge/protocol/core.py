@@ -18,7 +18,7 @@ import threading
 import time
 
 from . import frames, rosapi, services, topics
-from .clients import ClientRegistry
+from .clients import ClientRegistry, begin_close
 from .convert import NONFINITE_CHOICES, ConversionError, Converters
 from .fields import OpError, require
 from .frames import FrameError
@@ -200,12 +200,8 @@ class ClientSession:
     def close(self):
         """The client left: its publishers, subscriptions and services go; ROS callers waiting for it fail
         at once; nothing more is sent to it."""
-        with self.lock:
-            if self.closed:
-                return
-            self.closed = True
-            self._serial.clear()
-        self.outbox.shutdown()
+        if not begin_close(self):
+            return
         services.close_session(self)
         topics.close_session(self)
 

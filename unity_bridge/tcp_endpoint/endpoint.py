@@ -16,7 +16,7 @@ import itertools
 import logging
 import threading
 
-from ..protocol.clients import ClientRegistry
+from ..protocol.clients import ClientRegistry, begin_close
 from ..protocol.names import GlobList, resolve_name, ros1_type
 from ..protocol.serial import SerialQueue
 from . import frames
@@ -351,12 +351,8 @@ class Connection:
 
     # ----------------------------------------------------------------- lifecycle
     def close(self):
-        with self.lock:
-            if self.closed:
-                return
-            self.closed = True
-            self._serial.clear()
-        self.outbox.shutdown()
+        if not begin_close(self):
+            return
         self.fail_waiting(f"the Unity connection {self.peer} disconnected")
         for topic in list(self.subs):
             _remove_subscriber(self, topic)
