@@ -9,12 +9,32 @@ Lanes (markers, given here by where a test lives and what it uses, so a new test
 `make test-fast` runs `-m unit`; `make test` runs every lane and is the CI command.
 """
 import os
+from pathlib import Path
+import sys
 
 import pytest
 
 from dandelion.testing.roscore import private_roscore
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _debian_packages_are_not_ours():
+    """Hypothesis mines constants from the source of every module it takes for the project's own, and counts
+    as installed only the venv's site-packages; the venv also sees Debian's and ROS's dist-packages
+    (--system-site-packages), so it parsed rosbag's bag.py, whose line 1568 is a non-raw "\\d" regex, and
+    every run printed `<unknown>:1568: DeprecationWarning: invalid escape sequence`. Those directories are
+    installed packages: say so before any test runs."""
+    try:
+        from hypothesis.internal import scrutineer
+    except ImportError:
+        return
+    for p in sys.path:
+        if os.path.basename(p.rstrip("/")) == "dist-packages" and os.path.isdir(p):
+            scrutineer.SITE_PACKAGES_DIRS.add(Path(p).resolve())
+
+
+_debian_packages_are_not_ours()
 
 # Modules outside tests/unit's pure default, by file name.
 REALTIME_MODULES = {
