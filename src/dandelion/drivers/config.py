@@ -5,10 +5,11 @@ that names the file and the key, e.g. ``crazyflies.yaml: crazyflies[1].channel: 
 """
 import re
 import string
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Dict, List, Optional, Tuple
 
 from dandelion.config import ConfigError, load_yaml, number, unknown_keys, vector3
+from dandelion.core.params import _param, _section
 
 # Crazyswarm builds radio URIs from the channel and the id (pycrazyswarm: "radio://0/{channel}/2M/E7E7E7E7{id:02X}").
 RADIO_URI_TEMPLATE = "radio://0/{channel}/2M/E7E7E7E7{id:02X}"
@@ -184,69 +185,73 @@ def with_uris(cfg: SwarmConfig, uris: Dict[str, str], source: str) -> SwarmConfi
     return replace(cfg, crazyflies=drones)
 
 
+def _boolean(source, key, v) -> bool:
+    if not isinstance(v, bool):
+        raise ConfigError(source, key, f"must be true or false, got {v!r}")
+    return v
+
+
+def _text(source, key, v) -> str:
+    if not isinstance(v, str):
+        raise ConfigError(source, key, f"must be a string, got {v!r}")
+    return v
+
+
+def _non_negative_int(source, key, v) -> int:
+    return _integer(source, key, v, lo=0)
+
+
 @dataclass(frozen=True)
 class DriverSettings:
     """Rates (Hz), timeouts and thresholds of the cflib driver; defaults are what the lab uses.
 
     Every timeout bounds a blocking cflib call or a watchdog (docs/driver.md lists what each one guards).
     """
-    setpoint_rate_hz: float = 100.0        # re-send the latest setpoint at least this often (firmware watchdog)
-    extpos_rate_hz: float = 100.0          # forward mocap poses to a drone at most this often
-    pose_log_period_s: float = 0.02        # log block: estimated pose
-    status_log_period_s: float = 0.1       # log block: battery, pm.state, supervisor.info
-    connect_timeout_s: float = 10.0        # link + TOCs (uncached radio TOCs take ~5 s per drone)
-    params_timeout_s: float = 10.0         # all param values downloaded after connect
-    param_set_timeout_s: float = 2.0       # one confirmed param write at connect
-    link_timeout_s: float = 0.5            # no packet for this long: the link is declared dead (watchdog)
-    setpoint_timeout_s: float = 0.5        # no new setpoint while streaming: hold position via the HL commander
-    hold_land_timeout_s: float = 5.0       # still no setpoint this long after the hold: land
-    land_duration_s: float = 3.0           # landing used by the driver itself (timeouts, battery critical)
-    battery_low_v: float = 3.4
-    battery_critical_v: float = 3.1
-    land_on_battery_critical: bool = True
-    vibration_min_firmware_hz: float = 5.0  # lowest frequency the buzzer deck renders itself (docs/crtp.md)
-    vibration_gate_carrier_hz: int = 4000   # sound.freq while a gated pulse is on (firmware default)
-    vibration_effect: int = 12              # sound.effect of the constant tone (docs/crtp.md: 12, not 11)
+    # re-send the latest setpoint at least this often (firmware watchdog)
+    setpoint_rate_hz: float = _param(100.0, positive=True)
+    extpos_rate_hz: float = _param(100.0, positive=True)  # forward mocap poses to a drone at most this often
+    pose_log_period_s: float = _param(0.02, positive=True)  # log block: estimated pose
+    status_log_period_s: float = _param(0.1, positive=True)  # log block: battery, pm.state, supervisor.info
+    connect_timeout_s: float = _param(10.0, positive=True)  # link + TOCs (uncached radio TOCs: ~5 s per drone)
+    params_timeout_s: float = _param(10.0, positive=True)  # all param values downloaded after connect
+    param_set_timeout_s: float = _param(2.0, positive=True)  # one confirmed param write at connect
+    link_timeout_s: float = _param(0.5, positive=True)  # no packet for this long: the link is dead (watchdog)
+    # no new setpoint while streaming: hold position via the HL commander
+    setpoint_timeout_s: float = _param(0.5, positive=True)
+    hold_land_timeout_s: float = _param(5.0, positive=True)  # still no setpoint this long after the hold: land
+    # landing used by the driver itself (timeouts, battery critical)
+    land_duration_s: float = _param(3.0, positive=True)
+    battery_low_v: float = _param(3.4, positive=True)
+    battery_critical_v: float = _param(3.1, positive=True)
+    land_on_battery_critical: bool = _param(True, _boolean)
+    # lowest frequency the buzzer deck renders itself (docs/crtp.md)
+    vibration_min_firmware_hz: float = _param(5.0, positive=True)
+    # sound.freq while a gated pulse is on (firmware default)
+    vibration_gate_carrier_hz: int = _param(4000, _non_negative_int)
+    # sound.effect of the constant tone (docs/crtp.md: 12, not 11)
+    vibration_effect: int = _param(12, _non_negative_int)
     # Which vibromotor interface to use (docs/crtp.md "The buzzer deck"; the driver reports which one a
     # drone uses): auto = the modified firmware's vibro.freq when the drone's param TOC has it, else the
     # stock buzzer deck; stock = always sound.* (+ host gating); modified = vibro.freq or no vibration (an
     # event says why).
-    vibration_actuator: str = "auto"
-    vibration_modified_min_hz: float = 0.5  # vibro.freq range of the dandelion firmware (docs/sim.md)
-    vibration_modified_max_hz: float = 500.0
+    vibration_actuator: str = _param("auto", _text)
+    # vibro.freq range of the dandelion firmware (docs/sim.md)
+    vibration_modified_min_hz: float = _param(0.5, positive=True)
+    vibration_modified_max_hz: float = _param(500.0, positive=True)
     # The modified firmware's drive shaping, written at connect (docs/haptics.md "The vibromotor"): overdrive for
     # this long at each onset, reverse drive for this long at each offset; 0 = off. 40 ms each suit the default
     # motor (PMD 305-000): the kick takes it from rest to the 100 Hz texture's steady speed (felt at 38 ms), the
     # brake from rated speed to ~0.2 of it without spinning it backwards.
-    vibration_kick_ms: int = 40
-    vibration_brake_ms: int = 40
-    toc_cache_dir: str = ""                 # empty: no TOC cache
-    estimator: int = 2                      # stabilizer.estimator: 2 = Kalman, needed for extpos
-    watchdog_period_s: float = 0.05
+    vibration_kick_ms: int = _param(40, _non_negative_int)
+    vibration_brake_ms: int = _param(40, _non_negative_int)
+    toc_cache_dir: str = _param("", _text)  # empty: no TOC cache
+    estimator: int = _param(2, _non_negative_int)  # stabilizer.estimator: 2 = Kalman, needed for extpos
+    watchdog_period_s: float = _param(0.05, positive=True)
 
     @classmethod
     def from_dict(cls, source: str, data: dict, section: str = "driver") -> "DriverSettings":
         """Settings from a mapping (ROS params or YAML); unknown keys and bad values raise ConfigError."""
-        data = dict(data or {})
-        unknown_keys(source, section, data, [f.name for f in fields(cls)])
-        out = {}
-        for f in fields(cls):
-            if f.name not in data:
-                continue
-            key, v = f"{section}.{f.name}", data[f.name]
-            if f.type is bool or isinstance(f.default, bool):
-                if not isinstance(v, bool):
-                    raise ConfigError(source, key, f"must be true or false, got {v!r}")
-                out[f.name] = v
-            elif isinstance(f.default, str):
-                if not isinstance(v, str):
-                    raise ConfigError(source, key, f"must be a string, got {v!r}")
-                out[f.name] = v
-            elif isinstance(f.default, int):
-                out[f.name] = _integer(source, key, v, lo=0)
-            else:
-                out[f.name] = number(source, key, v, positive=True)
-        s = replace(cls(), **out)
+        s = _section(cls, source, section, dict(data or {}))
         if s.battery_critical_v >= s.battery_low_v:
             raise ConfigError(source, f"{section}.battery_critical_v",
                               f"must be below battery_low_v ({s.battery_low_v}), got {s.battery_critical_v}")
