@@ -530,7 +530,7 @@ def test_vibro_bad_values_are_clamped_or_refused_with_a_warning(caplog):
 def test_the_compressed_quaternion_log_variable_decodes_to_the_drones_yaw():
     """stateEstimateZ.quat as the firmware packs it: the driver's decoder (and cflib's encoder) agree."""
     from cflib.utils.encoding import compress_quaternion as cflib_compress
-    from dandelion.drivers.cflib_drone import decompress_quaternion
+    from dandelion.compressed_quaternion import decompress_quaternion
     from dandelion.sim.firmware import compress_quaternion
     for yaw_deg in (0.0, 30.0, 90.0, -135.0, 179.0):
         h = math.radians(yaw_deg) / 2
@@ -540,3 +540,15 @@ def test_the_compressed_quaternion_log_variable_decodes_to_the_drones_yaw():
         err = (math.degrees(2 * math.atan2(z, w)) - yaw_deg + 180.0) % 360.0 - 180.0
         assert abs(err) < 0.3, (yaw_deg, err)
         assert abs(x) < 1e-9 and abs(y) < 1e-9
+
+
+def test_fault_command_parser_reads_each_action_and_names_the_problem():
+    from dandelion.sim.fault_injection import FaultCommand, parse_fault_command
+    assert parse_fault_command("cf2 drop 0.2") == FaultCommand("cf2", "drop", 0.2)
+    assert parse_fault_command("3 LATENCY 0.05") == FaultCommand(3, "latency", 0.05)
+    assert parse_fault_command("cf1 kill") == FaultCommand("cf1", "die")
+    assert parse_fault_command("cf1 battery 0.3").describe() == "cf1: battery 0.3"
+    for bad, msg in (("cf1 explode", "unknown action 'explode'"), ("cf1 battery", "battery needs a value"),
+                     ("cf1 latency soon", "'soon' is not a number"), ("hang", "expected")):
+        with pytest.raises(ValueError, match=msg):
+            parse_fault_command(bad)

@@ -23,8 +23,11 @@ class LinkState(str, enum.Enum):
     FAILED = "failed"              # the connect did not complete within its timeout
 
 
-# The link states in which nothing reaches the drone (DroneHealth.link_state carries the value).
-LINK_DOWN = (LinkState.DEAD.value, LinkState.LOST.value, LinkState.FAILED.value)
+# The link states in which nothing reaches the drone, and those in which cflib's link is open (packets may
+# flow: DEAD is our watchdog's verdict on an open link). Tuples of members, so a state or its value (a str from
+# a DroneHealth message) tests alike with `in` (a str-Enum member hashes unlike its value: no sets here).
+LINK_DOWN = (LinkState.DEAD, LinkState.LOST, LinkState.FAILED)
+LINK_OPEN = (LinkState.UP, LinkState.DEAD)
 
 
 class BatteryState(enum.IntEnum):
@@ -45,7 +48,7 @@ class FlightMode(str, enum.Enum):
     STOPPED = "stopped"      # emergency stop: motors off
 
 
-class EventKind(str, enum.Enum):
+class HealthEventKind(str, enum.Enum):
     CONNECTED = "connected"
     CONNECT_FAILED = "connect_failed"
     LINK_DEAD = "link_dead"
@@ -60,15 +63,16 @@ class EventKind(str, enum.Enum):
     COMMAND_FAILED = "command_failed"  # a param write or command could not be sent
 
 
-SEVERITY = {EventKind.CONNECTED: "info", EventKind.LINK_RESTORED: "info", EventKind.BATTERY_LOW: "warn",
-            EventKind.SETPOINT_TIMEOUT: "warn", EventKind.AUTO_LAND: "warn", EventKind.COMMAND_FAILED: "warn"}
+SEVERITY = {HealthEventKind.CONNECTED: "info", HealthEventKind.LINK_RESTORED: "info",
+            HealthEventKind.BATTERY_LOW: "warn", HealthEventKind.SETPOINT_TIMEOUT: "warn",
+            HealthEventKind.AUTO_LAND: "warn", HealthEventKind.COMMAND_FAILED: "warn"}
 
 
 @dataclass(frozen=True)
 class HealthEvent:
     """A change in a drone's health. t_s is on the driver's monotonic clock."""
     drone: str
-    kind: EventKind
+    kind: HealthEventKind
     t_s: float
     message: str
 
@@ -101,8 +105,9 @@ class CommandResult:
 
 
 @dataclass(frozen=True)
-class DroneHealth:
-    """A snapshot of one drone's link, battery and control state; ages are None before the first sample."""
+class HealthSnapshot:
+    """A snapshot of one drone's link, battery and control state; ages are None before the first sample.
+    The crazyflie node publishes it as the dandelion/DroneHealth message."""
     name: str
     link_state: LinkState
     last_packet_age_s: Optional[float]
@@ -133,7 +138,7 @@ class DroneHealth:
     @property
     def summary(self) -> str:
         """One word for dandelion/DroneState.health: the worst problem, or ok."""
-        if self.link_state in (LinkState.DEAD, LinkState.LOST, LinkState.FAILED):
+        if self.link_state in LINK_DOWN:
             return "link_" + self.link_state.value
         if self.flight_mode is FlightMode.STOPPED:
             return "stopped"
@@ -172,8 +177,8 @@ class DroneLink(abc.ABC):
         """High-level commander land; the motors stop when it ends. yaw None keeps the current yaw."""
 
     @abc.abstractmethod
-    def send_setpoint(self, position_m: Sequence[float], velocity_mps: Optional[Sequence[float]] = None,
-                      acceleration_mps2: Optional[Sequence[float]] = None, yaw_deg: float = 0.0,
+    def send_setpoint(self, position_m: Sequence[float], velocity_m_s: Optional[Sequence[float]] = None,
+                      acceleration_m_s2: Optional[Sequence[float]] = None, yaw_deg: float = 0.0,
                       mode: SetpointMode = SetpointMode.POSITION) -> bool:
         """Stream one setpoint (world frame); the driver keeps re-sending the latest at setpoint_rate_hz."""
 
@@ -191,7 +196,7 @@ class DroneLink(abc.ABC):
         """Motors off now (supervisor emergency stop, stop setpoint, HL stop)."""
 
     @abc.abstractmethod
-    def health(self) -> DroneHealth:
+    def health(self) -> HealthSnapshot:
         ...
 
     @abc.abstractmethod
@@ -231,7 +236,7 @@ class DroneSwarm(abc.ABC):
         for n in self._select(names):
             self.drones[n].emergency_stop()
 
-    def health(self) -> Dict[str, DroneHealth]:
+    def health(self) -> Dict[str, HealthSnapshot]:
         return {n: d.health() for n, d in self.drones.items()}
 
     def _select(self, names):

@@ -1,6 +1,6 @@
 """Scripted interaction sessions: the hand's path and the Unity side (proximity, contact) on one script clock.
 
-Pure: a ``Session`` answers "where is the hand at script time t" and "which Unity events fall in (t0, t1]";
+Pure: a ``ScriptedSession`` answers "where is the hand at script time t" and "which Unity events fall in (t0, t1]";
 the hand source node (``nodes/hand_source``) runs the clock and publishes. So a whole session runs with no
 Unity: approach an object (proximity on), touch surfaces while moving forward, backward, right and left
 (contact begin/end with the surface and the direction), leave (proximity off).
@@ -17,7 +17,8 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from dandelion.sim.hand import _profile, rest_to_rest, Circle
+from dandelion.core.motion_profile import along, rest_to_rest
+from dandelion.sim.hand import Circle, square
 
 BEGIN, END = 0, 1      # dandelion/Contact.BEGIN / END
 DIRECTIONS = {"forward": (1.0, 0.0, 0.0), "backward": (-1.0, 0.0, 0.0),
@@ -55,13 +56,13 @@ class _Move:
     v_peak: float
 
     def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]:
-        s, v = _profile(t, self.dist, self.accel, self.v_peak, self.dur)
+        s, v = along(t, self.dist, self.accel, self.v_peak, self.dur)
         u = (self.b - self.a) / self.dist
         return self.a + u * s, u * v
 
 
 @dataclass
-class Session:
+class ScriptedSession:
     name: str
     start: np.ndarray
     moves: List[_Move] = field(default_factory=list)
@@ -111,7 +112,7 @@ class SessionBuilder:
     """Builds a session step by step on its script clock (each step starts where the previous one ended)."""
 
     def __init__(self, name: str, start=(-0.8, 0.0, 0.7)):
-        self.s = Session(name=name, start=np.asarray(start, float))
+        self.s = ScriptedSession(name=name, start=np.asarray(start, float))
         self.t = 0.0
         self.pos = self.s.start.copy()
 
@@ -119,12 +120,12 @@ class SessionBuilder:
         self.t += float(duration_s)
         return self
 
-    def move(self, delta_m, accel_mps2: float = 0.6, v_max_mps: float = 0.2) -> "SessionBuilder":
+    def move(self, delta_m, accel_m_s2: float = 0.6, v_max_m_s: float = 0.2) -> "SessionBuilder":
         b = self.pos + np.asarray(delta_m, float)
         d = float(np.linalg.norm(b - self.pos))
-        dur, vp = rest_to_rest(d, accel_mps2, v_max_mps)
+        dur, vp = rest_to_rest(d, accel_m_s2, v_max_m_s)
         if d > 0:
-            self.s.moves.append(_Move(self.t, dur, self.pos.copy(), b, d, accel_mps2, vp))
+            self.s.moves.append(_Move(self.t, dur, self.pos.copy(), b, d, accel_m_s2, vp))
         self.t += dur
         self.pos = b
         return self
@@ -167,7 +168,7 @@ class SessionBuilder:
         # Later moves start from the trajectory's end.
         return self
 
-    def build(self) -> Session:
+    def build(self) -> ScriptedSession:
         self.s.duration_s = self.t
         self.s.events.sort(key=lambda e: e.t_s)
         return self.s
@@ -211,7 +212,7 @@ DEFAULT_OBJECT_M = (-0.5, 0.0, 0.7)   # where the hand meets the object: behind 
 
 
 def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0, hand: str = "",
-          hands: Sequence[str] = ("right", "left")) -> Session:
+          hands: Sequence[str] = ("right", "left")) -> ScriptedSession:
     """A named script. ``short``: the rostests' session (~20 s of script after the swarm follows);
     ``demo``: the same, with longer moves; ``patterns``: all 12 (3 surfaces x 4 directions, the Unity-session
     rostest); ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
@@ -224,7 +225,7 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0, han
     approach = np.array([0.3, 0.0, 0.0])
     b = SessionBuilder(name, start - approach)
     # Approach the object: the hand comes 0.3 m closer, then Unity reports proximity.
-    b.rest(1.0).move(approach, accel_mps2=0.6, v_max_mps=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s)
+    b.rest(1.0).move(approach, accel_m_s2=0.6, v_max_m_s=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s)
     b.rest(1.0)
     if name == "short":
         _interaction(b, 0.12)
@@ -238,13 +239,13 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0, han
         b.follow_trajectory(experiment_square(start)).rest(1.0)
     elif name == "hold":
         # The hand stays at the object (a slow 2 cm sway) for a long while: tests inject faults meanwhile.
-        b.follow_trajectory(Circle(center=start, radius_m=0.02, speed_mps=0.01, laps=4.0)).rest(1.0)
+        b.follow_trajectory(Circle(center=start, radius_m=0.02, speed_m_s=0.01, laps=4.0)).rest(1.0)
     elif name == "circle":
-        b.follow_trajectory(Circle(center=start, radius_m=0.15, speed_mps=0.15, laps=1.0)).rest(1.0)
+        b.follow_trajectory(Circle(center=start, radius_m=0.15, speed_m_s=0.15, laps=1.0)).rest(1.0)
     else:
         raise ValueError(f"unknown session script {name!r}: expected one of {', '.join(SCRIPTS + HAND_SCRIPTS)}")
     # Leave: Unity reports the hand is no longer near the object, the hand withdraws.
-    b.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
+    b.proximity(False).move(-approach, accel_m_s2=0.6, v_max_m_s=0.3).rest(5.0)
     return b.build()
 
 
@@ -254,7 +255,7 @@ HAND_SPACING_M = 0.9     # two_hands: the objects of the two hands are this far 
 
 
 def two_hands(hand: str, hands: Sequence[str] = ("right", "left"), start=DEFAULT_OBJECT_M,
-              follow_timeout_s: float = 40.0) -> Session:
+              follow_timeout_s: float = 40.0) -> ScriptedSession:
     """One hand's part of the two-hand session (``hands``: the first and the second hand's names; the first,
     the right hand, meets its object HAND_SPACING_M/2 to the right of ``start``, the second as far to the left).
     Each hand's script runs on its own clock; they meet at barriers on either hand's state:
@@ -276,12 +277,12 @@ def two_hands(hand: str, hands: Sequence[str] = ("right", "left"), start=DEFAULT
         return b.t - t0
 
     # The right hand comes and touches alone; the left hand waits where it is (its drones on the floor).
-    r.rest(1.0).move(approach, accel_mps2=0.6, v_max_mps=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s,
+    r.rest(1.0).move(approach, accel_m_s2=0.6, v_max_m_s=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s,
                                                                                        first)
     left.wait_for("FOLLOW", follow_timeout_s, first)
     d = span(r, lambda b: b.rest(1.0).touch("soft", "forward", 0.12).rest(1.0))
     # The left hand comes (the right one stays, followed) and touches alone.
-    left.rest(d).move(approach, accel_mps2=0.6, v_max_mps=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s,
+    left.rest(d).move(approach, accel_m_s2=0.6, v_max_m_s=0.3).proximity(True).wait_for("FOLLOW", follow_timeout_s,
                                                                                         second)
     r.wait_for("FOLLOW", follow_timeout_s, second)
     d = span(left, lambda b: b.rest(1.0).touch("rigid", "backward", 0.12).rest(1.0))
@@ -290,40 +291,24 @@ def two_hands(hand: str, hands: Sequence[str] = ("right", "left"), start=DEFAULT
     r.touch("elastic", "right", 0.12).rest(1.0)
     left.touch("elastic", "left", 0.12).rest(1.0)
     # The right hand leaves; the left stays and touches again while the right hand's drones land.
-    r.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
+    r.proximity(False).move(-approach, accel_m_s2=0.6, v_max_m_s=0.3).rest(5.0)
     left.touch("soft", "right", 0.12).rest(1.0).wait_for("IDLE", follow_timeout_s, first).rest(1.0)
-    left.proximity(False).move(-approach, accel_mps2=0.6, v_max_mps=0.3).rest(5.0)
+    left.proximity(False).move(-approach, accel_m_s2=0.6, v_max_m_s=0.3).rest(5.0)
     return (r if hand == first else left).build()
 
 
-class _SquareAdapter:
-    """The square experiment's leader (dandelion.experiment.trajectory.SquareTrajectory, the one the headless
-    experiment flies) with the scalar sample(t) -> (pos, vel) of this module's trajectories."""
-
-    def __init__(self, traj):
-        self.traj = traj
-        self.duration_s = traj.duration_s
-
-    def sample(self, t_s):
-        p, v = self.traj.sample(np.array([t_s]))
-        return p[0], v[0]
-
-    def position(self, t_s):
-        return self.sample(t_s)[0]
-
-
-def experiment_square(start=DEFAULT_OBJECT_M, **kw) -> _SquareAdapter:
-    """The experiment's square (docs/control.md "Square experiment") starting at ``start``;
-    kw: SquareTrajectory fields."""
-    from dandelion.experiment.trajectory import SquareTrajectory
-    return _SquareAdapter(SquareTrajectory(start_m=tuple(map(float, start)), lead_in_s=0.0, **kw))
+def experiment_square(start=DEFAULT_OBJECT_M, side_m: float = 0.4, **kw):
+    """The experiment's square (docs/control.md "Square experiment") from its first corner ``start``, +x first:
+    the path ``experiment.trajectory.SquareTrajectory(start_m=start, lead_in_s=0)`` flies. kw: hand.square's."""
+    h = side_m / 2.0
+    return square(center=np.asarray(start, float) + [h, h, 0.0], side_m=side_m, start_pause_s=0.0, **kw)
 
 
 class ScriptClock:
     """The session's clock: advances with the caller's time, but stops at a barrier until the swarm is in the
     barrier's state (or the barrier's timeout passed, counted in the caller's time)."""
 
-    def __init__(self, session: Session):
+    def __init__(self, session: ScriptedSession):
         self.session = session
         self.t_s = 0.0
         self._next = 0               # index of the next barrier
