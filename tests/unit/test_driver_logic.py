@@ -580,7 +580,7 @@ def test_bad_uploads_are_refused_with_the_field_named_and_nothing_reaches_the_dr
     assert r.drone.send_setpoint((0, 0, 0.5))
     res = r.drone.upload_trajectory(*args)
     assert not res and why in res.message, res.message
-    assert r.kinds()[-1] is EventKind.COMMAND_FAILED and why in r.events[-1].message
+    assert r.kinds()[-1] is HealthEventKind.COMMAND_FAILED and why in r.events[-1].message
     assert not r.cf.mem.trajectory.writes and not r.cf.calls("high_level_commander.define_trajectory")
     assert r.drone.mode is FlightMode.STREAMING, "the stream goes on"
 
@@ -663,5 +663,5 @@ def test_notify_setpoints_stop_hands_the_stream_to_the_hl_commander():
     assert r.cf.calls("commander.send_notify_setpoint_stop")[-1][1] == (100,)
     assert r.drone.mode is FlightMode.HOVER
     r.step(1.0)
-    assert EventKind.SETPOINT_TIMEOUT not in r.kinds(), "no hold: the stream ended on purpose"
+    assert HealthEventKind.SETPOINT_TIMEOUT not in r.kinds(), "no hold: the stream ended on purpose"
     assert not r.drone.notify_setpoints_stop(-5)
