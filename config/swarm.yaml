@@ -51,7 +51,7 @@ markers:                    # RViz (/dandelion/markers)
   hand_diameter_m: 0.08
   rate_hz: 20.0
 
-# --- the control core (spec control §1-§4; defaults written out so the lab sees them) ---
+# --- the control core (docs/control.md "The model"; defaults written out so the lab sees them) ---
 impedance:
   mass_kg: 1.9
   damping_ns_m: 12.6

@@ -1,4 +1,4 @@
-"""The software Crazyflie against the real, unmodified cflib 0.1.34 over UDP (spec crtp.md).
+"""The software Crazyflie against the real, unmodified cflib 0.1.34 over UDP (docs/crtp.md).
 
 Each test starts its own sim in-process on free ports and always stops it. Assertions are on counts,
 order and positions with generous, stated tolerances, never on wall-clock speed (2 shared cores).
@@ -123,7 +123,7 @@ def test_position_hl_commander_flies_to_a_point_and_lands(sim):
         assert wait_until(lambda: s.truth().position[0, 2] <= 0.01, 5)
     assert len(hover) >= 10
     mean = np.mean([[e[2][v] for v in POS_VARS] for e in hover], axis=0)
-    # Hover jitter is ~1 cm per axis (spec control §5); the 1 s mean is well inside 2 cm.
+    # Hover jitter is ~1 cm per axis (docs/control.md); the 1 s mean is well inside 2 cm.
     assert np.linalg.norm(mean - np.array(target)) < 0.02, mean
     assert np.linalg.norm(truth_at_target - np.array(target)) < 0.06, truth_at_target
 

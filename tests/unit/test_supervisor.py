@@ -186,8 +186,8 @@ def test_session_keeps_the_separations(star_session):
 
 
 def tracking_bound_m(params, v_hand_m_s, move_m):
-    """Steady-state lag of a star link in full-state mode: K_v/K seconds behind a hand moving at v (spec
-    control §1), so the error is at most v·K_v/K, and never more than one whole move (the hand stops after
+    """Steady-state lag of a star link in full-state mode: K_v/K seconds behind a hand moving at v
+    (docs/control.md), so the error is at most v·K_v/K, and never more than one whole move (the hand stops after
     each); plus ~3σ of hover jitter (1 cm) and the approach tolerance the follow starts from."""
     imp = params.control.impedance
     lag_s = imp.velocity_gain_ns_m / imp.stiffness_n_m

@@ -7,7 +7,7 @@ Pure and time-injected: ``handle(datagram, now)`` returns the reply datagrams, `
 gives the setpoint the onboard controller tracks (in the estimate frame), ``due_log_packets(now)``
 the log data due. The server (dandelion.sim.server) owns sockets, clocks and the vectorized dynamics.
 
-Rules kept from crazyflie-firmware (spec crtp.md):
+Rules kept from crazyflie-firmware (docs/crtp.md):
 - Setpoint priority (commander.c): streamed setpoints (ports 3 and 7) have priority CRTP and stop the
   high-level planner; high-level commands only steer when the stream is not active, i.e. after
   notify-setpoint-stop (7:1) or after the stream timed out.

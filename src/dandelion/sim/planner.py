@@ -3,7 +3,7 @@
 Every takeoff, land and go_to is one 7th-order polynomial piece per axis (x, y, z, yaw) that starts from
 the current setpoint (position, velocity, acceleration, zero jerk) and ends at the goal at rest (zero
 velocity, acceleration and jerk). From rest this is ``p0 + (p1 - p0) s(τ)``, τ = t/T, with
-``s(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷`` (spec crtp.md "Semantics"), peak speed 2.1875·D/T.
+``s(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷`` (docs/crtp.md), peak speed 2.1875·D/T.
 go_to with ``linear`` interpolates linearly instead. Positions in m (world frame), yaw in rad, time in s.
 """
 from dataclasses import dataclass

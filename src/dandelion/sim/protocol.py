@@ -1,4 +1,4 @@
-"""CRTP as the software Crazyflie speaks it (spec crtp.md; firmware protocol version 12).
+"""CRTP as the software Crazyflie speaks it (docs/crtp.md; firmware protocol version 12).
 
 Pure helpers, no I/O: packet header packing, the log and param TOCs with their CRCs, value types.
 One CRTP packet per UDP datagram: byte 0 = ``(port << 4) | 0x0C | channel``, payload <= 30 bytes,
@@ -88,7 +88,7 @@ class Toc:
     """An ordered TOC with stable ids (index), item payloads and a CRC over its content.
 
     ``kind`` is 'log' or 'param'; it salts the CRC so the two TOCs never share one (cflib caches TOCs
-    by CRC in a single namespace and hangs on a collision, spec crtp.md "TOC cache").
+    by CRC in a single namespace and hangs on a collision, docs/crtp.md).
     """
 
     def __init__(self, kind: str, entries):

@@ -4,7 +4,7 @@ the same JSONL format as real sessions, so `analyze` cannot tell them apart (exc
 Also builds the shipped example matrix (data/constructed_table_iv.json): CONSTRUCTED to match the
 paper's summary figures (mean recognition 70 %, RR 93 % the best pattern, texture recognition soft
 98 %, elastic 80 %, rigid 93 %, "right" the best direction at 79 %); it is NOT the paper's Table IV,
-whose cells the spec does not give.
+whose cells the paper does not print.
 """
 import json
 import os
