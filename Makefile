@@ -3,7 +3,8 @@
 #   make demo    the main job: the full system with simulated drones, headless (N_DRONES=10 HANDS=2: both hands)
 #   make test    every test: pytest (unit, protocol, real clients) and the rostests, driven by pytest
 #   make test-fast  the unit lane only (pure code and protocol cores, stepped time)
-#   make bench   the benchmarks under bench/ (figures and ratios, never pass/fail on time)
+#   make bench   the benchmarks under bench/ (figures and ratios, never pass/fail on time; bench_scale.py --quick
+#                unless BENCH_SCALE_ARGS="..." gives its arguments: docs/scaling.md)
 SHELL := /bin/bash
 .DEFAULT_GOAL := help
 ROOT := $(abspath $(dir $(lastword $(MAKEFILE_LIST))))

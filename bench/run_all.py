@@ -2,6 +2,9 @@
 
 Usage: python bench/run_all.py [substring ...]   (only the benchmarks whose file name contains one)
 Benchmarks never pass or fail on time; a non-zero exit means a benchmark crashed.
+A benchmark listed in ARGS runs with those arguments: bench_scale.py in its short --quick mode (a few
+minutes) unless BENCH_SCALE_ARGS says otherwise (e.g. BENCH_SCALE_ARGS="--plot docs/scaling.png" for the
+600 s state figure, about 45 minutes for 4 sizes).
 """
 import glob
 import os
@@ -10,6 +13,7 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+ARGS = {"bench_scale.py": os.environ.get("BENCH_SCALE_ARGS", "--quick").split()}
 
 
 def main(argv):
@@ -21,7 +25,7 @@ def main(argv):
         name = os.path.basename(f)
         print(f"\n=== [{i}/{len(files)}] {name} ===", flush=True)
         t0 = time.monotonic()
-        rc = subprocess.call([sys.executable, f])
+        rc = subprocess.call([sys.executable, f, *ARGS.get(name, [])])
         print(f"=== {name}: exit {rc} after {time.monotonic() - t0:.1f} s ===", flush=True)
         if rc:
             failed.append(name)
