@@ -24,6 +24,7 @@ Prints a table with each figure and its ratio to its target, writes --json and p
 Usage (after `source .ws/devel/setup.bash`):
   python bench/bench_scale.py [--n 3,6,10,20] [--seconds 30] [--state-s 600] [--quick]
   --quick: --seconds 10 --state-s 15 --driver-s 3 (a smoke of a few minutes)
+  --from-json docs/scaling.json [--plot docs/scaling.png]: the table (and plot) of an earlier run
 """
 import argparse
 import asyncio
@@ -286,7 +287,8 @@ def table(results):
             (n, "superseded: stack (seen - delivered) / driver leg (of offered)",
              f"{r['superseded_stack']} of {r['commands_seen']} / {r['driver_leg_ms']['superseded']} of "
              f"{r['driver_leg_ms']['offered']}", ""),
-            (n, f"swarm tick p99 ms (Supervisor in-process) vs {TICK_TARGET_MS:.0f} ms", f"{r['tick_p99_ms']:.3f}",
+            (n, f"swarm tick p50/p99 ms (Supervisor in-process) vs {TICK_TARGET_MS:.0f} ms",
+             f"{r['tick_p50_ms']:.3f} / {r['tick_p99_ms']:.3f}",
              f"{r['tick_p99_ms'] / TICK_TARGET_MS:.2f}"),
             (n, f"sim CPU cores ({r['processes']['sim_crazyflies']} proc) vs {sim_target:.2f} (1 per 10 drones)",
              f"{cpu['sim_crazyflies']:.2f}", f"{cpu['sim_crazyflies'] / sim_target:.2f}"),
@@ -321,11 +323,14 @@ def plot(results, path):
     a.plot(ns, [r["ros_leg_ms"]["p99"] + r["driver_leg_ms"]["p99"] for r in results], "^-", label="sum")
     a.plot(ns, [latency_target_ms(n) for n in ns], "k--", label="target")
     a.set_title("mocap -> setpoint p99 (ms)")
+    a.set_yscale("log")
     a.legend(fontsize=7)
     a = ax[0][1]
     a.plot(ns, [r["tick_p99_ms"] for r in results], "o-", label="Supervisor tick p99")
     a.axhline(TICK_TARGET_MS, color="k", ls="--", label="target")
-    a.set_title("swarm tick p99 (ms)")
+    a.plot(ns, [r["tick_p50_ms"] for r in results], "s-", label="median")
+    a.set_title("swarm tick (ms)")
+    a.set_yscale("log")
     a.legend(fontsize=7)
     a = ax[1][0]
     for role in ROLES:
@@ -338,6 +343,7 @@ def plot(results, path):
     a.plot(ns, [r["state"]["p99_ms"] for r in results], "o-", label="p99")
     a.plot(ns, [r["state"]["p50_ms"] for r in results], "s-", label="p50")
     a.set_title("/dandelion/state to 2 ws clients (ms)")
+    a.set_yscale("log")
     a.legend(fontsize=7)
     for a in ax.flat:
         a.set_xlabel("drones")
@@ -363,7 +369,15 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="--seconds 10 --state-s 15 --driver-s 3")
     ap.add_argument("--json", default=os.path.join(tempfile.gettempdir(), "dandelion_scale.json"))
     ap.add_argument("--plot", default="", help="PNG path for the figure-vs-N plot (docs/scaling.png)")
+    ap.add_argument("--from-json", default="", help="print the table (and --plot) of an earlier run's JSON")
     a = ap.parse_args(argv)
+    if a.from_json:
+        with open(a.from_json) as f:
+            results = json.load(f)
+        table(results)
+        if a.plot:
+            plot(results, a.plot)
+        return 0
     if a.quick:
         a.seconds, a.state_s, a.driver_s = 10.0, 15.0, 3.0
     ns = [int(x) for x in a.n.split(",") if x.strip()]
