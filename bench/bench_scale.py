@@ -102,10 +102,10 @@ def cpu_snapshot(pids):
 
 
 # ---- (d) /dandelion/state over the bridge ---------------------------------------------------------------------
-async def _state_client(port, seconds, out):
+async def _state_client(port, topic, seconds, out):
     from websockets.asyncio.client import connect
     async with connect(f"ws://127.0.0.1:{port}", compression=None, max_size=None) as ws:
-        await ws.send(json.dumps({"op": "subscribe", "topic": "/dandelion/state", "type": "dandelion/SwarmState"}))
+        await ws.send(json.dumps({"op": "subscribe", "topic": topic, "type": "dandelion/SwarmState"}))
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             try:
@@ -119,13 +119,13 @@ async def _state_client(port, seconds, out):
                 out.append((now, (now - (st["secs"] + st["nsecs"] * 1e-9)) * 1e3))
 
 
-def state_clients(port, seconds, n_clients=2):
+def state_clients(port, topic, seconds, n_clients=2):
     """Start n websocket clients in a thread; returns (thread, [samples per client])."""
     outs = [[] for _ in range(n_clients)]
 
     def run():
         async def both():
-            await asyncio.gather(*(_state_client(port, seconds, o) for o in outs))
+            await asyncio.gather(*(_state_client(port, topic, seconds, o) for o in outs))
         asyncio.run(both())
     th = threading.Thread(target=run, daemon=True)
     th.start()
@@ -204,13 +204,13 @@ def stack_case(master, n, seconds, state_s, tmp, follow_timeout_s=90.0):
             subs.append(rospy.Subscriber(contract.drone_cmd_topic(c.id), DroneCommand, on_cmd, callback_args=i,
                                          queue_size=100, tcp_nodelay=True))
         radios = [None] if n_radios == 1 else list(range(n_radios))
-        stats = [rospy.ServiceProxy(f"/{contract.sim_node_name(r)}/stats", Trigger) for r in radios]
+        stats = [rospy.ServiceProxy(contract.sim_stats_service(r), Trigger) for r in radios]
 
         def delivered():
             return sum(d["setpoints"] for s in stats for d in json.loads(s().message).values())
         time.sleep(1.0)                    # subscriptions connected
         pids = node_pids(launch.pid)
-        th, outs = state_clients(port, max(state_s, seconds))
+        th, outs = state_clients(port, contract.STATE, max(state_s, seconds))
         time.sleep(0.5)
         d0, c0, t0, l0 = delivered(), cpu_snapshot(pids), time.monotonic(), os.getloadavg()[0]
         recording.set()
@@ -296,11 +296,11 @@ def table(results):
             (n, "swarm / bridge / haptics / hand CPU cores",
              f"{cpu['swarm']:.2f} / {cpu['unity_bridge']:.2f} / {cpu['haptics']:.2f} / {cpu['hand_source']:.2f}", ""),
             (n, "stack CPU cores in total (of 2)", f"{sum(cpu.values()):.2f}", f"{sum(cpu.values()) / 2:.2f}"),
-            (n, "/dandelion/state to 2 ws clients p50/p99 ms; rate Hz",
+            (n, "SwarmState to 2 ws clients p50/p99 ms; rate Hz",
              f"{r['state']['p50_ms']:.2f} / {r['state']['p99_ms']:.2f}; "
              f"{' '.join(f'{x:.0f}' for x in r['state']['rate_hz'])}",
              f"{min(r['state']['rate_hz']) / STATE_RATE_HZ:.2f}"),
-            (n, "/dandelion/state p99 growth (last / first tenth)", f"{r['state']['growth']:.2f}", ""),
+            (n, "SwarmState p99 growth (last / first tenth)", f"{r['state']['growth']:.2f}", ""),
             (n, "swarm reached FOLLOW / state at the end of the window",
              f"{r['reached_follow']} / {r['state_at_end']}", ""),
             (n, "load average (start, end of window)", " ".join(f"{x:.1f}" for x in r["loadavg"]), ""),
@@ -342,7 +342,7 @@ def plot(results, path):
     a = ax[1][1]
     a.plot(ns, [r["state"]["p99_ms"] for r in results], "o-", label="p99")
     a.plot(ns, [r["state"]["p50_ms"] for r in results], "s-", label="p50")
-    a.set_title("/dandelion/state to 2 ws clients (ms)")
+    a.set_title("SwarmState to 2 ws clients (ms)")
     a.set_yscale("log")
     a.legend(fontsize=7)
     for a in ax.flat:

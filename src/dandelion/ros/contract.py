@@ -115,6 +115,11 @@ def sim_node_name(radio=None) -> str:
     return _per_radio(SIM_NODE, radio)
 
 
+def sim_stats_service(radio=None) -> str:
+    """The software Crazyflies' link and firmware counts (std_srvs/Trigger, JSON per drone) of one sim process."""
+    return f"/{sim_node_name(radio)}/stats"
+
+
 def drone_service(name: str, service: str) -> str:
     """/<name>/<service> for a Crazyswarm drone name and one of DRONE_SERVICES; name may be the template
     "{name}"."""
