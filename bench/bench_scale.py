@@ -58,9 +58,13 @@ def latency_target_ms(n):
 
 
 def config_for(n, tmp):
+    """The shipped config/sim/crazyflies_N.yaml when it serves the one default hand, else one generated for it
+    (config/sim/crazyflies_10.yaml is the two-hand file: this bench scripts one hand, so every drone serves it)."""
     shipped = os.path.join(ROOT, "config", "sim", f"crazyflies_{n}.yaml")
     if os.path.exists(shipped):
-        return shipped, "shipped"
+        from dandelion.drivers.config import load_crazyflies
+        if not any(c.hand for c in load_crazyflies(shipped).crazyflies):
+            return shipped, "shipped"
     from dandelion.sim.swarm_sizes import write_crazyflies
     return write_crazyflies(n, tmp), "generated"
 
