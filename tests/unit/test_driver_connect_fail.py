@@ -42,7 +42,8 @@ def test_refused_and_silent_peers_fail_within_the_timeout(ports):
         assert any("not ready within 1.0 s" in e.message for e in events if e.drone == "cf2")
         for d in swarm.drones.values():
             assert d.health().link_state is LinkState.FAILED and d.health().summary == "link_failed"
-            assert d.takeoff(0.5, 2.0) is False
+            res = d.takeoff(0.5, 2.0)
+            assert not res and not res.ignored and "link failed" in res.message
             assert d.send_setpoint((0, 0, 0.5)) is False
             assert d.set_vibration(True, 100.0) == "unavailable"
             d.emergency_stop()  # must not raise on a dead link
