@@ -9,11 +9,17 @@ NODE = shutil.which("node") or "/usr/bin/node"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
+# The browser shares this 2-core host with the software Crazyflies and the nodes that fly them, and software
+# WebGL (no GPU) can take every core it is given: it runs at a lower priority, as an operator's browser on the
+# flight PC should, so that it never starves the links' watchdogs or the hand stream it publishes itself.
+BROWSER_NICE = 10
+
+
 class LabPage:
     def __init__(self, profile_dir):
         self.proc = subprocess.Popen([NODE, os.path.join(HERE, "lab_page_driver.mjs"), str(profile_dir)], cwd=HERE,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, "CHROMIUM": CHROMIUM})
+                                     env={**os.environ, "CHROMIUM": CHROMIUM}, preexec_fn=lambda: os.nice(BROWSER_NICE))
 
     def do(self, op, **kw):
         """Run one command; its value, or AssertionError with the driver's error and the page's console."""
