@@ -1,7 +1,7 @@
 # dandelion: one-command set-up, tests, demo and benchmarks.
 #   make setup   Debian ROS packages (only missing ones), .venv (pinned PyPI set), catkin workspace .ws
 #   make demo    the main job: the full system with simulated drones, headless (N_DRONES=10 HANDS=2: both hands)
-#   make test    every test: pytest (unit, protocol, real clients) and the rostests, on 2 workers (TEST_JOBS)
+#   make test    every test: pytest (unit, protocol, real clients) and the rostests, in one process (TEST_JOBS)
 #   make test-fast  the unit lane only (pure code and protocol cores, stepped time)
 #   make bench   the benchmarks under bench/ (figures and ratios, never pass/fail on time; bench_scale.py --quick
 #                unless BENCH_SCALE_ARGS="..." gives its arguments: docs/scaling.md)
@@ -19,9 +19,13 @@ PYTEST_ARGS ?=
 # make demo N_DRONES=10 HANDS=2: ten simulated drones (config/sim/crazyflies_N.yaml), both hands, one process per radio
 N_DRONES ?= 3
 HANDS ?= 1
-# Parallel workers (pytest-xdist); tests/conftest.py says what stays together. TEST_JOBS=0: one process.
-TEST_JOBS ?= 2
-XDIST := $(if $(filter 0,$(TEST_JOBS)),-p no:xdist,-n $(TEST_JOBS) --dist loadgroup --no-loadscope-reorder)
+# Parallel workers (pytest-xdist); tests/conftest.py says what stays together; 0: one process. make test runs in
+# one process by default: on this 2-core machine two simulated systems side by side (two rostests at once)
+# starve each other's links and mocap, and the real-time asserts fail (docs/testing.md). The unit lane is pure
+# and runs on two workers.
+TEST_JOBS ?= 0
+FAST_JOBS ?= 2
+xdist = $(if $(filter 0,$(1)),-p no:xdist,-n $(1) --dist loadgroup --no-loadscope-reorder)
 
 .PHONY: help setup apt venv ws ws-source test test-fast demo bench clean
 
@@ -69,11 +73,11 @@ $(WS)/devel/.built: $(VENV)/.installed $(WS_INPUTS) $(ROOT)/tools/ws-source.sh
 	@touch $@
 
 test: setup
-	@$(ENV) cd $(ROOT) && $(PY) -m pytest $(XDIST) $(PYTEST_ARGS) tests
+	@$(ENV) cd $(ROOT) && $(PY) -m pytest $(call xdist,$(TEST_JOBS)) $(PYTEST_ARGS) tests
 
 # The fast lane: pure code and protocol cores in stepped time (markers: tests/conftest.py).
 test-fast: setup
-	@$(ENV) cd $(ROOT) && $(PY) -m pytest -m unit $(XDIST) $(PYTEST_ARGS) tests
+	@$(ENV) cd $(ROOT) && $(PY) -m pytest -m unit $(call xdist,$(FAST_JOBS)) $(PYTEST_ARGS) tests
 
 demo: setup
 	@$(ENV) cd $(ROOT) && $(PY) -m dandelion.demo --n-drones $(N_DRONES) --hands $(HANDS) $(DEMO_ARGS)
