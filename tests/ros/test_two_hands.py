@@ -80,7 +80,9 @@ class TwoHandsTest(unittest.TestCase):
                 for d in m.drones:
                     if d.name in drones:
                         self.assertLess(math.hypot(d.position.x - hp.x, d.position.y - hp.y), REACH_M, (name, d.name))
-                        self.assertGreater(d.position.z, hp.z + 0.1, (name, d.name))
+                        # above its hand (the formation is 0.3 m above it; a drone lags a hand that moves up,
+                        # by 0.21 m at the worst tick of a run on the fully loaded host)
+                        self.assertGreater(d.position.z, hp.z, (name, d.name))
 
         # The right hand left: its drones landed while the left hand's stayed with their hand (FOLLOW, or back on
         # the way to it after a hold on a stall: APPROACH, HOLD; never LAND before the right hand's session ended).
@@ -125,20 +127,28 @@ class TwoHandsTest(unittest.TestCase):
         self.assertEqual(len(w.logged("swarm", "malformed")), 0)
 
         if rospy.get_param("~check_haptics_routing", False):
-            # Each hand's contacts are rendered on that hand's drones only.
-            begins = [(c.header.stamp.to_sec(), c.hand) for c in w.contacts if c.event == 0]
-            for t0, name in begins:
-                others = LEFT if name == "right" else RIGHT
-                # The first sweep's onsets within 2 s of the BEGIN's stamp (host stalls here reach 1 s).
-                on = [m.drone for t, m in edges if m.on and t0 <= t <= t0 + 2.0]
-                self.assertTrue(on, (name, t0, len(edges), [round(t - t0, 2) for t, m in edges if m.on][:20]))
-                self.assertFalse([d for d in on if d in others and not self._other_touching(begins, t0, name)],
-                                 (name, t0, on))
-
-    @staticmethod
-    def _other_touching(begins, t0, name):
-        """The other hand began a contact within 1 s of t0 (the touch together)."""
-        return any(h != name and abs(t - t0) < 1.0 for t, h in begins)
+            # Each hand's contacts are rendered on that hand's drones: every BEGIN has onsets on its hand's
+            # drones within 2 s (host stalls here reach 1 s), and every onset on a drone falls in a contact of
+            # that drone's own hand (BEGIN to END, plus 1 s for a sweep in flight and the stalls).
+            spans = {"right": [], "left": []}
+            open_at = {}
+            for c in w.contacts:
+                t = c.header.stamp.to_sec()
+                if c.event == 0:
+                    open_at[c.hand] = t
+                elif c.hand in open_at:
+                    spans[c.hand].append((open_at.pop(c.hand), t + 1.0))
+            for h, t0 in open_at.items():
+                spans[h].append((t0, float("inf")))
+            for name, drones in (("right", RIGHT), ("left", LEFT)):
+                for t0, _ in spans[name]:
+                    on = [m.drone for t, m in edges if m.on and t0 <= t <= t0 + 2.0 and m.drone in drones]
+                    self.assertTrue(on, (name, t0, len(edges)))
+            for t, m in edges:
+                if m.on:
+                    name = "right" if m.drone in RIGHT else "left"
+                    self.assertTrue(any(t0 <= t <= t1 for t0, t1 in spans[name]),
+                                    (m.drone, t, "an onset outside every contact of its own hand", spans))
 
 
 if __name__ == "__main__":
