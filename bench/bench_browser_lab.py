@@ -19,7 +19,6 @@ import asyncio
 import json
 import os
 import re
-import subprocess
 import sys
 import tempfile
 import time
@@ -70,25 +69,6 @@ def ros_side():
         rate.sleep()
 
 
-class Proc:
-    def __init__(self, args, env, ready=None):
-        self.p = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                  text=True, start_new_session=True)
-        self.lines = []
-        while ready:
-            line = self.p.stdout.readline()
-            if not line:
-                raise RuntimeError(f"{args} exited before it was ready: {''.join(self.lines)}")
-            self.lines.append(line)
-            if ready in line:
-                break
-
-    def stop(self):
-        from dandelion.testing.processes import stop_process_group
-        if self.p.poll() is None:
-            stop_process_group(self.p, timeout_s=10)
-
-
 async def pings(port, n):
     from websockets.asyncio.client import connect
     ws = await connect(f"ws://127.0.0.1:{port}", compression=None)
@@ -128,16 +108,18 @@ def main():
     if args.ros_side:
         ros_side()
         return 0
-    from dandelion.testing.processes import free_port
+    from dandelion.testing.processes import ReadyProcess, free_port
     from lab_page import LabPage
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{free_port()}")
-    procs = [Proc(["roscore", "-p", env["ROS_MASTER_URI"].rsplit(":", 1)[1]], env)]
+    procs = [ReadyProcess(["roscore", "-p", env["ROS_MASTER_URI"].rsplit(":", 1)[1]], "roscore", None, env, cwd=ROOT)]
     time.sleep(3)
     profile = tempfile.TemporaryDirectory()
     page = None
     try:
-        procs.append(Proc([sys.executable, __file__, "--ros-side"], env, "ros side ready"))
-        bridge = Proc([sys.executable, "-m", "unity_bridge", "--port", "0"], env, "listening on ws://")
+        procs.append(ReadyProcess([sys.executable, __file__, "--ros-side"], "ros_side", "ros side ready", env,
+                                  cwd=ROOT))
+        bridge = ReadyProcess([sys.executable, "-m", "unity_bridge", "--port", "0"], "unity_bridge",
+                              "listening on ws://", env, cwd=ROOT)
         procs.append(bridge)
         port = int(re.search(r"ws://[0-9.]+:([0-9]+)", bridge.lines[-1]).group(1))
         results = {"without": [], "with": []}

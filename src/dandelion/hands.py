@@ -9,7 +9,7 @@ hand (dandelion.ros.contract.hand_topics); this module is pure and names no ROS 
 Loaded and validated once; errors are dandelion.config.ConfigError naming the file and the key.
 """
 from dataclasses import dataclass
-from typing import Dict, Optional, Tuple
+from typing import Dict, Iterable, Optional, Tuple
 
 from dandelion.config import ConfigError, load_yaml, unknown_keys
 
@@ -130,20 +130,41 @@ def load_hands(path: str = "") -> Hands:
     return parse_hands(load_yaml(path), path) if path else ONE_HAND
 
 
-def check_drones(hands: Hands, swarm) -> None:
-    """Every drone's hand exists and, where the hand lists its fingers, the drone's finger is one of them;
-    no (hand, finger) is served twice. Errors name the crazyflies.yaml key."""
-    served = {}
-    for i, c in enumerate(swarm.crazyflies):
-        k = f"crazyflies[{i}]"
-        h = hands.get(c.hand)
+@dataclass(frozen=True)
+class ServedFinger:
+    """A drone that serves a finger of a hand (from crazyflies.yaml). hand "" = the default hand;
+    key: where it came from, for errors (e.g. "crazyflies[3]")."""
+    hand: str
+    finger: str
+    drone: str
+    key: str = ""
+
+
+def served_by_hand(hands: Hands, served: Iterable[ServedFinger], source: str) -> Dict[str, Tuple[ServedFinger, ...]]:
+    """hand name -> the drones that serve its fingers, for every hand of ``hands`` (empty when none does).
+
+    The one check of a drone -> finger assignment: every drone's hand exists and, where the hand lists its
+    fingers, the drone's finger is one of them; no finger of a hand is served twice ("" and the default hand's
+    name are the same hand). Raises ConfigError naming ``source`` and the drone's key."""
+    by_hand: Dict[str, list] = {h.name: [] for h in hands.hands}
+    for s in served:
+        k = s.key or s.drone
+        h = hands.get(s.hand)
         if h is None:
-            raise ConfigError(swarm.source, f"{k}.hand", f"unknown hand {c.hand!r} (hands in {hands.source}: "
-                                                          f"{', '.join(hands.names)})")
-        if h.fingers and c.finger not in h.fingers:
-            raise ConfigError(swarm.source, f"{k}.finger", f"hand {h.name!r} has no finger {c.finger!r} "
-                                                            f"(fingers: {', '.join(h.fingers)})")
-        if (h.name, c.finger) in served:
-            raise ConfigError(swarm.source, f"{k}.finger", f"finger {c.finger!r} of hand {h.name!r} is served by "
-                                                            f"two drones (also crazyflies[{served[(h.name, c.finger)]}])")
-        served[(h.name, c.finger)] = i
+            raise ConfigError(source, f"{k}.hand", f"unknown hand {s.hand!r} (hands in {hands.source}: "
+                                                   f"{', '.join(hands.names)})")
+        if h.fingers and s.finger not in h.fingers:
+            raise ConfigError(source, f"{k}.finger", f"hand {h.name!r} has no finger {s.finger!r} "
+                                                     f"(fingers: {', '.join(h.fingers)})")
+        twin = [t for t in by_hand[h.name] if t.finger == s.finger]
+        if twin:
+            raise ConfigError(source, f"{k}.finger", f"finger {s.finger!r} of hand {h.name!r} is served by two "
+                                                     f"drones (also {twin[0].drone})")
+        by_hand[h.name].append(s)
+    return {name: tuple(v) for name, v in by_hand.items()}
+
+
+def check_drones(hands: Hands, swarm) -> None:
+    """served_by_hand's check over every drone of a crazyflies.yaml (a drivers.config.SwarmConfig)."""
+    served_by_hand(hands, (ServedFinger(c.hand, c.finger, c.name, f"crazyflies[{i}]")
+                           for i, c in enumerate(swarm.crazyflies)), swarm.source)

@@ -4,53 +4,20 @@ module's private master (tests/conftest.py ``roscore``), on free ports, always k
 import asyncio
 import json
 import os
-import signal
-import subprocess
 import sys
 import time
 
 import pytest
 
-from dandelion.testing.processes import stop_process_group
+from dandelion.testing.processes import ReadyProcess
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 
 
-def _die_with_parent():
-    # If pytest itself is killed (no teardown), the kernel stops the child too: no stray bridges.
-    import ctypes
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-
-
-class Proc:
-    def __init__(self, args, name, ready_text, env=None, timeout_s=30):
-        self.log_path = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"{name}-{os.getpid()}-{time.time_ns()}.log")
-        self.log = open(self.log_path, "w+")
-        self.proc = subprocess.Popen(args, cwd=ROOT, env=env or os.environ.copy(), stdout=subprocess.PIPE,
-                                     stderr=self.log, text=True, start_new_session=True, preexec_fn=_die_with_parent)
-        self.lines = []
-        deadline = time.monotonic() + timeout_s
-        while True:
-            line = self.proc.stdout.readline()
-            if not line:
-                raise RuntimeError(f"{name} exited before it was ready:\n{self.output()}")
-            self.lines.append(line)
-            if ready_text in line:
-                break
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"{name} not ready after {timeout_s} s:\n{self.output()}")
-
-    def output(self):
-        self.log.flush()
-        with open(self.log_path) as f:
-            return "".join(self.lines) + f.read()[-8000:]
-
-    def stop(self):
-        if self.proc.poll() is None:
-            stop_process_group(self.proc, timeout_s=10)
-        self.proc.stdout.close()
-        self.log.close()
+def Proc(args, name, ready_text, env=None, timeout_s=30):
+    """A helper process started in the repository root (see ReadyProcess)."""
+    return ReadyProcess(args, name, ready_text, env=env, timeout_s=timeout_s, cwd=ROOT)
 
 
 def thread_cpus(pid):

@@ -65,7 +65,6 @@ def test_free_ports_take_the_sims_uris_and_need_them():
     ([drone(1, id=2.5)], {}, r"crazyflies\[0\]\.id: must be an integer"),
     ([drone(1, id=300)], {}, r"crazyflies\[0\]\.id: must be <= 255"),
     ([drone(1, colour="red")], {}, r"crazyflies\[0\]\.colour: unknown key"),
-    ([drone(1, finger="index"), drone(2, finger="index")], {}, r"crazyflies\[1\]\.finger: .*two drones"),
     ([drone(1)], {"uri_template": "udp://127.0.0.1:{prt}"}, r"uri_template: unknown field \{prt\}"),
     ([drone(1), drone(2)], {"uri_template": "udp://127.0.0.1:4000"}, r"crazyflies\[1\]\.uri: duplicate URI"),
     ([], {}, r"crazyflies: must be a non-empty list"),

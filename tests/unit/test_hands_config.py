@@ -82,15 +82,15 @@ def test_bad_drone_assignments_name_the_drone(drone, key, text):
     assert e.value.key == key and text in str(e.value)
 
 
-def test_the_same_finger_of_two_hands_is_two_drones_but_of_one_hand_an_error():
+def test_a_finger_served_twice_is_an_error_however_its_hand_is_spelled():
     hands = load_hands(os.path.join(CFG, "hands_2.yaml"))
     d = {"id": 1, "channel": 80, "initialPosition": [0, 0, 0], "finger": "index"}
+    check_drones(hands, _swarm([d, {**d, "id": 2, "hand": "left"}]))     # one finger of each hand: two drones
     # "" and "right" are the same (default) hand: the parser cannot know, the hands check does.
-    swarm = _swarm([d, {**d, "id": 2, "hand": "right"}])
-    with pytest.raises(ConfigError, match="served by two drones"):
-        check_drones(hands, swarm)
-    with pytest.raises(ConfigError, match="served by two drones"):
-        _swarm([d, {**d, "id": 2}])
+    for twin in ({**d, "id": 2, "hand": "right"}, {**d, "id": 2}):
+        with pytest.raises(ConfigError, match=r"crazyflies\[1\]\.finger: finger 'index' of hand 'right' is "
+                                              r"served by two drones \(also cf1\)"):
+            check_drones(hands, _swarm([d, twin]))
 
 
 def test_every_shipped_drone_file_fits_its_hands():

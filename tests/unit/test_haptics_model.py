@@ -10,7 +10,7 @@ from hypothesis import given, settings, strategies as st
 
 from dandelion.config import ConfigError
 from dandelion.haptics import (PATTERN_NAMES, Direction, Pattern, Refused, Texture, direction_from_velocity,
-                               drones_from_crazyflies, load_config, parse_config, plan_pattern, resolve_contact,
+                               load_config, parse_config, plan_pattern, resolve_contact, served_from_crazyflies,
                                world_to_hand)
 
 ROOT = os.path.join(os.path.dirname(__file__), "..", "..")
@@ -243,15 +243,14 @@ def test_config_file_errors(tmp_path):
 def test_drone_mapping_from_crazyflies_yaml(cfg):
     data = {"crazyflies": [{"id": 7, "uri": "udp://127.0.0.1:19850", "finger": "middle"},
                            {"id": 4, "finger": "index"}, {"id": 9}]}
-    mapping = drones_from_crazyflies(data, "crazyflies.yaml")
-    assert mapping == {"middle": "cf7", "index": "cf4"}
+    served = served_from_crazyflies(data, "crazyflies.yaml")
+    mapping = {s.finger: s.drone for s in served}
+    assert mapping == {"middle": "cf7", "index": "cf4"} and {s.key for s in served} == {"crazyflies[0]", "crazyflies[1]"}
     c = cfg.with_drones(mapping, "crazyflies.yaml")
     assert [f.drone for f in c.fingers] == ["cf4", "cf7", "cf3"]
     with pytest.raises(ConfigError, match="crazyflies.yaml: thumb: unknown finger"):
         cfg.with_drones({"thumb": "cf5"}, "crazyflies.yaml")
     with pytest.raises(ConfigError, match="appears more than once"):
         cfg.with_drones({"index": "cf3"}, "param")
-    with pytest.raises(ConfigError, match=r"crazyflies\[1\]\.finger: 'index' is served by two drones"):
-        drones_from_crazyflies({"crazyflies": [{"id": 1, "finger": "index"}, {"id": 2, "finger": "index"}]})
     with pytest.raises(ConfigError, match=r"crazyflies\[0\]\.id: must be an integer"):
-        drones_from_crazyflies({"crazyflies": [{"id": "one", "finger": "index"}]})
+        served_from_crazyflies({"crazyflies": [{"id": "one", "finger": "index"}]})

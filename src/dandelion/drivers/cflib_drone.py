@@ -372,27 +372,27 @@ class CflibDrone(DroneLink):
 
     def takeoff(self, height_m: float, duration_s: float, yaw_deg: Optional[float] = None,
                 group_mask: int = 0) -> CommandResult:
-        with self._lock:
-            done = self._hl_check("takeoff", hl_checks.takeoff_problem(height_m, duration_s, yaw_deg), group_mask)
-            if done is not None:
-                return done
-            self._hand_back_to_hl()
-            yaw = None if yaw_deg is None else math.radians(yaw_deg)
-            self.cf.high_level_commander.takeoff(float(height_m), float(duration_s), group_mask, yaw)
-            self._set_mode(FlightMode.TAKEOFF, duration_s, FlightMode.HOVER)
-        return CommandResult(True, f"takeoff to {height_m:.2f} m in {duration_s:.1f} s")
+        return self._vertical("takeoff", hl_checks.takeoff_problem(height_m, duration_s, yaw_deg), height_m,
+                              duration_s, yaw_deg, group_mask, FlightMode.TAKEOFF, FlightMode.HOVER)
 
     def land(self, duration_s: float, height_m: float = 0.0, yaw_deg: Optional[float] = None,
              group_mask: int = 0) -> CommandResult:
+        return self._vertical("land", hl_checks.land_problem(height_m, duration_s, yaw_deg), height_m,
+                              duration_s, yaw_deg, group_mask, FlightMode.LANDING, FlightMode.IDLE)
+
+    def _vertical(self, what: str, why: str, height_m: float, duration_s: float, yaw_deg: Optional[float],
+                  group_mask: int, during: FlightMode, after: FlightMode) -> CommandResult:
+        """Takeoff and land share one shape: to a height in a time, yaw optional, then a mode until it ends."""
         with self._lock:
-            done = self._hl_check("land", hl_checks.land_problem(height_m, duration_s, yaw_deg), group_mask)
+            done = self._hl_check(what, why, group_mask)
             if done is not None:
                 return done
             self._hand_back_to_hl()
             yaw = None if yaw_deg is None else math.radians(yaw_deg)
-            self.cf.high_level_commander.land(float(height_m), float(duration_s), group_mask, yaw)
-            self._set_mode(FlightMode.LANDING, duration_s, FlightMode.IDLE)
-        return CommandResult(True, f"land to {height_m:.2f} m in {duration_s:.1f} s")
+            send = getattr(self.cf.high_level_commander, what)
+            send(float(height_m), float(duration_s), group_mask, yaw)
+            self._set_mode(during, duration_s, after)
+        return CommandResult(True, f"{what} to {height_m:.2f} m in {duration_s:.1f} s")
 
     def go_to(self, position_m: Sequence[float], yaw_deg: float, duration_s: float, relative: bool = False,
               group_mask: int = 0) -> CommandResult:

@@ -174,11 +174,6 @@ def load_crazyflies(path: str, uri_template: Optional[str] = None, base_port: Op
             raise ConfigError(src, f"{k}.uri", f"duplicate URI {uri} (also crazyflies[{seen_uris[uri]}])")
         seen_uris[uri] = i
         drones.append(CrazyflieConfig(cf_id, channel, pos, typ, finger, uri, hand, radio))
-    served = [(d.hand, d.finger) for d in drones]
-    for i, hf in enumerate(served):
-        if served.index(hf) != i:
-            of = f" of hand {hf[0]!r}" if hf[0] else ""
-            raise ConfigError(src, f"crazyflies[{i}].finger", f"finger {hf[1]!r}{of} is served by two drones")
     return SwarmConfig(src, tuple(drones), tmpl, port0)
 
 

@@ -2,7 +2,7 @@
 (deadline scheduling on an injected monotonic clock) and the actuator interface. Pure: no rospy."""
 from dandelion.haptics.model import (MOVING_DIRECTIONS, PATTERN_NAMES, Direction, Finger, FingerOnset,
                                      HapticsConfig, Pattern, PatternPlan, Refused, ServedFinger, Texture,
-                                     TextureParams, drones_from_crazyflies, load_config, parse_config, plan_pattern,
+                                     TextureParams, load_config, parse_config, plan_pattern,
                                      served_from_crazyflies)
 from dandelion.haptics.direction import direction_from_velocity, world_to_hand
 from dandelion.haptics.player import (Actuator, OnsetRecord, PlayedReport, Player, RecordingActuator,

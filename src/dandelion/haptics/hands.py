@@ -17,6 +17,7 @@ from dataclasses import replace
 from typing import Dict, Iterable, Optional, Sequence
 
 from dandelion.config import ConfigError
+from dandelion.hands import served_by_hand
 from dandelion.haptics.model import Finger, HapticsConfig, Refused, ServedFinger
 from dandelion.haptics.renderer import HapticRenderer, Outcome
 
@@ -46,20 +47,7 @@ def hand_configs(cfg: HapticsConfig, hands, served: Optional[Iterable[ServedFing
     served: the drones of crazyflies.yaml that carry a `finger` (None: no crazyflies.yaml). overrides: finger ->
     cf<id> for the default hand, applied last (the node's ~finger_drones). Raises ConfigError naming the key
     (an unknown hand, a finger without a position, a drone serving two fingers)."""
-    by_hand: Dict[str, list] = {h.name: [] for h in hands.hands}
-    for s in served or ():
-        h = hands.get(s.hand)
-        if h is None:
-            raise ConfigError(source, f"{s.key or s.drone}.hand", f"unknown hand {s.hand!r} (hands in "
-                                                                   f"{hands.source}: {', '.join(hands.names)})")
-        if h.fingers and s.finger not in h.fingers:
-            raise ConfigError(source, f"{s.key or s.drone}.finger", f"hand {h.name!r} has no finger {s.finger!r} "
-                                                                     f"(fingers: {', '.join(h.fingers)})")
-        twin = [t for t in by_hand[h.name] if t.finger == s.finger]
-        if twin:
-            raise ConfigError(source, f"{s.key or s.drone}.finger", f"finger {s.finger!r} of hand {h.name!r} is "
-                                                                     f"served by two drones (also {twin[0].drone})")
-        by_hand[h.name].append(s)
+    by_hand = served_by_hand(hands, served or (), source)
     out = {}
     for i, h in enumerate(hands.hands):
         mine = by_hand[h.name]

@@ -14,6 +14,7 @@ from enum import Enum
 from typing import Dict, Iterable, Optional, Sequence, Tuple
 
 from dandelion.config import ConfigError, load_yaml, number, unknown_keys, vector3
+from dandelion.hands import ServedFinger
 
 
 class Texture(str, Enum):
@@ -407,16 +408,6 @@ def load_config(path: str) -> HapticsConfig:
     return parse_config(load_yaml(path), source=path)
 
 
-@dataclass(frozen=True)
-class ServedFinger:
-    """A drone that serves a finger of a hand (from crazyflies.yaml). hand "" = the default hand;
-    key: where it came from, for errors (e.g. "crazyflies[3]")."""
-    hand: str
-    finger: str
-    drone: str
-    key: str = ""
-
-
 def served_from_crazyflies(data, source: str = "crazyflies.yaml") -> Tuple[ServedFinger, ...]:
     """The ServedFingers of a crazyflies.yaml mapping: every drone with a `finger` key (and optional `hand`);
     drones without one serve no finger. Raises ConfigError naming the key of a malformed entry."""
@@ -438,14 +429,3 @@ def served_from_crazyflies(data, source: str = "crazyflies.yaml") -> Tuple[Serve
             raise ConfigError(source, f"{key}.hand", f"must be a hand name, got {hand!r}")
         out.append(ServedFinger(hand.strip(), finger.strip(), f"cf{cid}", key))
     return tuple(out)
-
-
-def drones_from_crazyflies(data: dict, source: str = "crazyflies.yaml") -> Dict[str, str]:
-    """finger -> cf<id> from a Crazyswarm crazyflies.yaml whose entries carry a `finger` key
-    (entries without one serve no finger), one hand only. Raises ConfigError on a malformed entry."""
-    out = {}
-    for s in served_from_crazyflies(data, source):
-        if s.finger in out:
-            raise ConfigError(source, f"{s.key}.finger", f"{s.finger!r} is served by two drones")
-        out[s.finger] = s.drone
-    return out

@@ -1,10 +1,12 @@
-"""Local helper processes for tests and benchmarks: free ports, and stopping a process group for good."""
+"""Local helper processes for tests and benchmarks: free ports, starting a process and waiting until it says it
+is ready, and stopping a process group for good."""
 import os
 import random
 import signal
 import socket
 import subprocess
 import time
+from typing import Optional, Sequence
 
 
 def free_port() -> int:
@@ -56,3 +58,46 @@ def exit_on_sigterm(code: int = 143) -> None:
     import signal
     import sys
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(code))
+
+
+def _die_with_parent() -> None:
+    # If the parent is killed without teardown, the kernel stops the child too: nothing is left running.
+    import ctypes
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+class ReadyProcess:
+    """A child process in its own process group, started and read until a line of its stdout contains
+    ``ready_text`` (no waiting when it is None). Its stderr goes to a log file, so :meth:`output` can show what
+    it said when a test fails; :meth:`stop` stops the whole group."""
+
+    def __init__(self, args: Sequence[str], name: str, ready_text: Optional[str], env: Optional[dict] = None,
+                 timeout_s: float = 30.0, cwd: Optional[str] = None):
+        self.name = name
+        self.log_path = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"{name}-{os.getpid()}-{time.time_ns()}.log")
+        self.log = open(self.log_path, "w+")
+        self.proc = subprocess.Popen(list(args), cwd=cwd, env=env or os.environ.copy(), stdout=subprocess.PIPE,
+                                     stderr=self.log, text=True, start_new_session=True, preexec_fn=_die_with_parent)
+        self.lines = []
+        deadline = time.monotonic() + timeout_s
+        while ready_text is not None:
+            line = self.proc.stdout.readline()
+            if not line:
+                raise RuntimeError(f"{name} exited before it was ready:\n{self.output()}")
+            self.lines.append(line)
+            if ready_text in line:
+                break
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{name} not ready after {timeout_s} s:\n{self.output()}")
+
+    def output(self) -> str:
+        """What the process printed: its stdout lines read so far and the end of its stderr log."""
+        self.log.flush()
+        with open(self.log_path) as f:
+            return "".join(self.lines) + f.read()[-8000:]
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            stop_process_group(self.proc, timeout_s=10)
+        self.proc.stdout.close()
+        self.log.close()
