@@ -17,7 +17,7 @@ from dandelion.msg import DroneCommand, DroneHealth
 from dandelion.ros import contract
 from true_heights import TrueHeights
 from dandelion.ros.waits import Inbox, node_pid
-from dandelion.sim.firmware import SHUTDOWN_TIMEOUT_S, STABILIZE_TIMEOUT_S
+from dandelion.sim.commander import SHUTDOWN_TIMEOUT_S, STABILIZE_TIMEOUT_S
 
 NAMES = ["cf1", "cf2", "cf3"]
 HOME = {"cf1": (0.0, 0.3), "cf2": (0.0, 0.0), "cf3": (0.0, -0.3)}

@@ -12,7 +12,9 @@ import pytest
 from dandelion.sim import protocol as P
 from dandelion.sim import testing as T
 from dandelion.sim.buzzer import MIN_FREQ_HZ, rendered_frequency_hz
-from dandelion.sim.firmware import build_tocs, BIT_FLYING, BIT_LOCKED, BIT_CRASHED, PM_LOW_POWER, PM_SHUTDOWN
+from dandelion.sim.battery import PM_LOW_POWER, PM_SHUTDOWN
+from dandelion.sim.supervisor import BIT_CRASHED, BIT_FLYING, BIT_LOCKED
+from dandelion.sim.tocs import build_tocs
 from dandelion.sim.planner import Planner, Goal, seventh_order_coeffs, eval_poly, smooth_step
 from dandelion.sim.server import SimServer
 
@@ -531,7 +533,7 @@ def test_the_compressed_quaternion_log_variable_decodes_to_the_drones_yaw():
     """stateEstimateZ.quat as the firmware packs it: the driver's decoder (and cflib's encoder) agree."""
     from cflib.utils.encoding import compress_quaternion as cflib_compress
     from dandelion.compressed_quaternion import decompress_quaternion
-    from dandelion.sim.firmware import compress_quaternion
+    from dandelion.compressed_quaternion import compress_quaternion
     for yaw_deg in (0.0, 30.0, 90.0, -135.0, 179.0):
         h = math.radians(yaw_deg) / 2
         q = (0.0, 0.0, math.sin(h), math.cos(h))

@@ -5,7 +5,7 @@ import struct
 
 from dandelion.sim import protocol as P
 from dandelion.sim import stock_toc
-from dandelion.sim.firmware import STOCK_DEFAULTS, build_tocs
+from dandelion.sim.tocs import STOCK_DEFAULTS, build_tocs
 from dandelion.sim.params import PersistentStore
 from dandelion.sim.server import SimServer
 

@@ -10,7 +10,7 @@ from typing import Dict, List
 
 import numpy as np
 
-from dandelion.sim.firmware import STABILIZE_TIMEOUT_S, SHUTDOWN_TIMEOUT_S
+from dandelion.sim.commander import STABILIZE_TIMEOUT_S, SHUTDOWN_TIMEOUT_S
 
 INVARIANTS = (
     "core_exception",        # the core raised (the node would log it and land)

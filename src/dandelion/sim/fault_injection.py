@@ -9,7 +9,7 @@ Bad values raise ValueError naming the problem; nothing here touches the server'
 from dataclasses import dataclass
 import math
 
-from .firmware import PM_SHUTDOWN
+from .battery import PM_SHUTDOWN
 
 MAX_LATENCY_S = 10.0
 LOW_BATTERY_SOC = 0.09        # low power after ~5 s of flight, shutdown after ~20 s

@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from dandelion.core.dynamics import DroneDynamics, G
-from .firmware import MODE_ACC, MODE_VEL
+from .commander import MODE_ACC, MODE_VEL
 
 log = logging.getLogger(__name__)
 

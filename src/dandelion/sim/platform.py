@@ -63,10 +63,10 @@ class PlatformPort:
             if cmd == 1:                                   # deprecated arming request
                 if len(p) < 2:
                     return [P.packet(P.PORT_PLATFORM, 0, bytes([1, 0, int(fw.armed)]))]
-                ok = fw._arm(bool(p[1]))
+                ok = fw.supervisor.arm(bool(p[1]))
                 return [P.packet(P.PORT_PLATFORM, 0, bytes([1, int(ok), int(fw.armed)]))]
             if cmd == 2:                                   # deprecated crash recovery
-                ok = fw._recover()
+                ok = fw.supervisor.recover()
                 return [P.packet(P.PORT_PLATFORM, 0, bytes([2, int(ok), int(not fw.crashed)]))]
             if cmd == 3:                                   # user notification: an empty packet back
                 return [P.packet(P.PORT_PLATFORM, 0, b"")]

@@ -26,7 +26,8 @@ import numpy as np
 from dandelion.core.dynamics import DroneModelParams
 from . import fault_injection
 from . import protocol as P
-from .firmware import DroneFirmware, build_tocs, check_firmware
+from .firmware import DroneFirmware
+from .tocs import build_tocs, check_firmware
 from .params import PersistentStore
 from .physics import COLLISION_DISTANCE_M, CollisionEvent, LoopStats, SwarmPhysics, Truth, run_on_deadline_grid
 from .udp_io import DEFAULT_BASE_PORT, UdpIo, UdpLink

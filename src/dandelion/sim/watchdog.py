@@ -13,7 +13,7 @@ that lost its link while the high-level commander flies it hovers at its last go
 """
 from enum import Enum
 
-from dandelion.sim.firmware import SHUTDOWN_TIMEOUT_S, STABILIZE_TIMEOUT_S
+from dandelion.sim.commander import SHUTDOWN_TIMEOUT_S, STABILIZE_TIMEOUT_S
 
 LEVEL_OUT_DRAG_1_S = 0.3      # the horizontal drag the firmware model applies while levelled out (a = −0.3 v)
 
