@@ -18,7 +18,7 @@ Per state (docs/swarm.md "What the node does per state"):
 - HOLD: the positions at the moment mocap went stale, zero velocity.
 Every streamed setpoint goes through the safety filter (geofence, separation, speed).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import math
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -37,30 +37,103 @@ SWARM_KEYS = ("hand_subject", "topology", "mocap", "machine", "takeoff", "approa
 CONTROL_KEYS = ("impedance", "apf", "safety", "formation", "graphs", "follow")   # dandelion.core.params
 
 
+def _swarm_field(key: str, default, parse=None, **rules):
+    """A SwarmParams field read from ``key`` of swarm.yaml ("section.name", or a top-level name): its default
+    (a callable: a factory for a fresh mutable default) and how a given value is validated, stated together."""
+    meta = {"key": key, "parse": parse or (lambda source, k, v: number(source, k, v, **rules))}
+    if callable(default):
+        return field(default_factory=default, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _topology(source, key, v):
+    if not isinstance(v, str) or not v.strip():
+        raise ConfigError(source, key, f"must be a controller or graph name, got {v!r}")
+    return v.strip()
+
+
+def _subject(source, key, v):
+    if not isinstance(v, str) or not v or "/" in v:
+        raise ConfigError(source, key, f"must be a vicon subject name, got {v!r}")
+    return v
+
+
+def _section_mapping(source, key, v):
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise ConfigError(source, key, f"must be a mapping, got {v!r}")
+    return v
+
+
+def _machine(source, key, v):
+    m = _section_mapping(source, key, v)
+    unknown_keys(source, key, m, tuple(MachineParams.__dataclass_fields__))
+    base = MachineParams()
+    link_loss = m.get("link_loss", base.link_loss)
+    if link_loss not in LINK_LOSS_POLICIES:
+        raise ConfigError(source, f"{key}.link_loss", f"must be one of {', '.join(LINK_LOSS_POLICIES)}, "
+                                                      f"got {link_loss!r}")
+    return MachineParams(link_loss=link_loss, **{k: number(source, f"{key}.{k}", m.get(k, getattr(base, k)),
+                                                           positive=True) for k in TIMER_FIELDS})
+
+
+def _driver(source, key, v):
+    m = _section_mapping(source, key, v)
+    if "drone_health_topic" in m:
+        raise ConfigError(source, f"{key}.drone_health_topic", "is no longer configurable: every node uses the "
+                          "drones' health topics of the ROS contract (dandelion.ros.contract); delete the key")
+    unknown_keys(source, key, m, DRIVER_KEYS)
+    for k, name in m.items():
+        if not isinstance(name, str) or not name.startswith("/"):
+            raise ConfigError(source, f"{key}.{k}", f"must be an absolute ROS name, got {name!r}")
+    return dict(m)
+
+
+def _markers(source, key, v):
+    m = _section_mapping(source, key, v)
+    unknown_keys(source, key, m, tuple(MARKER_DEFAULTS))
+    return {**MARKER_DEFAULTS, **{k: number(source, f"{key}.{k}", x, positive=True) for k, x in m.items()}}
+
+
+def _hand_sections(source, key, v):
+    if v is None:
+        return {}
+    if not isinstance(v, dict):
+        raise ConfigError(source, key, f"must be a mapping of hand name -> settings, got {v!r}")
+    return v
+
+
+# Old spellings of swarm.yaml keys, still read (with a DeprecationWarning naming the new key).
+SWARM_RENAMES = {"takeoff": {"settle_speed_mps": "settle_speed_m_s"}, "land": {"clear_speed_mps": "clear_speed_m_s"}}
+
+
 @dataclass(frozen=True)
 class SwarmParams:
     """swarm.yaml, typed: the swarm node's sections, and the control core's (``control``, a
     dandelion.core.params.ControlParams built from impedance, apf, safety, formation, graphs, follow).
-    The loop rate is the control core's follow.loop_rate_hz, the velocity window its follow.velocity_window_s.
-    Times in s, distances in m, speeds in m/s."""
+    Each field states the key it is read from, its default and its check; the loop rate is the control core's
+    follow.loop_rate_hz, the velocity window its follow.velocity_window_s. Times in s, distances in m,
+    speeds in m/s."""
     control: object
     source: str = "(defaults)"
-    hand_subject: str = "hand"
-    topology: str = "star"
-    mocap_timeout_s: float = 0.25
-    machine: MachineParams = MachineParams()
-    takeoff_done_height_m: float = 0.35
-    takeoff_settle_speed_m_s: float = 0.15
-    approach_arrive_tol_m: float = 0.05
-    landed_height_m: float = 0.05
-    land_clear_radius_m: float = 0.35
-    land_clear_timeout_s: float = 3.0
-    land_clear_speed_m_s: float = 0.5
-    driver: Dict[str, str] = field(default_factory=dict)   # overrides of the ROS contract's driver services
-    markers: Dict[str, float] = field(default_factory=lambda: dict(MARKER_DEFAULTS))
+    hand_subject: str = _swarm_field("hand_subject", "hand", _subject)
+    topology: str = _swarm_field("topology", "star", _topology)
+    mocap_timeout_s: float = _swarm_field("mocap.timeout_s", 0.25, positive=True)
+    machine: MachineParams = _swarm_field("machine", MachineParams(), _machine)
+    takeoff_done_height_m: float = _swarm_field("takeoff.done_height_m", 0.35, positive=True)
+    takeoff_settle_speed_m_s: float = _swarm_field("takeoff.settle_speed_m_s", 0.15, positive=True)
+    approach_arrive_tol_m: float = _swarm_field("approach.arrive_tol_m", 0.05, positive=True)
+    landed_height_m: float = _swarm_field("land.landed_height_m", 0.05, positive=True)
+    land_clear_radius_m: float = _swarm_field("land.clear_radius_m", 0.35, nonneg=True)
+    land_clear_timeout_s: float = _swarm_field("land.clear_timeout_s", 3.0, nonneg=True)
+    land_clear_speed_m_s: float = _swarm_field("land.clear_speed_m_s", 0.5, positive=True)
+    # overrides of the ROS contract's driver services
+    driver: Dict[str, str] = _swarm_field("driver", dict, _driver)
+    markers: Dict[str, float] = _swarm_field("markers", lambda: dict(MARKER_DEFAULTS), _markers)
     # hands: {hand name: {topology, formation}} as written; checked against config/hands.yaml by
     # dandelion.core.hands_supervisor.parse_hand_sections (the hands are known only there)
-    hand_sections: Dict[str, dict] = field(default_factory=dict)
+    hand_sections: Dict[str, dict] = _swarm_field("hands", dict, _hand_sections)
 
     @property
     def rate_hz(self) -> float:
@@ -74,72 +147,24 @@ class SwarmParams:
     def from_dict(cls, d: dict, source: str) -> "SwarmParams":
         """Validate once; every error is a ConfigError naming ``source`` and the key."""
         from dandelion.core.params import ControlParams
-        if d is None:
-            d = {}
+        d = {} if d is None else d
         if not isinstance(d, dict):
             raise ConfigError(source, "(top level)", f"must be a mapping, got {type(d).__name__}")
         unknown_keys(source, "", d, SWARM_KEYS + CONTROL_KEYS)
         control = ControlParams.from_dict({k: v for k, v in d.items() if k in CONTROL_KEYS}, source)
-
-        def sec(name, keys, renames=None):
-            s = d.get(name, {}) or {}
-            if not isinstance(s, dict):
-                raise ConfigError(source, name, f"must be a mapping, got {s!r}")
-            s = renamed_keys(source, name, s, renames or {})
-            unknown_keys(source, name, s, keys)
-            return s
-
-        def num(section, s, key, default, **kw):
-            return number(source, f"{section}.{key}" if section else key, s.get(key, default), **kw)
-
-        base = cls(control=control)
-        mo = sec("mocap", ("timeout_s",))
-        ma = sec("machine", tuple(MachineParams.__dataclass_fields__))
-        to = sec("takeoff", ("done_height_m", "settle_speed_m_s"), {"settle_speed_mps": "settle_speed_m_s"})
-        ap = sec("approach", ("arrive_tol_m",))
-        la = sec("land", ("landed_height_m", "clear_radius_m", "clear_timeout_s", "clear_speed_m_s"),
-                 {"clear_speed_mps": "clear_speed_m_s"})
-        if isinstance(d.get("driver"), dict) and "drone_health_topic" in d["driver"]:
-            raise ConfigError(source, "driver.drone_health_topic", "is no longer configurable: every node uses the "
-                              "drones' health topics of the ROS contract (dandelion.ros.contract); delete the key")
-        dr = sec("driver", DRIVER_KEYS)
-        mk = sec("markers", tuple(MARKER_DEFAULTS))
-        link_loss = ma.get("link_loss", base.machine.link_loss)
-        if link_loss not in LINK_LOSS_POLICIES:
-            raise ConfigError(source, "machine.link_loss",
-                              f"must be one of {', '.join(LINK_LOSS_POLICIES)}, got {link_loss!r}")
-        machine = MachineParams(link_loss=link_loss,
-                                **{k: num("machine", ma, k, getattr(base.machine, k), positive=True)
-                                   for k in TIMER_FIELDS})
-        topology = d.get("topology", base.topology)
-        if not isinstance(topology, str) or not topology.strip():
-            raise ConfigError(source, "topology", f"must be a controller or graph name, got {topology!r}")
-        subject = d.get("hand_subject", base.hand_subject)
-        if not isinstance(subject, str) or not subject or "/" in subject:
-            raise ConfigError(source, "hand_subject", f"must be a vicon subject name, got {subject!r}")
-        driver = {}
-        for k, v in dr.items():
-            if not isinstance(v, str) or not v.startswith("/"):
-                raise ConfigError(source, f"driver.{k}", f"must be an absolute ROS name, got {v!r}")
-            driver[k] = v
-        markers = dict(MARKER_DEFAULTS)
-        markers.update({k: num("markers", mk, k, MARKER_DEFAULTS[k], positive=True) for k in mk})
-        hand_sections = d.get("hands") or {}
-        if not isinstance(hand_sections, dict):
-            raise ConfigError(source, "hands", f"must be a mapping of hand name -> settings, got {hand_sections!r}")
-        p = cls(
-            control=control, source=source, hand_subject=subject, topology=topology.strip(),
-            mocap_timeout_s=num("mocap", mo, "timeout_s", base.mocap_timeout_s, positive=True),
-            machine=machine,
-            takeoff_done_height_m=num("takeoff", to, "done_height_m", base.takeoff_done_height_m, positive=True),
-            takeoff_settle_speed_m_s=num("takeoff", to, "settle_speed_m_s", base.takeoff_settle_speed_m_s,
-                                         positive=True),
-            approach_arrive_tol_m=num("approach", ap, "arrive_tol_m", base.approach_arrive_tol_m, positive=True),
-            landed_height_m=num("land", la, "landed_height_m", base.landed_height_m, positive=True),
-            land_clear_radius_m=num("land", la, "clear_radius_m", base.land_clear_radius_m, nonneg=True),
-            land_clear_timeout_s=num("land", la, "clear_timeout_s", base.land_clear_timeout_s, nonneg=True),
-            land_clear_speed_m_s=num("land", la, "clear_speed_m_s", base.land_clear_speed_m_s, positive=True),
-            driver=driver, markers=markers, hand_sections=hand_sections)
+        top, sections = {}, {}
+        for f in fields(cls):
+            if "key" in f.metadata:
+                section, _, name = f.metadata["key"].rpartition(".")
+                (sections.setdefault(section, {}) if section else top)[name] = f
+        values = {f.name: f.metadata["parse"](source, key, d[key]) for key, f in top.items() if key in d}
+        for section, by_key in sections.items():
+            given = renamed_keys(source, section, _section_mapping(source, section, d.get(section)),
+                                 SWARM_RENAMES.get(section, {}))
+            unknown_keys(source, section, given, by_key)
+            values.update({by_key[k].name: by_key[k].metadata["parse"](source, f"{section}.{k}", v)
+                           for k, v in given.items()})
+        p = cls(control=control, source=source, **values)
         if p.mocap_timeout_s < 2.0 / p.rate_hz:
             raise ConfigError(source, "mocap.timeout_s", f"must cover at least two control periods "
                                                          f"({2.0 / p.rate_hz:.3f} s), got {p.mocap_timeout_s}")
