@@ -9,7 +9,7 @@ Units: metres, seconds, hertz (names carry them).
 """
 import math
 import re
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from enum import Enum
 from typing import Dict, Iterable, Optional, Sequence, Tuple
 
@@ -97,6 +97,18 @@ class Pattern:
         raise Refused(f"unknown pattern {name!r} (known: {' '.join(PATTERN_NAMES)}, or texture + N)")
 
 
+def _required(parse=None, **rules):
+    """A field every haptics.yaml entry must give, with its check: parse(source, key, value) -> value, or a
+    number checked by dandelion.config.number's ``rules``."""
+    return field(metadata={"parse": parse or (lambda source, key, v: number(source, key, v, **rules))})
+
+
+def _boolean(source, key, v):
+    if not isinstance(v, bool):
+        raise ConfigError(source, key, f"must be true or false, got {v!r}")
+    return v
+
+
 @dataclass(frozen=True)
 class TextureParams:
     """How one texture is rendered.
@@ -109,11 +121,11 @@ class TextureParams:
     repeat: repeat the sweep while the contact lasts (else play it once).
     """
     texture: Texture
-    freq_hz: float
-    delay_s: float
-    pulse_s: float
-    gap_s: float
-    repeat: bool
+    freq_hz: float = _required(positive=True)
+    delay_s: float = _required(nonneg=True)
+    pulse_s: float = _required(positive=True)
+    gap_s: float = _required(nonneg=True)
+    repeat: bool = _required(_boolean)
 
 
 @dataclass(frozen=True)
@@ -294,12 +306,13 @@ def _parse_finger(source, key, f, with_drone: bool) -> Finger:
         raise ConfigError(source, f"{key}.name", f"must be a non-empty string, got {f['name']!r}")
     if with_drone:
         _check_drone(source, f"{key}.drone", f["drone"])
-    return Finger(f["name"].strip(), vector3(source, f"{key}.position_m", f["position_m"]), f["drone"] if with_drone else "")
+    return Finger(f["name"].strip(), vector3(source, f"{key}.position_m", f["position_m"]),
+                  f["drone"] if with_drone else "")
 
 
 DEFAULT_DIRECTIONS = {Direction.FORWARD: (1.0, 0.0, 0.0), Direction.BACKWARD: (-1.0, 0.0, 0.0),
                       Direction.RIGHT: (0.0, -1.0, 0.0), Direction.LEFT: (0.0, 1.0, 0.0)}
-_TEXTURE_KEYS = ("freq_hz", "delay_s", "pulse_s", "gap_s", "repeat")
+_TEXTURE_PARSERS = {f.name: f.metadata["parse"] for f in fields(TextureParams) if "parse" in f.metadata}
 _TOP_KEYS = ("textures", "directions", "fingers", "extra_fingers", "surfaces", "direction_from_velocity",
              "tie_tolerance_m", "max_contact_s", "actuator")
 
@@ -322,19 +335,13 @@ def parse_config(data: dict, source: str = "(dict)") -> HapticsConfig:
             raise ConfigError(source, key, f"unknown texture (known: {', '.join(t.value for t in Texture)})") \
                 from None
         if not isinstance(p, dict):
-            raise ConfigError(source, key, "must be a mapping of " + ", ".join(_TEXTURE_KEYS))
-        unknown_keys(source, key, p, _TEXTURE_KEYS)
-        for k in _TEXTURE_KEYS:
+            raise ConfigError(source, key, "must be a mapping of " + ", ".join(_TEXTURE_PARSERS))
+        unknown_keys(source, key, p, _TEXTURE_PARSERS)
+        for k in _TEXTURE_PARSERS:
             if k not in p:
                 raise ConfigError(source, f"{key}.{k}", "missing")
-        repeat = p["repeat"]
-        if not isinstance(repeat, bool):
-            raise ConfigError(source, f"{key}.repeat", f"must be true or false, got {repeat!r}")
-        textures[t] = TextureParams(
-            t, number(source, f"{key}.freq_hz", p["freq_hz"], positive=True),
-            number(source, f"{key}.delay_s", p["delay_s"], nonneg=True),
-            number(source, f"{key}.pulse_s", p["pulse_s"], positive=True),
-            number(source, f"{key}.gap_s", p["gap_s"], nonneg=True), repeat)
+        textures[t] = TextureParams(t, **{k: parse(source, f"{key}.{k}", p[k])
+                                          for k, parse in _TEXTURE_PARSERS.items()})
     for t in Texture:
         if t not in textures:
             raise ConfigError(source, f"textures.{t.value}", "missing (all of soft, elastic, rigid are needed)")
