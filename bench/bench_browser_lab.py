@@ -5,9 +5,11 @@ connected. Prints measured figures and ratios; never fails on time.
   1. fps: frames the page's three.js view rendered per second of wall time (window.lab.view.frames), and
      /dandelion/state messages it received per second, over --window-s, with a ROS node publishing a
      10-drone SwarmState at 100 Hz (plus /dandelion/markers at 10 Hz);
+     and the CPU the browser used (the page driver and Chromium, from /proc), once with the view's software
+     cap (10 fps without a GPU) and once with ?max_fps=60;
   2. ping-pong: a websockets client sending ROS#'s frames (binary JSON) publishes /bench/ping, a rospy
      node echoes it on /bench/pong, p50/p99 over --pings, in alternating batches without the page, with
-     the page connected (its subscriptions and its 50 Hz hand stream), and without it again.
+     the page connected (its subscriptions and its 50 Hz hand stream) at each cap, and without it again.
 Targets (the issue): >= 30 frames/s; p99 with the page no more than 0.2 ms above without.
 Software WebGL (no GPU) renders on the CPU: on a shared 2-core machine the fps mostly measures the load.
 
@@ -69,6 +71,31 @@ def ros_side():
         rate.sleep()
 
 
+def tree_cpu_s(pid):
+    """utime + stime (s) of process ``pid`` and every descendant alive now (/proc), e.g. the page driver and
+    the Chromium it started."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    children = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                f = open(f"/proc/{d}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            children.setdefault(int(f[1]), []).append((int(d), (int(f[11]) + int(f[12])) / ticks))
+    total, todo = 0.0, [pid]
+    try:
+        f = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+        total += (int(f[11]) + int(f[12])) / ticks
+    except OSError:
+        pass
+    while todo:
+        for child, cpu in children.get(todo.pop(), ()):
+            total += cpu
+            todo.append(child)
+    return total
+
+
 async def pings(port, n):
     from websockets.asyncio.client import connect
     ws = await connect(f"ws://127.0.0.1:{port}", compression=None)
@@ -115,6 +142,7 @@ def main():
     time.sleep(3)
     profile = tempfile.TemporaryDirectory()
     page = None
+    views = {}
     try:
         procs.append(ReadyProcess([sys.executable, __file__, "--ros-side"], "ros_side", "ros side ready", env,
                                   cwd=ROOT))
@@ -122,31 +150,37 @@ def main():
                               "listening on ws://", env, cwd=ROOT)
         procs.append(bridge)
         port = int(re.search(r"ws://[0-9.]+:([0-9]+)", bridge.lines[-1]).group(1))
-        results = {"without": [], "with": []}
+        caps = {"software cap": "", "60 fps": "?max_fps=60"}
+        results = {"without": [], **{name: [] for name in caps}}
 
-        def open_page():
+        def open_page(query=""):
             pg = LabPage(profile.name)
-            pg.do("goto", url=f"http://127.0.0.1:{port}/")
+            pg.do("goto", url=f"http://127.0.0.1:{port}/{query}")
             pg.wait_text("connection", "connected")
             pg.do("wait", js="window.lab.panels.lastState === 'FOLLOW'", timeout_s=30)
             return pg
 
-        page = open_page()
-        f0 = page.do("eval", js="({f: window.lab.view.frames, t: performance.now(), n: window.lab.panels.errors.get('cf1').length})")
-        time.sleep(args.window_s)
-        f1 = page.do("eval", js="({f: window.lab.view.frames, t: performance.now(), n: window.lab.panels.errors.get('cf1').length})")
-        fps = (f1["f"] - f0["f"]) / ((f1["t"] - f0["t"]) / 1e3)
-        states_hz = (f1["n"] - f0["n"]) / ((f1["t"] - f0["t"]) / 1e3)  # cf1's error samples: one per state
-        drones = page.do("eval", js="window.lab.view.drones.size")
-        render_ms = page.do("eval", js="window.lab.view.renderMs")
-        page.close()
-        page = None
-        for b in range(args.batches):
-            results["without"] += asyncio.run(pings(port, args.pings))
-            page = open_page()
-            results["with"] += asyncio.run(pings(port, args.pings))
+        count = "({f: window.lab.view.frames, t: performance.now(), n: window.lab.panels.errors.get('cf1').length})"
+        for name, query in caps.items():
+            page = open_page(query)
+            c0, f0 = tree_cpu_s(page.proc.pid), page.do("eval", js=count)
+            time.sleep(args.window_s)
+            c1, f1 = tree_cpu_s(page.proc.pid), page.do("eval", js=count)
+            span_s = (f1["t"] - f0["t"]) / 1e3
+            views[name] = {"fps": (f1["f"] - f0["f"]) / span_s,
+                           "states_hz": (f1["n"] - f0["n"]) / span_s,   # cf1's error samples: one per state
+                           "browser_cores": (c1 - c0) / span_s, "info": page.text("render"),
+                           "drones": page.do("eval", js="window.lab.view.drones.size"),
+                           "render_ms": page.do("eval", js="window.lab.view.renderMs")}
             page.close()
             page = None
+        for b in range(args.batches):
+            results["without"] += asyncio.run(pings(port, args.pings))
+            for name, query in caps.items():
+                page = open_page(query)
+                results[name] += asyncio.run(pings(port, args.pings))
+                page.close()
+                page = None
         results["without"] += asyncio.run(pings(port, args.pings))
     finally:
         if page is not None:
@@ -156,14 +190,22 @@ def main():
         profile.cleanup()
     load = os.getloadavg()
     print(f"browser lab benchmark (load average {load[0]:.1f} on {os.cpu_count()} CPUs)")
-    print(f"  page with {drones} drones at 100 Hz: {fps:.1f} frames/s (target >= {TARGET['fps']:.0f}; "
-          f"ratio {fps / TARGET['fps']:.2f}), {states_hz:.0f} states/s received, last render call {render_ms:.1f} ms "
-          "(CPU side)")
-    w, wo = sorted(results["with"]), sorted(results["without"])
-    rise = pct(w, 0.99) - pct(wo, 0.99)
-    print(f"  ROS#-style ping-pong without the page: p50 {pct(wo, 0.5):.3f} ms, p99 {pct(wo, 0.99):.3f} ms ({len(wo)} pings)")
-    print(f"  ROS#-style ping-pong with the page:    p50 {pct(w, 0.5):.3f} ms, p99 {pct(w, 0.99):.3f} ms ({len(w)} pings)")
-    print(f"  p99 rise {rise:+.3f} ms (target <= {TARGET['p99_rise_ms']} ms; ratio {rise / TARGET['p99_rise_ms']:.2f})")
+    for name, v in views.items():
+        print(f"  page ({v['info']}), {v['drones']} drones at 100 Hz: {v['fps']:.1f} frames/s (target >= "
+              f"{TARGET['fps']:.0f}; ratio {v['fps'] / TARGET['fps']:.2f}), {v['states_hz']:.0f} states/s received, "
+              f"browser CPU {v['browser_cores']:.2f} cores, last render call {v['render_ms']:.1f} ms (CPU side)")
+    if len(views) == 2:
+        (n0, v0), (n1, v1) = views.items()
+        print(f"  browser CPU, {n1} / {n0}: {v1['browser_cores'] / max(v0['browser_cores'], 1e-9):.2f}")
+    wo = sorted(results["without"])
+    print(f"  ROS#-style ping-pong without the page: p50 {pct(wo, 0.5):.3f} ms, p99 {pct(wo, 0.99):.3f} ms "
+          f"({len(wo)} pings)")
+    for name in views:
+        w = sorted(results[name])
+        rise = pct(w, 0.99) - pct(wo, 0.99)
+        print(f"  with the page ({name}): p50 {pct(w, 0.5):.3f} ms, p99 {pct(w, 0.99):.3f} ms ({len(w)} pings); "
+              f"p99 rise {rise:+.3f} ms (target <= {TARGET['p99_rise_ms']} ms; "
+              f"ratio {rise / TARGET['p99_rise_ms']:.2f})")
     return 0
 
 

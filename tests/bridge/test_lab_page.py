@@ -68,6 +68,10 @@ def test_the_page_against_a_bridge(roscore, page):
         for testid in TESTIDS:
             assert page.do("eval", js=f"!!document.querySelector('[data-testid=\"{testid}\"]')"), testid
         assert page.do("eval", js="document.querySelector('[data-testid=\"topology\"]').tagName") == "SELECT"
+        # Headless Chromium has no GPU: the view says so and keeps to the software cap.
+        renderer = page.do("eval", js="window.lab.view.glRenderer")
+        assert "swiftshader" in renderer.lower() or "llvmpipe" in renderer.lower(), renderer
+        assert page.text("render") == "view: software WebGL, at most 10 fps"
 
         async def ros_side():
             raw = Raw(await connect(f"ws://127.0.0.1:{port}", max_size=None))
@@ -218,5 +222,16 @@ def test_the_page_against_a_bridge(roscore, page):
         assert any(u.endswith("/vendor/roslib/dist/RosLib.js") for u in requests)
         errors = [line for line in page.do("console") if line.startswith("pageerror")]
         assert not errors, errors
+
+        # ?max_fps= sets the cap: the frames counted over a span never exceed it (a slow machine draws fewer).
+        page.do("goto", url=f"http://127.0.0.1:{port}/?max_fps=2")
+        page.wait_text("connection", "connected")
+        assert page.text("render") == "view: software WebGL, at most 2 fps"
+        count = "({f: window.lab.view.frames, t: performance.now()})"
+        f0 = page.do("eval", js=count)
+        time.sleep(3.0)
+        page.do("wait", js=f"window.lab.view.frames > {f0['f']}")     # it does draw
+        f1 = page.do("eval", js=count)
+        assert f1["f"] - f0["f"] <= 2 * (f1["t"] - f0["t"]) / 1000.0 + 1, (f0, f1)
     finally:
         bridge.stop()

@@ -14,6 +14,7 @@ const study = new StudyPanel(document.getElementById('study'), (cmd) => {
   if (studyCommand) studyCommand.publish({ data: JSON.stringify(cmd) });
 });
 view.addObjects(OBJECTS);
+$('render-info').textContent = view.renderInfo();
 
 let lastState = null;
 const healthSubs = new Map();

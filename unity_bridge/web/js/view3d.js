@@ -27,6 +27,15 @@ function setLabel(sprite, text) {
   sprite.material.map.needsUpdate = true;
 }
 
+const SOFTWARE_MAX_FPS = 10;   // software WebGL: the view's cap unless ?max_fps= is given
+const GPU_MAX_FPS = 60;
+
+function rendererName(renderer) {
+  const gl = renderer.getContext();
+  const info = gl.getExtension('WEBGL_debug_renderer_info');
+  return String(info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER));
+}
+
 export class View3D {
   constructor(el) {
     this.el = el;
@@ -66,8 +75,16 @@ export class View3D {
     this.frames = 0;
     window.addEventListener('resize', () => this.resize());
     this.resize();
-    // Rendering takes at most a third of the main thread: software WebGL (headless, no GPU) can need
-    // 100+ ms a frame on a loaded machine, and the topics and controls must stay responsive meanwhile.
+    // What draws the view: a GPU, or software WebGL (SwiftShader, llvmpipe: no GPU). Software rasterizing
+    // runs on the CPU, in as many threads as there are cores, beside the simulated drones and the nodes when
+    // the page runs on the flight PC: there the view is capped at SOFTWARE_MAX_FPS unless ?max_fps= says
+    // otherwise, so that the page never starves the links' watchdogs or the hand stream it publishes itself.
+    this.glRenderer = rendererName(this.renderer);
+    this.software = /swiftshader|llvmpipe|softpipe|software/i.test(this.glRenderer);
+    const asked = Number(new URLSearchParams(window.location.search).get('max_fps'));
+    this.maxFps = asked > 0 ? asked : (this.software ? SOFTWARE_MAX_FPS : GPU_MAX_FPS);
+    // Rendering also takes at most a third of the main thread: a software frame can need 100+ ms on a
+    // loaded machine, and the topics and controls must stay responsive meanwhile.
     this.nextRenderMs = 0;
     this.renderMs = 0;
     const loop = (now) => {
@@ -76,9 +93,14 @@ export class View3D {
       const t0 = performance.now();
       this.render();
       this.renderMs = performance.now() - t0;
-      this.nextRenderMs = t0 + 3 * this.renderMs;
+      this.nextRenderMs = t0 + Math.max(3 * this.renderMs, 1000 / this.maxFps);
     };
     requestAnimationFrame(loop);
+  }
+
+  /** One line for the page: what renders the view and at most how often. */
+  renderInfo() {
+    return `view: ${this.software ? 'software WebGL' : 'GPU'}, at most ${this.maxFps} fps`;
   }
 
   resize() {
