@@ -9,6 +9,13 @@ Stamps: Unity stamps with its own machine's clock, which need not agree with the
 relay stamps each pose with the time it received it (``~stamp: receive``, the default). ``~stamp: source``
 keeps the incoming stamp (a source on the ROS clock); a zero stamp is then replaced by the receive time.
 
+Late poses: a pose that arrives more than ``~max_late_s`` (default 0.25 s) later than the stream's fastest
+recent pose is dropped with a throttled warning (dandelion.mocap.lateness, judged from the incoming stamps
+whatever the clock offset; 0 turns it off). A starved bridge or network can hold back seconds of poses and
+deliver them at once; stamped on receipt they would look fresh, and the swarm would follow, and keep its
+drones off, a hand that has since moved. Dropped, they leave a gap: the swarm holds as for a lost stream.
+Poses with a zero stamp are not judged.
+
 Several hands (config/hands.yaml): ~hands_yaml and ~hand (a hand's name) relay that hand's Unity pose topic to
 its mocap subject's vicon topic (dandelion.ros.contract.hand_topics); one relay per hand. ~input and ~subject
 still override.
@@ -18,6 +25,7 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 
 from dandelion.hands import load_hands
 from dandelion.mocap.frame import pose_problem as frame_pose_problem
+from dandelion.mocap.lateness import LateSamples
 from dandelion.ros import contract
 
 
@@ -49,6 +57,8 @@ class HandRelay:
             rospy.logwarn(f"hand_relay: ~stamp {self.stamp!r} is not one of {', '.join(STAMP_CHOICES)}; "
                           "using receive")
             self.stamp = "receive"
+        max_late_s = float(rospy.get_param("~max_late_s", 0.25))
+        self.lateness = LateSamples(max_late_s) if max_late_s > 0 else None
         self.dropped = 0
         self.relayed = 0
         self.pub = rospy.Publisher(contract.vicon_topic(self.subject), TransformStamped, queue_size=10)
@@ -62,9 +72,16 @@ class HandRelay:
             rospy.logwarn_throttle(1.0, f"hand_relay: dropped hand pose from {self.sub.name}: {reason} "
                                         f"({self.dropped} dropped so far)")
             return
+        now, stamp_s = rospy.Time.now(), msg.header.stamp.to_sec()
+        if self.lateness is not None and stamp_s > 0 and self.lateness.is_late(stamp_s, now.to_sec()):
+            late = self.lateness.late_s(stamp_s, now.to_sec())
+            rospy.logwarn_throttle(1.0, f"hand_relay: dropped a hand pose from {self.sub.name} that arrived "
+                                        f"{late:.2f} s late (> ~max_late_s {self.lateness.max_late_s:g} s; "
+                                        f"{self.lateness.refused} late so far): a stalled bridge or network")
+            return
         out = TransformStamped()
-        keep = self.stamp == "source" and msg.header.stamp.to_sec() > 0
-        out.header.stamp = msg.header.stamp if keep else rospy.Time.now()
+        keep = self.stamp == "source" and stamp_s > 0
+        out.header.stamp = msg.header.stamp if keep else now
         out.header.frame_id = self.frame_id
         out.child_frame_id = self.subject
         out.transform.translation.x = msg.pose.position.x
