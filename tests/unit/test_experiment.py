@@ -57,9 +57,14 @@ def test_metrics_of_a_constant_offset_error():
     log, t, hand, _ = synthetic_log(0.0)
     log.drones[:, 0, 0] += 0.05
     log.drones[:, 1, 1] -= 0.02
+    log.drones[:, 1, 2] += 0.04
     m = run_metrics(log)
     assert np.isclose(m["mean_err_x"], 0.025) and np.isclose(m["mean_err_y"], 0.01)
     assert np.isclose(m["max_err_x"], 0.025) and np.isclose(m["max_err_y"], 0.01)
+    assert np.isclose(m["mean_err_z"], 0.02) and np.isclose(m["max_err_z"], 0.02)
+    e1 = np.hypot(0.02, 0.04)                     # drone 1's constant 3-D error; drone 0's is 0.05
+    assert np.isclose(m["mean_err_3d"], (0.05 + e1) / 2) and np.isclose(m["max_err_3d"], (0.05 + e1) / 2)
+    assert np.isclose(m["peak_err_3d"], max(0.05, e1))
     assert np.isclose(m["ground_truth"]["max_speed"], 0.61, atol=0.01)
     assert np.isclose(m["max_speed"], m["ground_truth"]["max_speed"], atol=1e-9)
 

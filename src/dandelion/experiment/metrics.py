@@ -76,21 +76,30 @@ def lag_s(t, hand, drone_minus_offset, max_lag_s=MAX_LAG_S, min_lag_s=-1.0):
     return float(best_k * dt)
 
 
-def run_metrics(log: RunLog) -> dict:
+def run_metrics(log: RunLog, max_lag_s: float = MAX_LAG_S) -> dict:
     """Table I/II metrics of one run: errors per axis (mean over drones and time; max per drone, averaged
     over drones), planar speeds (max per drone averaged, mean over drones and time), lag (averaged); also
-    the mean 3-D error |drone − (hand + offset)| and the smallest drone–hand distance of the run."""
+    the 3-D error |drone − (hand + offset)| (mean, max per drone averaged, and the worst sample of any drone,
+    ``peak_err_3d``), z as x and y, and the smallest drone–hand distance of the run.
+
+    ``max_lag_s`` bounds the lag search: on a periodic path (a circle) keep it under half the period, or the
+    correlation one period later ties with the true lag."""
     target = log.hand[:, None, :] + log.offsets[None]
     err = np.abs(log.drones - target)                      # (T, N, 3)
+    err_3d = np.linalg.norm(log.drones - target, axis=-1)  # (T, N)
     sp = planar_speed(log.t, log.drones)                   # (T, N)
     hs = planar_speed(log.t, log.hand)
-    lags = [lag_s(log.t, log.hand, log.drones[:, i] - log.offsets[i]) for i in range(log.offsets.shape[0])]
+    lags = [lag_s(log.t, log.hand, log.drones[:, i] - log.offsets[i], max_lag_s=max_lag_s)
+            for i in range(log.offsets.shape[0])]
     sep = np.linalg.norm(log.drones - log.hand[:, None, :], axis=-1)    # (T, N) drone–hand distance
     return {
-        "mean_err_3d": float(np.linalg.norm(log.drones - target, axis=-1).mean()),
+        "mean_err_3d": float(err_3d.mean()),
+        "max_err_3d": float(err_3d.max(axis=0).mean()), "peak_err_3d": float(err_3d.max()),
         "min_hand_sep_m": float(sep.min()),
         "mean_err_x": float(err[..., 0].mean()), "mean_err_y": float(err[..., 1].mean()),
+        "mean_err_z": float(err[..., 2].mean()),
         "max_err_x": float(err[..., 0].max(axis=0).mean()), "max_err_y": float(err[..., 1].max(axis=0).mean()),
+        "max_err_z": float(err[..., 2].max(axis=0).mean()),
         "max_speed": float(sp.max(axis=0).mean()), "mean_speed": float(sp.mean()),
         "lag_s": float(np.mean(lags)),
         "ground_truth": {"max_speed": float(hs.max()), "mean_speed": float(hs.mean())},
@@ -98,7 +107,7 @@ def run_metrics(log: RunLog) -> dict:
 
 
 METRIC_KEYS = ("mean_err_x", "mean_err_y", "max_err_x", "max_err_y", "max_speed", "mean_speed", "lag_s",
-               "mean_err_3d", "min_hand_sep_m")
+               "mean_err_3d", "min_hand_sep_m", "mean_err_z", "max_err_z", "max_err_3d", "peak_err_3d")
 
 
 def average_runs(per_run: list) -> dict:
