@@ -1,10 +1,10 @@
 #!/usr/bin/env python3
 """rostest (tests/ros/unity_session.test): a Unity scene drives `sim.launch hand:=false` over the bridge.
 
-The client is a real websocket client that frames rosbridge v2 exactly as ROS# does: ASCII JSON in binary
-messages (split into 1024-byte frames when longer), advertise ids equal to the topic, `"id": null` on every
-publish, subscribes with `throttle_rate`, `queue_length: 1`, `fragment_size: 2147483647` and
-`compression: "none"`. It plays the scene's scripts: HandPosePublisher (the hand on /dandelion/hand at
+The client (dandelion.testing.ros_sharp) is a real websocket client that frames rosbridge v2 exactly as ROS#
+does: ASCII JSON in binary messages (split into 1024-byte frames when longer), advertise ids equal to the
+topic, `"id": null` on every publish, subscribes with `throttle_rate`, `queue_length: 1`,
+`fragment_size: 2147483647` and `compression: "none"`. It plays the scene's scripts: HandPosePublisher (the hand on /dandelion/hand at
 90 Hz), ContactPublisher (/dandelion/proximity once on entering, /dandelion/contact with the touched
 object's tag as surface, direction "" and the hand's velocity) and SwarmStateView (/dandelion/state), plus
 /dandelion/haptics/played. The script is dandelion.sim.session "patterns": all 12 contacts, 3 surfaces x 4
@@ -18,11 +18,8 @@ drone (/sim/vibration: an on edge at the texture's frequency, every motor off af
 FOLLOW and the 12 patterns over the bridge; after proximity false every drone lands, motors off; the README's
 log lines appear word for word.
 Printed, not asserted (figures, not thresholds): proximity -> FOLLOW, contact frame -> rendered edge."""
-import json
 import os
 import statistics
-import threading
-import time
 import unittest
 
 import numpy as np
@@ -33,11 +30,10 @@ from dandelion.msg import VibrationEdge
 from dandelion.ros import contract
 from dandelion.ros.waits import Inbox, publisher_reaches_all, wait_for_param, wait_for_publisher_links
 from dandelion.sim import session as sessions
+from dandelion.testing.ros_sharp import RosSharpClient, Scene
 from swarm_watch import SwarmWatch
 
 HAND_RATE_HZ = 90.0
-FRAME_BYTES = 1024                 # ROS# splits a message into frames of this size
-SURFACE_TAG = {"soft": "sponge", "elastic": "rubber", "rigid": "wood"}      # config/haptics.yaml surfaces
 TEXTURE = {"soft": ("S", 3.3), "elastic": ("E", 8.0), "rigid": ("R", 100.0)}
 DIRECTION = {"forward": "F", "backward": "B", "right": "R", "left": "L"}
 DRONES = ("cf1", "cf2", "cf3")
@@ -68,124 +64,6 @@ def without_resumed_holds(sequence):
     return out
 
 
-def ros_time(t_s):
-    secs = int(t_s)
-    return {"secs": secs, "nsecs": int(round((t_s - secs) * 1e9)) % 1000000000}
-
-
-class RosSharpClient:
-    """rosbridge v2 framed as ROS# frames it (see the module docstring); what arrives is kept per topic."""
-
-    def __init__(self, url):
-        from websockets.sync.client import connect
-        self.ws = connect(url, open_timeout=10, max_size=None)
-        self.send_lock = threading.Lock()
-        self.inbox = Inbox()
-        self.received = {}             # topic -> [(t_wall_s, msg)]
-        self.subscriptions = 0
-        self.reader = threading.Thread(target=self._read, name="ros#-reader", daemon=True)
-        self.reader.start()
-
-    def send(self, frame):
-        data = json.dumps(frame, ensure_ascii=True).encode("ascii")
-        chunks = [data[i:i + FRAME_BYTES] for i in range(0, len(data), FRAME_BYTES)]
-        with self.send_lock:
-            # One binary frame, or a binary frame and continuation frames (websockets fragments an iterable).
-            self.ws.send(chunks[0] if len(chunks) == 1 else chunks)
-
-    def advertise(self, topic, type_name):
-        self.send({"op": "advertise", "id": topic, "topic": topic, "type": type_name})
-
-    def publish(self, topic, msg):
-        self.send({"op": "publish", "id": None, "topic": topic, "msg": msg})
-
-    def subscribe(self, topic, type_name, throttle_rate_ms=0):
-        sid = f"{topic}:{self.subscriptions}"
-        self.subscriptions += 1
-        self.send({"op": "subscribe", "id": sid, "topic": topic, "type": type_name,
-                   "throttle_rate": throttle_rate_ms, "queue_length": 1, "fragment_size": 2147483647,
-                   "compression": "none"})
-
-    def _read(self):
-        from websockets.exceptions import ConnectionClosed
-        while True:
-            try:
-                raw = self.ws.recv()
-            except (ConnectionClosed, OSError):
-                return
-            frame = json.loads(raw)
-            if frame.get("op") == "publish":
-                with self.inbox.cv:
-                    self.received.setdefault(frame["topic"], []).append((time.time(), frame["msg"]))
-                    self.inbox.cv.notify_all()
-
-    def messages(self, topic):
-        with self.inbox.cv:
-            return [m for _, m in self.received.get(topic, [])]
-
-    def close(self):
-        self.ws.close()
-        self.reader.join(timeout=5)
-
-
-class Scene:
-    """The Unity scene's scripts on one clock: the hand streamed at HAND_RATE_HZ along the session's path,
-    its proximity and contacts when the script reaches them. The script waits at its barrier (FOLLOW) for the
-    state the scene itself receives over the bridge, as a scene would show it."""
-
-    def __init__(self, client, session):
-        self.client, self.session = client, session
-        self.clock = sessions.ScriptClock(session)
-        self.sent = []                 # (t_wall_s, UnityEvent)
-        self.seq = 0
-        self.stop = threading.Event()
-        self.error = None
-        self.thread = threading.Thread(target=self._run, name="scene", daemon=True)
-
-    def state(self):
-        states = self.client.messages(contract.STATE)
-        return states[-1]["state"] if states else ""
-
-    def header(self, t_s):
-        self.seq += 1
-        return {"seq": self.seq, "stamp": ros_time(t_s), "frame_id": "world"}
-
-    def publish_event(self, e):
-        now = time.time()
-        if e.kind == "proximity":
-            self.sent.append((now, e))
-            self.client.publish(contract.PROXIMITY, {"data": e.value})
-        elif e.kind == "contact":
-            # ContactPublisher: the touched object's tag, no direction, the hand's velocity (sampled a moment
-            # into the move: in a scene the hand is already sliding when its collider touches).
-            _, v = self.session.hand(e.t_s + 0.2)
-            msg = {"header": self.header(now), "event": e.event, "surface": SURFACE_TAG[e.surface],
-                   "direction": "", "hand_velocity": dict(zip("xyz", map(float, v))), "fingers": []}
-            self.sent.append((time.time(), e))
-            self.client.publish(contract.CONTACT, msg)
-
-    def _run(self):
-        try:
-            period = 1.0 / HAND_RATE_HZ
-            last = next_t = time.monotonic()
-            while not self.stop.is_set():
-                now = time.monotonic()
-                prev = self.clock.t_s
-                t = self.clock.advance(now - last, self.state())
-                last = now
-                for e in self.session.events_between(prev if prev > 0 else -1.0, t):
-                    self.publish_event(e)
-                p, _ = self.session.hand(t)
-                self.client.publish(contract.HAND_POSE, {
-                    "header": self.header(time.time()),
-                    "pose": {"position": dict(zip("xyz", map(float, p))),
-                             "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}})
-                next_t += period
-                self.stop.wait(max(0.0, next_t - time.monotonic()))
-        except Exception as exc:            # reported by the test, never a silent dead thread
-            self.error = exc
-
-
 class UnitySessionTest(unittest.TestCase):
     def test_unity_scene_flies_a_whole_session(self):
         w = SwarmWatch(3)
@@ -209,12 +87,12 @@ class UnitySessionTest(unittest.TestCase):
         if not wait_for_publisher_links("/unity_bridge", scene_topics, 30):
             self.fail("no subscriber, or not all connected to the bridge, on "
                       f"{[t for t in scene_topics if not publisher_reaches_all('/unity_bridge', t)]}")
-        self.assertTrue(client.inbox.wait(lambda: client.messages(contract.STATE), 10),
+        self.assertTrue(client.wait(lambda: client.received.get(contract.STATE), 10),
                         "no /dandelion/state over the bridge")
 
         session = sessions.build("patterns", follow_timeout_s=90.0)
-        scene = Scene(client, session)
-        scene.thread.start()
+        scene = Scene(client, session, rate_hz=HAND_RATE_HZ)
+        scene.start()
         self.addCleanup(scene.stop.set)
         w.wait(lambda: scene.clock.done or scene.error, session.duration_s + 150, "the scene's script to end")
         self.assertIsNone(scene.error)
