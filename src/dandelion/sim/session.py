@@ -212,12 +212,13 @@ DEFAULT_OBJECT_M = (-0.5, 0.0, 0.7)   # where the hand meets the object: behind 
 
 
 def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0, hand: str = "",
-          hands: Sequence[str] = ("right", "left")) -> ScriptedSession:
+          hands: Sequence[str] = ("right", "left"), circle: Optional[Circle] = None) -> ScriptedSession:
     """A named script. ``short``: the rostests' session (~20 s of script after the swarm follows);
     ``demo``: the same, with longer moves; ``patterns``: all 12 (3 surfaces x 4 directions, the Unity-session
     rostest); ``hand_dropout``: the hand's mocap disappears mid-follow for 6 s;
     ``square``: the experiment's square (docs/control.md "Square experiment") with the session around it;
-    ``circle``; ``hold``: the hand stays at the object for ~50 s (the fault-injection tests);
+    ``circle``: one lap of a 0.15 m circle at 0.15 m/s from the object, or ``circle`` (a hand.Circle; its
+    centre is ignored: the lap starts at the object); ``hold``: the hand stays at the object for ~50 s (the fault-injection tests);
     ``two_hands``: ``hand``'s part of the two-hand session (two_hands())."""
     if name == "two_hands":
         return two_hands(hand or hands[0], hands, start, follow_timeout_s)
@@ -241,7 +242,7 @@ def build(name: str, start=DEFAULT_OBJECT_M, follow_timeout_s: float = 40.0, han
         # The hand stays at the object (a slow 2 cm sway) for a long while: tests inject faults meanwhile.
         b.follow_trajectory(Circle(center=start, radius_m=0.02, speed_m_s=0.01, laps=4.0)).rest(1.0)
     elif name == "circle":
-        b.follow_trajectory(Circle(center=start, radius_m=0.15, speed_m_s=0.15, laps=1.0)).rest(1.0)
+        b.follow_trajectory(circle or Circle(center=start, radius_m=0.15, speed_m_s=0.15, laps=1.0)).rest(1.0)
     else:
         raise ValueError(f"unknown session script {name!r}: expected one of {', '.join(SCRIPTS + HAND_SCRIPTS)}")
     # Leave: Unity reports the hand is no longer near the object, the hand withdraws.
