@@ -76,3 +76,17 @@ def test_cli_errors_are_clear(tmp_path, capsys):
         pass
     assert main([empty, "--out", str(tmp_path / "o"), "--no-plots"]) == 2
     assert "no /dandelion/state" in capsys.readouterr().err
+
+
+def test_header_stamps_are_the_publishers_not_the_bags(tmp_path):
+    from geometry_msgs.msg import TransformStamped
+    from dandelion.ros.bag_reader import header_stamps
+    path = str(tmp_path / "s.bag")
+    with rosbag.Bag(path, "w") as bag:
+        for k, stamp in enumerate((10.0, 10.01, 0.0)):        # a zero stamp falls back to the bag's time
+            m = TransformStamped()
+            m.header.stamp = rospy.Time.from_sec(stamp)
+            bag.write("/vicon/hand/hand", m, rospy.Time.from_sec(20.0 + k))
+    got = header_stamps(path, ["/vicon/hand/hand", "/vicon/cf1/cf1"])
+    assert got["/vicon/hand/hand"] == pytest.approx([10.0, 10.01, 22.0])
+    assert got["/vicon/cf1/cf1"] == []

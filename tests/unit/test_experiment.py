@@ -53,6 +53,17 @@ def test_lag_by_cross_correlation_recovers_a_known_delay():
         assert abs(run_metrics(log)["lag_s"] - d) <= 0.02
 
 
+def test_lag_on_a_circle_needs_the_search_bounded_below_half_a_period():
+    from dandelion.experiment.response import HandOnCircle
+    hand_path = HandOnCircle(speed_m_s=0.25, radius_m=0.15, duration_s=12.0)
+    t = np.arange(0.0, 12.0, 0.01)
+    hand, _ = hand_path.sample(t)
+    delayed, _ = hand_path.sample(t - 0.3)
+    log = RunLog(t, hand, delayed[:, None, :], np.zeros((1, 3)))
+    period_s = 2 * np.pi * 0.15 / 0.25
+    assert abs(run_metrics(log, max_lag_s=period_s / 2)["lag_s"] - 0.3) <= 0.02
+
+
 def test_metrics_of_a_constant_offset_error():
     log, t, hand, _ = synthetic_log(0.0)
     log.drones[:, 0, 0] += 0.05

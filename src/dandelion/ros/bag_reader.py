@@ -23,3 +23,15 @@ def read_bag(path):
                 health[msg.name] = msg   # a DroneHealth on its drone's own topic
     states.sort(key=lambda x: x[0])
     return states, contacts, played, health
+
+
+def header_stamps(path, topics):
+    """{topic: [header stamp s, ...]} for each of ``topics`` (stamped messages; the bag's receipt time where a
+    stamp is zero). The bag's own receipt times say when rosbag got around to it, which a loaded host
+    delays for every topic at once; the stamps say when the publisher stamped each message."""
+    import rosbag
+    out = {t: [] for t in topics}
+    with rosbag.Bag(path) as bag:
+        for topic, msg, t in bag.read_messages(topics=list(topics)):
+            out[topic].append(msg.header.stamp.to_sec() or t.to_sec())
+    return out
