@@ -219,7 +219,10 @@ class RosStack(Stack):
         self._hold_hand(traj.sample(np.array([traj.duration_s]))[0][0], 60.0,
                         until=lambda: self._state.state == "IDLE")
         if states != {"FOLLOW"}:
-            raise RuntimeError(f"ros stack: the swarm left FOLLOW during the run (states {sorted(states)})")
+            left = [f"{t - t0:.2f} s {a.state} -> {b.state} ({b.last_event})"
+                    for (_, a), (t, b) in zip(rec, rec[1:]) if b.state != a.state]
+            raise RuntimeError(f"ros stack: the swarm left FOLLOW during the run (states {sorted(states)}: "
+                               f"{'; '.join(left)}; logs in {self.log_dir})")
         t = np.array([s for s, _ in rec]) - t0
         keep = np.concatenate([[True], np.diff(t) > 0])
         rec = [r for r, k2 in zip(rec, keep) if k2]
