@@ -90,3 +90,5 @@ def test_header_stamps_are_the_publishers_not_the_bags(tmp_path):
     got = header_stamps(path, ["/vicon/hand/hand", "/vicon/cf1/cf1"])
     assert got["/vicon/hand/hand"] == pytest.approx([10.0, 10.01, 22.0])
     assert got["/vicon/cf1/cf1"] == []
+    pairs = header_stamps(path, ["/vicon/hand/hand"], with_receipt=True)["/vicon/hand/hand"]
+    assert pairs == [pytest.approx((10.0, 20.0)), pytest.approx((10.01, 21.0)), pytest.approx((22.0, 22.0))]

@@ -25,13 +25,15 @@ def read_bag(path):
     return states, contacts, played, health
 
 
-def header_stamps(path, topics):
+def header_stamps(path, topics, with_receipt=False):
     """{topic: [header stamp s, ...]} for each of ``topics`` (stamped messages; the bag's receipt time where a
-    stamp is zero). The bag's own receipt times say when rosbag got around to it, which a loaded host
-    delays for every topic at once; the stamps say when the publisher stamped each message."""
+    stamp is zero); with_receipt: [(stamp s, receipt s), ...]. The bag's receipt times say when rosbag got
+    around to it, which a loaded host delays for every topic at once; the stamps say when the publisher
+    stamped each message."""
     import rosbag
     out = {t: [] for t in topics}
     with rosbag.Bag(path) as bag:
         for topic, msg, t in bag.read_messages(topics=list(topics)):
-            out[topic].append(msg.header.stamp.to_sec() or t.to_sec())
+            stamp = msg.header.stamp.to_sec() or t.to_sec()
+            out[topic].append((stamp, t.to_sec()) if with_receipt else stamp)
     return out
