@@ -120,7 +120,7 @@ def largest_gaps(times_by_stream, t0, t1):
 
 def fly_one(args, topology, tracking, run_dir):
     """One session; returns the run's figures (dict)."""
-    from dandelion.ros.bag_reader import read_bag, header_stamps      # rosbag only there
+    from dandelion.ros.bag_reader import header_stamps, read_bag, stamped_positions    # rosbag only there
     os.makedirs(os.path.join(run_dir, "bag"), exist_ok=True)
     port, bridge_port = free_port(), free_port()
     env = dict(os.environ, ROS_MASTER_URI=f"http://127.0.0.1:{port}", ROS_IP="127.0.0.1",
@@ -196,17 +196,18 @@ def fly_one(args, topology, tracking, run_dir):
     m["follow_s"] = float(runlog.t[-1])
     out["metrics"] = m
     if held:
-        # The same drones against the hand the scene streamed (its script at each tick's stamp) instead of the
-        # hand the swarm node had from mocap: what the bridge and the relay add (delay, bunched arrivals).
+        # The same drones against the hand the scene sent (/dandelion/hand as the bridge published it, by the
+        # scene's stamps, at each tick's stamp) instead of the hand the swarm node had from mocap: what the
+        # bridge and the relay add (delay, bunched arrivals).
         stamps = runlog.t + win[0][0]
-        wall, script_t = np.array(scene.poses).T
-        scripted = np.array([session.hand(x)[0] for x in np.interp(stamps, wall, script_t)])
+        sent_t, sent_p = stamped_positions(bags[-1], contract.HAND_POSE)
+        order = np.argsort(sent_t, kind="stable")
+        scripted = np.column_stack([np.interp(stamps, sent_t[order], sent_p[order, k]) for k in range(3)])
         vs = run_metrics(replace(runlog, hand=scripted), max_lag_s=period_s / 2)
         out["vs_scene_hand"] = {k: vs[k] for k in ("mean_err_3d", "max_err_3d", "lag_s", "min_hand_sep_m")}
         out["vs_scene_hand"]["hand_mocap_minus_scene_m"] = float(np.linalg.norm(runlog.hand - scripted, axis=1).mean())
         # How late the hand reached the swarm node: scene -> bridge -> hand_relay -> swarm node, on this host.
         out["vs_scene_hand"]["hand_delay_s"] = lag_s(stamps, scripted, runlog.hand, max_lag_s=period_s / 2)
-        np.save(os.path.join(run_dir, "scene_poses.npy"), np.array(scene.poses))
     return out
 
 

@@ -92,3 +92,18 @@ def test_header_stamps_are_the_publishers_not_the_bags(tmp_path):
     assert got["/vicon/cf1/cf1"] == []
     pairs = header_stamps(path, ["/vicon/hand/hand"], with_receipt=True)["/vicon/hand/hand"]
     assert pairs == [pytest.approx((10.0, 20.0)), pytest.approx((10.01, 21.0)), pytest.approx((22.0, 22.0))]
+
+
+def test_stamped_positions_of_a_pose_topic(tmp_path):
+    from geometry_msgs.msg import PoseStamped
+    from dandelion.ros.bag_reader import stamped_positions
+    path = str(tmp_path / "p.bag")
+    with rosbag.Bag(path, "w") as bag:
+        for k in range(3):
+            m = PoseStamped()
+            m.header.stamp = rospy.Time.from_sec(5.0 + 0.01 * k)
+            m.pose.position.x, m.pose.position.z = 0.1 * k, 0.7
+            bag.write("/dandelion/hand", m, rospy.Time.from_sec(30.0 + k))
+    t, p = stamped_positions(path, "/dandelion/hand")
+    assert t == pytest.approx([5.0, 5.01, 5.02])
+    assert np.allclose(p, [[0.0, 0.0, 0.7], [0.1, 0.0, 0.7], [0.2, 0.0, 0.7]])

@@ -37,3 +37,17 @@ def header_stamps(path, topics, with_receipt=False):
             stamp = msg.header.stamp.to_sec() or t.to_sec()
             out[topic].append((stamp, t.to_sec()) if with_receipt else stamp)
     return out
+
+
+def stamped_positions(path, topic):
+    """(stamps (T,) s, positions (T, 3) m) of a PoseStamped topic, in the order recorded: what its publisher
+    sent and when it stamped it."""
+    import numpy as np
+    import rosbag
+    t, p = [], []
+    with rosbag.Bag(path) as bag:
+        for _, msg, _ in bag.read_messages(topics=[topic]):
+            q = msg.pose.position
+            t.append(msg.header.stamp.to_sec())
+            p.append((q.x, q.y, q.z))
+    return np.array(t, float), np.array(p, float).reshape(-1, 3)
