@@ -1,5 +1,5 @@
 """Tracking through the whole stack, driven over the bridge as Unity drives it (docs/control.md, "Tracking that
-keeps up with the hand", "Through the whole stack").
+keeps up with the hand", "Through the whole stack, from a Unity scene").
 
 For each tracking mode and topology, one run (or --runs): `sim.launch hand:=false` on its own roscore (the
 Unity bridge, hand_relay, the swarm node, the crazyflie node flying software Crazyflies over cflib/UDP,
