@@ -76,3 +76,34 @@ def test_cli_errors_are_clear(tmp_path, capsys):
         pass
     assert main([empty, "--out", str(tmp_path / "o"), "--no-plots"]) == 2
     assert "no /dandelion/state" in capsys.readouterr().err
+
+
+def test_header_stamps_are_the_publishers_not_the_bags(tmp_path):
+    from geometry_msgs.msg import TransformStamped
+    from dandelion.ros.bag_reader import header_stamps
+    path = str(tmp_path / "s.bag")
+    with rosbag.Bag(path, "w") as bag:
+        for k, stamp in enumerate((10.0, 10.01, 0.0)):        # a zero stamp falls back to the bag's time
+            m = TransformStamped()
+            m.header.stamp = rospy.Time.from_sec(stamp)
+            bag.write("/vicon/hand/hand", m, rospy.Time.from_sec(20.0 + k))
+    got = header_stamps(path, ["/vicon/hand/hand", "/vicon/cf1/cf1"])
+    assert got["/vicon/hand/hand"] == pytest.approx([10.0, 10.01, 22.0])
+    assert got["/vicon/cf1/cf1"] == []
+    pairs = header_stamps(path, ["/vicon/hand/hand"], with_receipt=True)["/vicon/hand/hand"]
+    assert pairs == [pytest.approx((10.0, 20.0)), pytest.approx((10.01, 21.0)), pytest.approx((22.0, 22.0))]
+
+
+def test_stamped_positions_of_a_pose_topic(tmp_path):
+    from geometry_msgs.msg import PoseStamped
+    from dandelion.ros.bag_reader import stamped_positions
+    path = str(tmp_path / "p.bag")
+    with rosbag.Bag(path, "w") as bag:
+        for k in range(3):
+            m = PoseStamped()
+            m.header.stamp = rospy.Time.from_sec(5.0 + 0.01 * k)
+            m.pose.position.x, m.pose.position.z = 0.1 * k, 0.7
+            bag.write("/dandelion/hand", m, rospy.Time.from_sec(30.0 + k))
+    t, p = stamped_positions(path, "/dandelion/hand")
+    assert t == pytest.approx([5.0, 5.01, 5.02])
+    assert np.allclose(p, [[0.0, 0.0, 0.7], [0.1, 0.0, 0.7], [0.2, 0.0, 0.7]])

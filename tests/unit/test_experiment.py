@@ -53,13 +53,29 @@ def test_lag_by_cross_correlation_recovers_a_known_delay():
         assert abs(run_metrics(log)["lag_s"] - d) <= 0.02
 
 
+def test_lag_on_a_circle_needs_the_search_bounded_below_half_a_period():
+    from dandelion.experiment.response import HandOnCircle
+    hand_path = HandOnCircle(speed_m_s=0.25, radius_m=0.15, duration_s=12.0)
+    t = np.arange(0.0, 12.0, 0.01)
+    hand, _ = hand_path.sample(t)
+    delayed, _ = hand_path.sample(t - 0.3)
+    log = RunLog(t, hand, delayed[:, None, :], np.zeros((1, 3)))
+    period_s = 2 * np.pi * 0.15 / 0.25
+    assert abs(run_metrics(log, max_lag_s=period_s / 2)["lag_s"] - 0.3) <= 0.02
+
+
 def test_metrics_of_a_constant_offset_error():
     log, t, hand, _ = synthetic_log(0.0)
     log.drones[:, 0, 0] += 0.05
     log.drones[:, 1, 1] -= 0.02
+    log.drones[:, 1, 2] += 0.04
     m = run_metrics(log)
     assert np.isclose(m["mean_err_x"], 0.025) and np.isclose(m["mean_err_y"], 0.01)
     assert np.isclose(m["max_err_x"], 0.025) and np.isclose(m["max_err_y"], 0.01)
+    assert np.isclose(m["mean_err_z"], 0.02) and np.isclose(m["max_err_z"], 0.02)
+    e1 = np.hypot(0.02, 0.04)                     # drone 1's constant 3-D error; drone 0's is 0.05
+    assert np.isclose(m["mean_err_3d"], (0.05 + e1) / 2) and np.isclose(m["max_err_3d"], (0.05 + e1) / 2)
+    assert np.isclose(m["peak_err_3d"], max(0.05, e1))
     assert np.isclose(m["ground_truth"]["max_speed"], 0.61, atol=0.01)
     assert np.isclose(m["max_speed"], m["ground_truth"]["max_speed"], atol=1e-9)
 

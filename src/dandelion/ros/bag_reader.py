@@ -23,3 +23,31 @@ def read_bag(path):
                 health[msg.name] = msg   # a DroneHealth on its drone's own topic
     states.sort(key=lambda x: x[0])
     return states, contacts, played, health
+
+
+def header_stamps(path, topics, with_receipt=False):
+    """{topic: [header stamp s, ...]} for each of ``topics`` (stamped messages; the bag's receipt time where a
+    stamp is zero); with_receipt: [(stamp s, receipt s), ...]. The bag's receipt times say when rosbag got
+    around to it, which a loaded host delays for every topic at once; the stamps say when the publisher
+    stamped each message."""
+    import rosbag
+    out = {t: [] for t in topics}
+    with rosbag.Bag(path) as bag:
+        for topic, msg, t in bag.read_messages(topics=list(topics)):
+            stamp = msg.header.stamp.to_sec() or t.to_sec()
+            out[topic].append((stamp, t.to_sec()) if with_receipt else stamp)
+    return out
+
+
+def stamped_positions(path, topic):
+    """(stamps (T,) s, positions (T, 3) m) of a PoseStamped topic, in the order recorded: what its publisher
+    sent and when it stamped it."""
+    import numpy as np
+    import rosbag
+    t, p = [], []
+    with rosbag.Bag(path) as bag:
+        for _, msg, _ in bag.read_messages(topics=[topic]):
+            q = msg.pose.position
+            t.append(msg.header.stamp.to_sec())
+            p.append((q.x, q.y, q.z))
+    return np.array(t, float), np.array(p, float).reshape(-1, 3)
