@@ -25,6 +25,7 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from dandelion.config import ConfigError, number, renamed_keys, unknown_keys
+from dandelion.core.params import _mapping as _section_mapping
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
     LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState,
@@ -55,14 +56,6 @@ def _topology(source, key, v):
 def _subject(source, key, v):
     if not isinstance(v, str) or not v or "/" in v:
         raise ConfigError(source, key, f"must be a vicon subject name, got {v!r}")
-    return v
-
-
-def _section_mapping(source, key, v):
-    if v is None:
-        return {}
-    if not isinstance(v, dict):
-        raise ConfigError(source, key, f"must be a mapping, got {v!r}")
     return v
 
 
@@ -97,11 +90,7 @@ def _markers(source, key, v):
 
 
 def _hand_sections(source, key, v):
-    if v is None:
-        return {}
-    if not isinstance(v, dict):
-        raise ConfigError(source, key, f"must be a mapping of hand name -> settings, got {v!r}")
-    return v
+    return _section_mapping(source, key, v, "a mapping of hand name -> settings")
 
 
 # Old spellings of swarm.yaml keys, still read (with a DeprecationWarning naming the new key).
