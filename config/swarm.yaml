@@ -10,6 +10,7 @@ topology: star              # follow controller: star | ring | tree | apf | rigi
 
 mocap:
   timeout_s: 0.25           # a subject whose last pose is older than this is stale (Vicon runs at 100 Hz)
+  ground_jump_m: 0.05       # IDLE: a drone's pose this far from where it rests is a marker swap: no takeoff
 
 machine:                    # dandelion.core.state_machine.MachineParams
   grace_s: 2.0              # proximity may be gone this long before the session ends

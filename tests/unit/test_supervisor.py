@@ -451,3 +451,72 @@ def test_old_unit_spellings_of_swarm_keys_still_read_with_a_deprecation():
     assert "lab.yaml: land.clear_speed_mps is deprecated, use land.clear_speed_m_s" in texts
     with pytest.raises(ConfigError, match="takeoff.settle_speed_mps: is the old spelling of takeoff.settle_speed_m_s"):
         SwarmParams.from_dict({"takeoff": {"settle_speed_mps": 0.2, "settle_speed_m_s": 0.1}}, "lab.yaml")
+
+
+def _feed(sup, t, hand, drones, rng):
+    """One mocap sample of the hand and every drone (with a little noise, as a live tracker gives), one tick."""
+    sup.set_hand(np.asarray(hand, float) + rng.normal(0.0, 1e-4, 3), t)
+    for i, p in enumerate(drones):
+        sup.set_drone(i, np.asarray(p, float) + rng.normal(0.0, 1e-4, 3), t)
+    return sup.tick(t)
+
+
+def test_the_land_moves_clear_of_the_hand_where_it_is_now():
+    """Found by the fault campaign: the targets of the move clear of the hand were chosen against the hand's
+    pose when the land began. It was a marker swap 0.31 m off; the swap ended, the real hand was under a
+    drone, and the land went on: 0.143 m from the hand. The targets now follow the hand as it is."""
+    rng = np.random.default_rng(3)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    sup.machine = replace(sup.machine, state=SwarmState.HOLD)
+    drones = np.array([[-0.5, 0.3, 0.9], [-0.5, 0.0, 0.9], [-0.5, -0.3, 0.9]])
+    real, swapped = np.array([-0.5, 0.0, 0.7]), np.array([-0.5, 0.45, 0.7])
+    _feed(sup, 0.0, swapped, drones, rng)
+    sup.post(Event(EventKind.LAND_REQUEST), 0.0)
+    t, landed_at = 0.0, None
+    while landed_at is None and t < 5.0:
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, real if t > 0.2 else swapped, drones, rng)     # the swap ends at 0.2 s
+        if out.setpoints is not None:
+            drones = np.where(out.commanded[:, None], out.setpoints.position, drones)   # perfect tracking
+        if any(a.kind == DriverKind.LAND for a in out.driver_actions):
+            landed_at = drones.copy()
+    assert landed_at is not None
+    r = sup.params.land_clear_radius_m
+    assert np.linalg.norm(landed_at[:, :2] - real[:2], axis=1).min() > r - 0.04
+    assert np.linalg.norm(landed_at[1, :2] - real[:2]) > r - 0.04      # the drone that was right above it
+
+
+def test_no_takeoff_while_a_drone_s_pose_on_the_ground_jumped():
+    """Found by the fault campaign: a marker swap of a drone on the ground (its pose 0.41 m off, passed on to
+    the drone as its position) and the takeoff flew it to correct its estimate, 0.066 m from its neighbour.
+    Now that drone counts as stale: the takeoff waits, naming it, until its pose is back where it rests."""
+    rng = np.random.default_rng(4)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    hand = [-0.5, 0.0, 0.7]
+    t = 0.0
+    for _ in range(10):
+        t = round(t + 0.04, 6)
+        assert not _feed(sup, t, hand, START, rng).log
+    swapped = START.copy()
+    swapped[2] += [-0.069, -0.385, 0.107]
+    t = round(t + 0.04, 6)
+    out = _feed(sup, t, hand, swapped, rng)
+    assert any("drone 2: its pose jumped 0.41 m" in line for line in out.log)
+    out = sup.handle(Event(EventKind.TAKEOFF_REQUEST), t)
+    assert not out.driver_actions and not out.transitions and "mocap is stale" in out.log[0]
+    sup.post(Event(EventKind.PROXIMITY_ENTER), t)
+    for _ in range(25):                                   # a second more: the swap goes on, nothing takes off
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, hand, swapped, rng)
+        assert not out.driver_actions and out.state is SwarmState.IDLE
+    t = round(t + 0.04, 6)
+    out = _feed(sup, t, hand, START, rng)                  # the swap ends: the pose is back
+    assert [a.kind for a in out.driver_actions] == [DriverKind.TAKEOFF]
+    assert any("drone 2: its pose is back" in line for line in out.log)
+    # A drone pushed on its pad (a few centimetres, in small steps) is followed, not taken for a swap.
+    sup2 = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    for k in range(40):
+        moved = START.copy()
+        moved[0, 0] += 0.005 * k
+        assert not _feed(sup2, round(0.04 * (k + 1), 6), hand, moved, rng).log
+    assert sup2.mocap_ok

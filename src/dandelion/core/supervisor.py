@@ -48,6 +48,7 @@ class SwarmParams:
     hand_subject: str = "hand"
     topology: str = "star"
     mocap_timeout_s: float = 0.25
+    mocap_ground_jump_m: float = 0.05
     machine: MachineParams = MachineParams()
     takeoff_done_height_m: float = 0.35
     takeoff_settle_speed_m_s: float = 0.15
@@ -93,7 +94,7 @@ class SwarmParams:
             return number(source, f"{section}.{key}" if section else key, s.get(key, default), **kw)
 
         base = cls(control=control)
-        mo = sec("mocap", ("timeout_s",))
+        mo = sec("mocap", ("timeout_s", "ground_jump_m"))
         ma = sec("machine", tuple(MachineParams.__dataclass_fields__))
         to = sec("takeoff", ("done_height_m", "settle_speed_m_s"), {"settle_speed_mps": "settle_speed_m_s"})
         ap = sec("approach", ("arrive_tol_m",))
@@ -130,6 +131,7 @@ class SwarmParams:
         p = cls(
             control=control, source=source, hand_subject=subject, topology=topology.strip(),
             mocap_timeout_s=num("mocap", mo, "timeout_s", base.mocap_timeout_s, positive=True),
+            mocap_ground_jump_m=num("mocap", mo, "ground_jump_m", base.mocap_ground_jump_m, positive=True),
             machine=machine,
             takeoff_done_height_m=num("takeoff", to, "done_height_m", base.takeoff_done_height_m, positive=True),
             takeoff_settle_speed_m_s=num("takeoff", to, "settle_speed_m_s", base.takeoff_settle_speed_m_s,
@@ -240,6 +242,8 @@ class Supervisor:
         self._drone_clearing = {}   # drone -> (t0, target (3,), reason, setpoint (3,)): the same, one drone alone
         self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
         self._clear_sp = None
+        self._rest: List[Optional[np.ndarray]] = [None] * self.n   # IDLE: where each drone rests on the ground
+        self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
@@ -272,19 +276,47 @@ class Supervisor:
             self.follow.reset(now_s, self.hand.position, self._positions())
         return True, f"follow controller is now {name}"
 
+    # -- a drone's pose on the ground ------------------------------------------------------------------
+    def _watch_ground(self, now_s: float, out: TickResult) -> None:
+        """In IDLE the drones rest on the ground and do not move: a drone's pose that jumps more than
+        mocap.ground_jump_m from where the drone rests is a marker swap (or the drone was carried off while
+        mocap did not see it). The crazyflie node forwards that pose to the drone as its position, so a takeoff
+        would fly it to correct an estimate that is wrong. Such a drone's mocap counts as stale (no takeoff)
+        until its pose is back where it rests. Small moves (a drone pushed on its pad) are followed."""
+        if self.machine.state is not SwarmState.IDLE:
+            self._rest, self._jumped = [None] * self.n, {}
+            return
+        tol = self.params.mocap_ground_jump_m
+        for i, d in enumerate(self.drones):
+            if d is None or not self._fresh(i, now_s):
+                continue
+            rest = self._rest[i]
+            jump = math.inf if rest is None else float(np.linalg.norm(d.position - rest))
+            if rest is None or jump <= tol:
+                self._rest[i] = d.position
+                if self._jumped.pop(i, None) is not None:
+                    out.log.append(f"{self.names[i]}: its pose is back where the drone rests")
+            else:
+                if i not in self._jumped:
+                    out.log.append(f"{self.names[i]}: its pose jumped {jump:.2f} m while on the ground (a marker "
+                                   f"swap?): no takeoff until it is back where the drone rests")
+                self._jumped[i] = jump
+
     # -- landing clear of the hand ---------------------------------------------------------------------
-    def _clear_targets(self, now_s: float, drones=None) -> Optional[np.ndarray]:
+    def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
         """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
         last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
         their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
-        (it is not moved blind); the others still move clear."""
+        (it is not moved blind); the others still move clear. targets: the ones chosen earlier (the hand may
+        have moved since, or its pose been corrected: a marker swap that ended); they are kept but for the
+        drones the hand where it is now puts in its column, which get a new one."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
         active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
         h = self.hand.position
-        targets = pos.copy()
+        targets = pos.copy() if targets is None else targets.copy()
         need = False
         r = p.land_clear_radius_m
         for i in active:
@@ -302,6 +334,12 @@ class Supervisor:
 
     def _clear_step(self, now_s: float, dt: float, out: TickResult) -> Optional[Setpoints]:
         t0, targets, reason = self._clearing
+        # Against the hand as it is now, not as it was when the land began (a marker swap of the hand that
+        # ended since: the drones were cleared of a hand that was not there).
+        moved = self._clear_targets(now_s, targets=targets)
+        if moved is not None:
+            targets = moved
+            self._clearing = (t0, targets, reason)
         pos = self._positions()
         active = [i for i in sorted(self.machine.active) if self._fresh(i, now_s)]
         done = all(np.linalg.norm(pos[i, :2] - targets[i, :2]) < 0.04 for i in active)
@@ -402,6 +440,9 @@ class Supervisor:
         if sp is not None:
             sp = Setpoints(sp.position.copy(), sp.velocity.copy(), sp.acceleration.copy(), sp.mode, sp.yaw_deg)
         for i, (t0, target, reason, spi) in list(self._drone_clearing.items()):
+            targets = np.tile(target, (self.n, 1))
+            moved = self._clear_targets(now_s, [i], targets)      # the hand as it is now (see _clear_step)
+            target = moved[i] if moved is not None else target
             done = float(np.linalg.norm(pos[i, :2] - target[:2])) < 0.04
             timeout = now_s - t0 >= p.land_clear_timeout_s
             if sp is None or done or timeout:
@@ -470,13 +511,19 @@ class Supervisor:
             self._fire(ev, now_s, out)
         self._pending.clear()
 
-        # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events).
+        # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events); in IDLE also
+        # a drone whose pose jumped on the ground (no takeoff on it).
+        self._watch_ground(now_s, out)
         stale = [] if hand_age <= p.mocap_timeout_s else [p.hand_subject]
-        stale += [self.names[i] for i in sorted(self.machine.active) if ages[i] > p.mocap_timeout_s]
+        stale += [self.names[i] for i in sorted(self.machine.active)
+                  if ages[i] > p.mocap_timeout_s or (i in self._jumped and i not in self.machine.down)]
         hand_valid = hand_age <= p.mocap_timeout_s
         if stale and self.mocap_ok:
             self.mocap_ok = False
-            self._fire(Event(EventKind.MOCAP_STALE, detail="stale: " + ", ".join(stale)), now_s, out)
+            jumped = [f"{self.names[i]} jumped on the ground" for i in sorted(self._jumped)
+                      if self.names[i] in stale]
+            self._fire(Event(EventKind.MOCAP_STALE, detail="; ".join(["stale: " + ", ".join(stale)] + jumped)),
+                       now_s, out)
         elif not stale and not self.mocap_ok:
             self.mocap_ok = True
             self._fire(Event(EventKind.MOCAP_FRESH), now_s, out)
