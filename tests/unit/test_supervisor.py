@@ -20,6 +20,7 @@ from dandelion.sim.session import ScriptClock, build
 
 START = np.array([[0.0, 0.3, 0.0], [0.0, 0.0, 0.0], [0.0, -0.3, 0.0]])   # config/crazyflies.yaml
 DT = 0.01
+NOISE_M = 1e-4      # a live tracker's noise, where a test feeds it (a pose repeated bit for bit can be stale)
 
 
 def poly7(tau):
@@ -455,9 +456,9 @@ def test_old_unit_spellings_of_swarm_keys_still_read_with_a_deprecation():
 
 def _feed(sup, t, hand, drones, rng):
     """One mocap sample of the hand and every drone (with a little noise, as a live tracker gives), one tick."""
-    sup.set_hand(np.asarray(hand, float) + rng.normal(0.0, 1e-4, 3), t)
+    sup.set_hand(np.asarray(hand, float) + rng.normal(0.0, NOISE_M, 3), t)
     for i, p in enumerate(drones):
-        sup.set_drone(i, np.asarray(p, float) + rng.normal(0.0, 1e-4, 3), t)
+        sup.set_drone(i, np.asarray(p, float) + rng.normal(0.0, NOISE_M, 3), t)
     return sup.tick(t)
 
 
@@ -520,3 +521,35 @@ def test_no_takeoff_while_a_drone_s_pose_on_the_ground_jumped():
         moved[0, 0] += 0.005 * k
         assert not _feed(sup2, round(0.04 * (k + 1), 6), hand, moved, rng).log
     assert sup2.mocap_ok
+
+
+def test_a_frozen_stream_goes_stale_like_a_silent_one():
+    """Found by the fault campaign: the hand's stream froze (its last pose kept arriving) while the hand moved
+    0.30 m on toward the drones; the approach flew to the old pose, through the real hand (0.057 m). A pose
+    equal to the last one bit for bit is no new measurement (mocap.repeated_pose_is_stale, for a live tracker
+    such as Vicon): the subject goes stale after mocap.timeout_s."""
+    rng = np.random.default_rng(5)
+    sup = Supervisor(SwarmParams.from_dict({"mocap": {"repeated_pose_is_stale": True}}, "test"), 3, now_s=0.0)
+    hand = np.array([-0.5, 0.0, 0.7])
+    frozen = hand + rng.normal(0.0, NOISE_M, 3)
+    t = 0.0
+    for k in range(20):                                    # 0.8 s of the same pose, drones live
+        t = round(t + 0.04, 6)
+        sup.set_hand(frozen.copy(), t)
+        for i, p in enumerate(START):
+            sup.set_drone(i, p + rng.normal(0.0, NOISE_M, 3), t)
+        out = sup.tick(t)
+        assert out.hand_valid == (t - 0.04 <= sup.params.mocap_timeout_s + 1e-9)   # first seen at 0.04 s
+    assert sup.stale_subjects == ["hand"] and not sup.mocap_ok
+    assert out.hand_age_s == pytest.approx(t - 0.04)
+    out = sup.handle(Event(EventKind.TAKEOFF_REQUEST), t)
+    assert not out.driver_actions and "mocap is stale" in out.log[0]
+    out = _feed(sup, round(t + 0.04, 6), hand, START, rng)   # live again
+    assert out.hand_valid and sup.mocap_ok and sup.stale_subjects == []
+    # Off (the default: a scripted or browser hand at rest repeats its pose exactly), a repeat is a new sample.
+    off = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    for k in range(20):
+        off.set_hand(frozen.copy(), 0.04 * (k + 1))
+        assert off.tick(0.04 * (k + 1)).hand_valid
+    with pytest.raises(ConfigError, match="mocap.repeated_pose_is_stale"):
+        SwarmParams.from_dict({"mocap": {"repeated_pose_is_stale": "yes"}}, "test")

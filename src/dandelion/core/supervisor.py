@@ -49,6 +49,7 @@ class SwarmParams:
     topology: str = "star"
     mocap_timeout_s: float = 0.25
     mocap_ground_jump_m: float = 0.05
+    mocap_repeated_pose_is_stale: bool = False
     machine: MachineParams = MachineParams()
     takeoff_done_height_m: float = 0.35
     takeoff_settle_speed_m_s: float = 0.15
@@ -94,7 +95,7 @@ class SwarmParams:
             return number(source, f"{section}.{key}" if section else key, s.get(key, default), **kw)
 
         base = cls(control=control)
-        mo = sec("mocap", ("timeout_s", "ground_jump_m"))
+        mo = sec("mocap", ("timeout_s", "ground_jump_m", "repeated_pose_is_stale"))
         ma = sec("machine", tuple(MachineParams.__dataclass_fields__))
         to = sec("takeoff", ("done_height_m", "settle_speed_m_s"), {"settle_speed_mps": "settle_speed_m_s"})
         ap = sec("approach", ("arrive_tol_m",))
@@ -105,6 +106,9 @@ class SwarmParams:
                               "drones' health topics of the ROS contract (dandelion.ros.contract); delete the key")
         dr = sec("driver", DRIVER_KEYS)
         mk = sec("markers", tuple(MARKER_DEFAULTS))
+        repeats = mo.get("repeated_pose_is_stale", base.mocap_repeated_pose_is_stale)
+        if not isinstance(repeats, bool):
+            raise ConfigError(source, "mocap.repeated_pose_is_stale", f"must be true or false, got {repeats!r}")
         link_loss = ma.get("link_loss", base.machine.link_loss)
         if link_loss not in LINK_LOSS_POLICIES:
             raise ConfigError(source, "machine.link_loss",
@@ -132,6 +136,7 @@ class SwarmParams:
             control=control, source=source, hand_subject=subject, topology=topology.strip(),
             mocap_timeout_s=num("mocap", mo, "timeout_s", base.mocap_timeout_s, positive=True),
             mocap_ground_jump_m=num("mocap", mo, "ground_jump_m", base.mocap_ground_jump_m, positive=True),
+            mocap_repeated_pose_is_stale=repeats,
             machine=machine,
             takeoff_done_height_m=num("takeoff", to, "done_height_m", base.takeoff_done_height_m, positive=True),
             takeoff_settle_speed_m_s=num("takeoff", to, "settle_speed_m_s", base.takeoff_settle_speed_m_s,
@@ -163,6 +168,16 @@ class MocapSample:
     """One mocap pose of a subject: position (3,) m world frame, received at t_s on the caller's clock."""
     position: np.ndarray
     t_s: float
+
+
+def _sample(last: Optional[MocapSample], p: np.ndarray, t_s: float, repeats_stale: bool) -> MocapSample:
+    """The subject's sample after a pose p received at t_s. A live tracker never reports the same pose twice
+    (its noise alone moves the last digits: Vicon's is ~0.1 mm), so with repeats_stale a pose equal to the
+    last one bit for bit is the last one again (a frozen stream: a relay or bridge repeating what it last
+    had) and keeps its time: the subject goes stale after mocap.timeout_s as if nothing had arrived."""
+    if repeats_stale and last is not None and np.array_equal(last.position, p):
+        return last
+    return MocapSample(p, float(t_s))
 
 
 class DriverKind:
@@ -247,18 +262,19 @@ class Supervisor:
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
-        """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False)."""
+        """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False). With
+        mocap.repeated_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement (_sample)."""
         p = np.asarray(position, float).reshape(3)
         if not np.all(np.isfinite(p)):
             return False
-        self.hand = MocapSample(p, float(t_s))
+        self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_pose_is_stale)
         return True
 
     def set_drone(self, index: int, position, t_s: float) -> bool:
         p = np.asarray(position, float).reshape(3)
         if not (0 <= index < self.n) or not np.all(np.isfinite(p)):
             return False
-        self.drones[index] = MocapSample(p, float(t_s))
+        self.drones[index] = _sample(self.drones[index], p, t_s, self.params.mocap_repeated_pose_is_stale)
         return True
 
     def post(self, event: Event, now_s: float) -> None:
