@@ -73,6 +73,23 @@ def test_separation_from_hand_and_between_drones():
     assert any("from the hand" in m for m in msgs) and any("drones 2 and 3" in m for m in msgs)
 
 
+def test_a_setpoint_held_off_the_hand_carries_no_feed_forward_into_it():
+    """Found by the fault campaign: the approach's setpoint was held on the keep-out sphere (0.20 m) while its
+    velocity feed-forward still pointed at the hand, and the drone flew on along it to 0.148 m. A pushed row
+    keeps only the part of its feed-forward that does not point in; a row outside the sphere is untouched."""
+    f = SafetyFilter(P)
+    inward = [[0.0, 0.1, -0.3], [0.0, 0.0, -0.3]]             # toward the hand (below), and a little sideways
+    out, _ = f.apply(sp([[0.0, 0.0, 1.15], [1.0, 1.0, 1.0]], vel=inward, acc=inward), None, HAND, None)
+    assert np.isclose(np.linalg.norm(out.position[0] - HAND), P.min_hand_separation_m)
+    u = (out.position[0] - HAND) / np.linalg.norm(out.position[0] - HAND)
+    for ff in (out.velocity[0], out.acceleration[0]):
+        assert abs(ff @ u) < 1e-12 and np.allclose(ff, [0.0, 0.1, 0.0])   # no inward part, the sideways kept
+    assert np.allclose(out.velocity[1], inward[1]) and np.allclose(out.acceleration[1], inward[1])
+    outward = [[0.0, 0.0, 0.3], [0.0, 0.0, 0.0]]
+    out, _ = SafetyFilter(P).apply(sp([[0.0, 0.0, 1.15], [1.0, 1.0, 1.0]], vel=outward), None, HAND, None)
+    assert np.allclose(out.velocity[0], outward[0])           # moving away from the hand: kept
+
+
 def test_a_fixed_obstacle_row_stays_and_the_other_drone_takes_the_whole_push():
     """Found by the fault campaign: a drone out of the swarm (lost link, drifting) was not avoided. Its
     measured position is now a fixed row: the other drone's setpoint ends 2 min_drone_separation_m away."""

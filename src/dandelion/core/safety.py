@@ -170,8 +170,10 @@ class SafetyFilter:
                 self._note(msgs, "separation", f"drone {j + 1}: {dn[j]:.3f} m from drone {i + 1} (out of the "
                            f"swarm), pushed to {r:.2f} m")
 
-    def _keep_off_hands(self, pos, hands, several, msgs, fixed=None):
-        """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place."""
+    def _keep_off_hands(self, pos, vel, acc, hands, several, msgs, fixed=None):
+        """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place. A
+        pushed row's feed-forward loses its component toward the hand: a setpoint held on the keep-out sphere
+        while its velocity still points in would have the drone fly on past it, into the sphere."""
         r = self.params.min_hand_separation_m
         for k, hand in enumerate(hands):
             d = pos - hand
@@ -180,6 +182,10 @@ class SafetyFilter:
             for i in _rows(close):
                 u = d[i] / dn[i] if dn[i] > 1e-9 else np.array([0.0, 0.0, 1.0])
                 pos[i] = hand + u * r
+                for ff in (vel, acc):
+                    inward = float(ff[i] @ u)
+                    if inward < 0.0:
+                        ff[i] -= inward * u
                 what = f"hand {k + 1}" if several else "the hand"
                 self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {what}, pushed out to {r:.2f} m")
 
@@ -267,7 +273,7 @@ class SafetyFilter:
         if not len(hands):
             self._note(msgs, "hand", "hand position unknown: hand separation not enforced")
         else:
-            self._keep_off_hands(pos, hands, several, msgs)
+            self._keep_off_hands(pos, vel, acc, hands, several, msgs)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
             self._keep_off(pos, fixed, msgs)
@@ -305,7 +311,7 @@ class SafetyFilter:
             self._keep_off(pos, fixed, msgs)
         if several and len(hands):
             # With several hands a push away from one drone or hand can land in another hand: once more.
-            self._keep_off_hands(pos, hands, several, msgs, fixed)
+            self._keep_off_hands(pos, vel, acc, hands, several, msgs, fixed)
 
         # (4) geofence (last: the output is always inside the box)
         clipped = np.minimum(np.maximum(pos, self.lo), self.hi)
