@@ -11,10 +11,10 @@ topology: star              # follow controller: star | ring | tree | apf | rigi
 mocap:
   timeout_s: 0.25           # a subject whose last pose is older than this is stale (Vicon runs at 100 Hz)
   ground_jump_m: 0.05       # IDLE: a drone's pose this far from where it rests is a marker swap: no takeoff
-  # A live tracker (Vicon, OptiTrack) never repeats a pose bit for bit: true makes a repeated pose no new
-  # sample (a frozen stream goes stale like a silent one). Off here: the sim's scripted hand, the browser's
-  # virtual hand and libmotioncapture's mock repeat their poses exactly while at rest.
-  repeated_pose_is_stale: false
+  # A live tracker (Vicon, OptiTrack) never repeats a pose bit for bit: true makes a repeated hand pose no
+  # new sample (a frozen hand stream goes stale like a silent one). Off here: the sim's scripted hand, the
+  # browser's virtual hand and libmotioncapture's mock repeat their poses exactly while at rest.
+  repeated_hand_pose_is_stale: false
 
 machine:                    # dandelion.core.state_machine.MachineParams
   grace_s: 2.0              # proximity may be gone this long before the session ends

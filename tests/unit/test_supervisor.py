@@ -526,10 +526,10 @@ def test_no_takeoff_while_a_drone_s_pose_on_the_ground_jumped():
 def test_a_frozen_stream_goes_stale_like_a_silent_one():
     """Found by the fault campaign: the hand's stream froze (its last pose kept arriving) while the hand moved
     0.30 m on toward the drones; the approach flew to the old pose, through the real hand (0.057 m). A pose
-    equal to the last one bit for bit is no new measurement (mocap.repeated_pose_is_stale, for a live tracker
+    equal to the last one bit for bit is no new measurement (mocap.repeated_hand_pose_is_stale, for a live tracker
     such as Vicon): the subject goes stale after mocap.timeout_s."""
     rng = np.random.default_rng(5)
-    sup = Supervisor(SwarmParams.from_dict({"mocap": {"repeated_pose_is_stale": True}}, "test"), 3, now_s=0.0)
+    sup = Supervisor(SwarmParams.from_dict({"mocap": {"repeated_hand_pose_is_stale": True}}, "test"), 3, now_s=0.0)
     hand = np.array([-0.5, 0.0, 0.7])
     frozen = hand + rng.normal(0.0, NOISE_M, 3)
     t = 0.0
@@ -551,5 +551,5 @@ def test_a_frozen_stream_goes_stale_like_a_silent_one():
     for k in range(20):
         off.set_hand(frozen.copy(), 0.04 * (k + 1))
         assert off.tick(0.04 * (k + 1)).hand_valid
-    with pytest.raises(ConfigError, match="mocap.repeated_pose_is_stale"):
-        SwarmParams.from_dict({"mocap": {"repeated_pose_is_stale": "yes"}}, "test")
+    with pytest.raises(ConfigError, match="mocap.repeated_hand_pose_is_stale"):
+        SwarmParams.from_dict({"mocap": {"repeated_hand_pose_is_stale": "yes"}}, "test")

@@ -49,7 +49,7 @@ class SwarmParams:
     topology: str = "star"
     mocap_timeout_s: float = 0.25
     mocap_ground_jump_m: float = 0.05
-    mocap_repeated_pose_is_stale: bool = False
+    mocap_repeated_hand_pose_is_stale: bool = False
     machine: MachineParams = MachineParams()
     takeoff_done_height_m: float = 0.35
     takeoff_settle_speed_m_s: float = 0.15
@@ -95,7 +95,7 @@ class SwarmParams:
             return number(source, f"{section}.{key}" if section else key, s.get(key, default), **kw)
 
         base = cls(control=control)
-        mo = sec("mocap", ("timeout_s", "ground_jump_m", "repeated_pose_is_stale"))
+        mo = sec("mocap", ("timeout_s", "ground_jump_m", "repeated_hand_pose_is_stale"))
         ma = sec("machine", tuple(MachineParams.__dataclass_fields__))
         to = sec("takeoff", ("done_height_m", "settle_speed_m_s"), {"settle_speed_mps": "settle_speed_m_s"})
         ap = sec("approach", ("arrive_tol_m",))
@@ -106,9 +106,10 @@ class SwarmParams:
                               "drones' health topics of the ROS contract (dandelion.ros.contract); delete the key")
         dr = sec("driver", DRIVER_KEYS)
         mk = sec("markers", tuple(MARKER_DEFAULTS))
-        repeats = mo.get("repeated_pose_is_stale", base.mocap_repeated_pose_is_stale)
+        repeats = mo.get("repeated_hand_pose_is_stale", base.mocap_repeated_hand_pose_is_stale)
         if not isinstance(repeats, bool):
-            raise ConfigError(source, "mocap.repeated_pose_is_stale", f"must be true or false, got {repeats!r}")
+            raise ConfigError(source, "mocap.repeated_hand_pose_is_stale",
+                              f"must be true or false, got {repeats!r}")
         link_loss = ma.get("link_loss", base.machine.link_loss)
         if link_loss not in LINK_LOSS_POLICIES:
             raise ConfigError(source, "machine.link_loss",
@@ -136,7 +137,7 @@ class SwarmParams:
             control=control, source=source, hand_subject=subject, topology=topology.strip(),
             mocap_timeout_s=num("mocap", mo, "timeout_s", base.mocap_timeout_s, positive=True),
             mocap_ground_jump_m=num("mocap", mo, "ground_jump_m", base.mocap_ground_jump_m, positive=True),
-            mocap_repeated_pose_is_stale=repeats,
+            mocap_repeated_hand_pose_is_stale=repeats,
             machine=machine,
             takeoff_done_height_m=num("takeoff", to, "done_height_m", base.takeoff_done_height_m, positive=True),
             takeoff_settle_speed_m_s=num("takeoff", to, "settle_speed_m_s", base.takeoff_settle_speed_m_s,
@@ -171,10 +172,12 @@ class MocapSample:
 
 
 def _sample(last: Optional[MocapSample], p: np.ndarray, t_s: float, repeats_stale: bool) -> MocapSample:
-    """The subject's sample after a pose p received at t_s. A live tracker never reports the same pose twice
+    """The hand's sample after a pose p received at t_s. A live tracker never reports the same pose twice
     (its noise alone moves the last digits: Vicon's is ~0.1 mm), so with repeats_stale a pose equal to the
     last one bit for bit is the last one again (a frozen stream: a relay or bridge repeating what it last
-    had) and keeps its time: the subject goes stale after mocap.timeout_s as if nothing had arrived."""
+    had) and keeps its time: the hand goes stale after mocap.timeout_s as if nothing had arrived. Not the
+    drones': the crazyflie node forwards a drone's stream to it as its position, so a drone holding on a
+    frozen stream stays where that stream says, and the core would only lose it (landing it blind)."""
     if repeats_stale and last is not None and np.array_equal(last.position, p):
         return last
     return MocapSample(p, float(t_s))
@@ -263,18 +266,18 @@ class Supervisor:
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
         """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False). With
-        mocap.repeated_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement (_sample)."""
+        mocap.repeated_hand_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement (_sample)."""
         p = np.asarray(position, float).reshape(3)
         if not np.all(np.isfinite(p)):
             return False
-        self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_pose_is_stale)
+        self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_hand_pose_is_stale)
         return True
 
     def set_drone(self, index: int, position, t_s: float) -> bool:
         p = np.asarray(position, float).reshape(3)
         if not (0 <= index < self.n) or not np.all(np.isfinite(p)):
             return False
-        self.drones[index] = _sample(self.drones[index], p, t_s, self.params.mocap_repeated_pose_is_stale)
+        self.drones[index] = MocapSample(p, float(t_s))
         return True
 
     def post(self, event: Event, now_s: float) -> None:
@@ -324,20 +327,23 @@ class Supervisor:
         last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
         their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
         (it is not moved blind); the others still move clear. targets: the ones chosen earlier (the hand may
-        have moved since, or its pose been corrected: a marker swap that ended); they are kept but for the
-        drones the hand where it is now puts in its column, which get a new one."""
+        have moved since, or its pose been corrected: a marker swap that ended); each is kept while it is
+        outside the column of the hand where it is now, else that drone gets a new one."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
         active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
         h = self.hand.position
-        targets = pos.copy() if targets is None else targets.copy()
+        earlier = targets
+        targets = pos.copy() if earlier is None else earlier.copy()
         need = False
         r = p.land_clear_radius_m
         for i in active:
             d = pos[i, :2] - h[:2]
             dist = float(np.linalg.norm(d))
+            if earlier is not None and np.linalg.norm(earlier[i, :2] - h[:2]) >= r:
+                continue                # the target chosen earlier still clears the hand: keep it
             if pos[i, 2] > max(h[2] - 0.1, p.landed_height_m) and dist < r:
                 u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
                 targets[i, :2] = h[:2] + u * (r + 0.02)

@@ -65,9 +65,9 @@ class _Session:
         self.sc, self.trace = sc, trace
         self.rng = np.random.default_rng([sc.seed, 1])
         # The campaign's mocap is a live tracker (noise on every pose, as a lab's Vicon): a repeated pose is a
-        # frozen stream (mocap.repeated_pose_is_stale).
+        # frozen stream (mocap.repeated_hand_pose_is_stale).
         cfg = {"topology": sc.topology, "machine": {"link_loss": sc.link_loss},
-               "mocap": {"repeated_pose_is_stale": True},
+               "mocap": {"repeated_hand_pose_is_stale": True},
                "follow": {"setpoint_mode": sc.setpoint_mode, "loop_rate_hz": sc.rate_hz}}
         self.params = SwarmParams.from_dict(cfg, f"campaign session {sc.seed}")
         n = self.n = sc.n_drones
