@@ -142,9 +142,9 @@ def test_seeded_campaign_holds_every_invariant(tmp_path):
 @pytest.mark.parametrize("index", [22, 52, 95, 117, 118, 303, 404, 552])
 def test_sessions_the_campaign_found_violating_now_hold(index):
     """Seed 1 of the campaign: 303 cleared the drones of a swapped hand's pose and landed one straight down by
-    the real hand (0.143 m); 404 took off a drone whose pose had jumped on the ground (0.066 m from its
-    neighbour); 552 approached a frozen hand pose through the real hand (0.057 m); 117 and 118 flew on along
-    the velocity feed-forward of a setpoint held off the hand (0.148, 0.150 m). 22, 52 and 95 broke with
+    the real hand (0.132 m); 404 took off a drone whose pose had jumped on the ground (0.066 m from its
+    neighbour); 552 approached a frozen hand pose through the real hand (0.023 m); 117 and 118 flew on along
+    the velocity feed-forward of a setpoint held off the hand (0.144, 0.147 m). 22, 52 and 95 broke with
     earlier versions of these fixes. docs/safety.md has the mechanisms."""
     r = run_session(Scenario.generate(session_seed(1, index)))
     assert r["violations"] == []

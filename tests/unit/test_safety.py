@@ -75,7 +75,7 @@ def test_separation_from_hand_and_between_drones():
 
 def test_a_setpoint_held_off_the_hand_carries_no_feed_forward_into_it():
     """Found by the fault campaign: the approach's setpoint was held on the keep-out sphere (0.20 m) while its
-    velocity feed-forward still pointed at the hand, and the drone flew on along it to 0.148 m. A pushed row
+    velocity feed-forward still pointed at the hand, and the drone flew on along it to 0.144 m. A pushed row
     keeps only the part of its feed-forward that does not point in; a row outside the sphere is untouched."""
     f = SafetyFilter(P)
     inward = [[0.0, 0.1, -0.3], [0.0, 0.0, -0.3]]             # toward the hand (below), and a little sideways

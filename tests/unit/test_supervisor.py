@@ -465,7 +465,7 @@ def _feed(sup, t, hand, drones, rng):
 def test_the_land_moves_clear_of_the_hand_where_it_is_now():
     """Found by the fault campaign: the targets of the move clear of the hand were chosen against the hand's
     pose when the land began. It was a marker swap 0.31 m off; the swap ended, the real hand was under a
-    drone, and the land went on: 0.143 m from the hand. The targets now follow the hand as it is."""
+    drone, and the land went on: 0.132 m from the hand. The targets now follow the hand as it is."""
     rng = np.random.default_rng(3)
     sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
     sup.machine = replace(sup.machine, state=SwarmState.HOLD)
@@ -525,7 +525,7 @@ def test_no_takeoff_while_a_drone_s_pose_on_the_ground_jumped():
 
 def test_a_frozen_stream_goes_stale_like_a_silent_one():
     """Found by the fault campaign: the hand's stream froze (its last pose kept arriving) while the hand moved
-    0.30 m on toward the drones; the approach flew to the old pose, through the real hand (0.057 m). A pose
+    0.30 m on toward the drones; the approach flew to the old pose, through the real hand (0.023 m). A pose
     equal to the last one bit for bit is no new measurement (mocap.repeated_hand_pose_is_stale, for a live tracker
     such as Vicon): the subject goes stale after mocap.timeout_s."""
     rng = np.random.default_rng(5)
