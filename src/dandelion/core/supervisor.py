@@ -59,6 +59,12 @@ def _subject(source, key, v):
     return v
 
 
+def _boolean(source, key, v):
+    if not isinstance(v, bool):
+        raise ConfigError(source, key, f"must be true or false, got {v!r}")
+    return v
+
+
 def _machine(source, key, v):
     m = _section_mapping(source, key, v)
     unknown_keys(source, key, m, tuple(MachineParams.__dataclass_fields__))
@@ -109,6 +115,8 @@ class SwarmParams:
     hand_subject: str = _swarm_field("hand_subject", "hand", _subject)
     topology: str = _swarm_field("topology", "star", _topology)
     mocap_timeout_s: float = _swarm_field("mocap.timeout_s", 0.25, positive=True)
+    mocap_ground_jump_m: float = _swarm_field("mocap.ground_jump_m", 0.05, positive=True)
+    mocap_repeated_hand_pose_is_stale: bool = _swarm_field("mocap.repeated_hand_pose_is_stale", False, _boolean)
     machine: MachineParams = _swarm_field("machine", MachineParams(), _machine)
     takeoff_done_height_m: float = _swarm_field("takeoff.done_height_m", 0.35, positive=True)
     takeoff_settle_speed_m_s: float = _swarm_field("takeoff.settle_speed_m_s", 0.15, positive=True)
@@ -175,6 +183,18 @@ class MocapSample:
     """One mocap pose of a subject: position (3,) m world frame, received at t_s on the caller's clock."""
     position: np.ndarray
     t_s: float
+
+
+def _sample(last: Optional[MocapSample], p: np.ndarray, t_s: float, repeats_stale: bool) -> MocapSample:
+    """The hand's sample after a pose p received at t_s. A live tracker never reports the same pose twice
+    (its noise alone moves the last digits: Vicon's is ~0.1 mm), so with repeats_stale a pose equal to the
+    last one bit for bit is the last one again (a frozen stream: a relay or bridge repeating what it last
+    had) and keeps its time: the hand goes stale after mocap.timeout_s as if nothing had arrived. Not the
+    drones': the crazyflie node forwards a drone's stream to it as its position, so a drone holding on a
+    frozen stream stays where that stream says, and the core would only lose it (landing it blind)."""
+    if repeats_stale and last is not None and np.array_equal(last.position, p):
+        return last
+    return MocapSample(p, float(t_s))
 
 
 class DriverKind:
@@ -254,14 +274,17 @@ class Supervisor:
         self._drone_clearing = {}   # drone -> (t0, target (3,), reason, setpoint (3,)): the same, one drone alone
         self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
         self._clear_sp = None
+        self._rest: List[Optional[np.ndarray]] = [None] * self.n   # IDLE: where each drone rests on the ground
+        self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
-        """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False)."""
+        """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False). With
+        mocap.repeated_hand_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement (_sample)."""
         p = np.asarray(position, float).reshape(3)
         if not np.all(np.isfinite(p)):
             return False
-        self.hand = MocapSample(p, float(t_s))
+        self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_hand_pose_is_stale)
         return True
 
     def set_drone(self, index: int, position, t_s: float) -> bool:
@@ -286,24 +309,55 @@ class Supervisor:
             self.follow.reset(now_s, self.hand.position, self._positions())
         return True, f"follow controller is now {name}"
 
+    # -- a drone's pose on the ground ------------------------------------------------------------------
+    def _watch_ground(self, now_s: float, out: TickResult) -> None:
+        """In IDLE the drones rest on the ground and do not move: a drone's pose that jumps more than
+        mocap.ground_jump_m from where the drone rests is a marker swap (or the drone was carried off while
+        mocap did not see it). The crazyflie node forwards that pose to the drone as its position, so a takeoff
+        would fly it to correct an estimate that is wrong. Such a drone's mocap counts as stale (no takeoff)
+        until its pose is back where it rests. Small moves (a drone pushed on its pad) are followed."""
+        if self.machine.state is not SwarmState.IDLE:
+            self._rest, self._jumped = [None] * self.n, {}
+            return
+        tol = self.params.mocap_ground_jump_m
+        for i, d in enumerate(self.drones):
+            if d is None or not self._fresh(i, now_s):
+                continue
+            rest = self._rest[i]
+            jump = math.inf if rest is None else float(np.linalg.norm(d.position - rest))
+            if rest is None or jump <= tol:
+                self._rest[i] = d.position
+                if self._jumped.pop(i, None) is not None:
+                    out.log.append(f"{self.names[i]}: its pose is back where the drone rests")
+            else:
+                if i not in self._jumped:
+                    out.log.append(f"{self.names[i]}: its pose jumped {jump:.2f} m while on the ground (a marker "
+                                   f"swap?): no takeoff until it is back where the drone rests")
+                self._jumped[i] = jump
+
     # -- landing clear of the hand ---------------------------------------------------------------------
-    def _clear_targets(self, now_s: float, drones=None) -> Optional[np.ndarray]:
+    def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
         """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
         last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
         their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
-        (it is not moved blind); the others still move clear."""
+        (it is not moved blind); the others still move clear. targets: the ones chosen earlier (the hand may
+        have moved since, or its pose been corrected: a marker swap that ended); each is kept while it is
+        outside the column of the hand where it is now, else that drone gets a new one."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
         active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
         h = self.hand.position
-        targets = pos.copy()
+        earlier = targets
+        targets = pos.copy() if earlier is None else earlier.copy()
         need = False
         r = p.land_clear_radius_m
         for i in active:
             d = pos[i, :2] - h[:2]
             dist = float(np.linalg.norm(d))
+            if earlier is not None and np.linalg.norm(earlier[i, :2] - h[:2]) >= r:
+                continue                # the target chosen earlier still clears the hand: keep it
             if pos[i, 2] > max(h[2] - 0.1, p.landed_height_m) and dist < r:
                 u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
                 targets[i, :2] = h[:2] + u * (r + 0.02)
@@ -316,6 +370,12 @@ class Supervisor:
 
     def _clear_step(self, now_s: float, dt: float, out: TickResult) -> Optional[Setpoints]:
         t0, targets, reason = self._clearing
+        # Against the hand as it is now, not as it was when the land began (a marker swap of the hand that
+        # ended since: the drones were cleared of a hand that was not there).
+        moved = self._clear_targets(now_s, targets=targets)
+        if moved is not None:
+            targets = moved
+            self._clearing = (t0, targets, reason)
         pos = self._positions()
         active = [i for i in sorted(self.machine.active) if self._fresh(i, now_s)]
         done = all(np.linalg.norm(pos[i, :2] - targets[i, :2]) < 0.04 for i in active)
@@ -416,6 +476,9 @@ class Supervisor:
         if sp is not None:
             sp = Setpoints(sp.position.copy(), sp.velocity.copy(), sp.acceleration.copy(), sp.mode, sp.yaw_deg)
         for i, (t0, target, reason, spi) in list(self._drone_clearing.items()):
+            targets = np.tile(target, (self.n, 1))
+            moved = self._clear_targets(now_s, [i], targets)      # the hand as it is now (see _clear_step)
+            target = moved[i] if moved is not None else target
             done = float(np.linalg.norm(pos[i, :2] - target[:2])) < 0.04
             timeout = now_s - t0 >= p.land_clear_timeout_s
             if sp is None or done or timeout:
@@ -484,13 +547,19 @@ class Supervisor:
             self._fire(ev, now_s, out)
         self._pending.clear()
 
-        # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events).
+        # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events); in IDLE also
+        # a drone whose pose jumped on the ground (no takeoff on it).
+        self._watch_ground(now_s, out)
         stale = [] if hand_age <= p.mocap_timeout_s else [p.hand_subject]
-        stale += [self.names[i] for i in sorted(self.machine.active) if ages[i] > p.mocap_timeout_s]
+        stale += [self.names[i] for i in sorted(self.machine.active)
+                  if ages[i] > p.mocap_timeout_s or (i in self._jumped and i not in self.machine.down)]
         hand_valid = hand_age <= p.mocap_timeout_s
         if stale and self.mocap_ok:
             self.mocap_ok = False
-            self._fire(Event(EventKind.MOCAP_STALE, detail="stale: " + ", ".join(stale)), now_s, out)
+            jumped = [f"{self.names[i]} jumped on the ground" for i in sorted(self._jumped)
+                      if self.names[i] in stale]
+            self._fire(Event(EventKind.MOCAP_STALE, detail="; ".join(["stale: " + ", ".join(stale)] + jumped)),
+                       now_s, out)
         elif not stale and not self.mocap_ok:
             self.mocap_ok = True
             self._fire(Event(EventKind.MOCAP_FRESH), now_s, out)
