@@ -31,6 +31,7 @@ def test_a_burst_after_a_stall_is_refused_until_the_stream_is_fresh_again():
     late = [backlog[i][1] - (backlog[i][0] + CLOCK_OFFSET_S) for i in range(len(backlog))]
     assert verdicts == [x - 0.002 > 0.25 for x in late]           # exactly those more than 0.25 s late
     assert sum(verdicts) > 500 and not any(verdicts[-20:])        # the newest of the burst are fresh
+    assert f.refused == sum(verdicts) and f.last_late_s == pytest.approx(late[-1] - 0.002)
     for stamp, rx in stream(11.1, 12.0):                          # fresh again
         assert not f.is_late(stamp, rx)
 

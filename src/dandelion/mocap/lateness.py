@@ -29,6 +29,7 @@ class LateSamples:
         self.window_s = float(window_s)
         self._window: Deque[Tuple[float, float]] = deque()     # (receive_s, offset_s), offsets increasing
         self.refused = 0
+        self.last_late_s = 0.0      # the lateness of the last sample judged
 
     def late_s(self, stamp_s: float, receive_s: float) -> float:
         """How much later than the fastest recent sample this one arrived (>= 0)."""
@@ -42,7 +43,9 @@ class LateSamples:
         return offset - w[0][1]
 
     def is_late(self, stamp_s: float, receive_s: float) -> bool:
-        """True when the sample arrived more than max_late_s after it would have come through fastest."""
-        late = self.late_s(stamp_s, receive_s) > self.max_late_s
+        """True when the sample arrived more than max_late_s after it would have come through fastest (its
+        lateness is then ``last_late_s``)."""
+        self.last_late_s = self.late_s(stamp_s, receive_s)
+        late = self.last_late_s > self.max_late_s
         self.refused += late
         return late
