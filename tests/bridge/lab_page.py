@@ -9,17 +9,25 @@ NODE = shutil.which("node") or "/usr/bin/node"
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
-# The browser shares this 2-core host with the software Crazyflies and the nodes that fly them, and software
-# WebGL (no GPU) can take every core it is given: it runs at a lower priority, as an operator's browser on the
-# flight PC should, so that it never starves the links' watchdogs or the hand stream it publishes itself.
+# The browser shares this 2-core host with the software Crazyflies and the nodes that fly them, and the page
+# takes about 1.6 cores whatever it is given (docs/browser.md "Benchmark"): it runs at a lower priority and,
+# where there are two CPUs or more, on the last CPU only, as an operator's browser on another machine would,
+# so that it never starves the simulated drones' physics loop and the links' watchdogs.
 BROWSER_NICE = 10
+
+
+def _browser_priority():
+    os.nice(BROWSER_NICE)
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) > 1:
+        os.sched_setaffinity(0, {cpus[-1]})
 
 
 class LabPage:
     def __init__(self, profile_dir):
         self.proc = subprocess.Popen([NODE, os.path.join(HERE, "lab_page_driver.mjs"), str(profile_dir)], cwd=HERE,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, "CHROMIUM": CHROMIUM}, preexec_fn=lambda: os.nice(BROWSER_NICE))
+                                     env={**os.environ, "CHROMIUM": CHROMIUM}, preexec_fn=_browser_priority)
 
     def do(self, op, **kw):
         """Run one command; its value, or AssertionError with the driver's error and the page's console."""
