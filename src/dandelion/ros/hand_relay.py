@@ -73,10 +73,11 @@ class HandRelay:
                                         f"({self.dropped} dropped so far)")
             return
         now, stamp_s = rospy.Time.now(), msg.header.stamp.to_sec()
-        if self.lateness is not None and stamp_s > 0 and self.lateness.is_late(stamp_s, now.to_sec()):
+        late = self.lateness
+        if late is not None and stamp_s > 0 and late.is_late(stamp_s, now.to_sec()):
             rospy.logwarn_throttle(1.0, f"hand_relay: dropped a hand pose from {self.sub.name} that arrived "
-                                        f"{self.lateness.last_late_s:.2f} s late (> ~max_late_s {self.lateness.max_late_s:g} s; "
-                                        f"{self.lateness.refused} late so far): a stalled bridge or network")
+                                        f"{late.last_late_s:.2f} s late (> ~max_late_s {late.max_late_s:g} s; "
+                                        f"{late.refused} late so far): a stalled bridge or network")
             return
         out = TransformStamped()
         keep = self.stamp == "source" and stamp_s > 0

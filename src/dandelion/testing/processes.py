@@ -5,7 +5,9 @@ import random
 import signal
 import socket
 import subprocess
+import threading
 import time
+from collections import deque
 from typing import Optional, Sequence
 
 
@@ -68,8 +70,10 @@ def _die_with_parent() -> None:
 
 class ReadyProcess:
     """A child process in its own process group, started and read until a line of its stdout contains
-    ``ready_text`` (no waiting when it is None). Its stderr goes to a log file, so :meth:`output` can show what
-    it said when a test fails; :meth:`stop` stops the whole group."""
+    ``ready_text`` (no waiting when it is None). ``lines`` holds the stdout lines up to and including the ready
+    line; after it, a reader thread keeps the pipe drained (a child that goes on printing never blocks on a
+    full pipe) and keeps the last lines for :meth:`output`. Its stderr goes to a log file, so :meth:`output`
+    can show what it said when a test fails; :meth:`stop` stops the whole group."""
 
     def __init__(self, args: Sequence[str], name: str, ready_text: Optional[str], env: Optional[dict] = None,
                  timeout_s: float = 30.0, cwd: Optional[str] = None):
@@ -89,15 +93,28 @@ class ReadyProcess:
                 break
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{name} not ready after {timeout_s} s:\n{self.output()}")
+        self._later = deque(maxlen=200)
+        self._reader = threading.Thread(target=self._drain, name=f"{name}-stdout", daemon=True)
+        self._reader.start()
+
+    def _drain(self) -> None:
+        try:
+            for line in self.proc.stdout:
+                self._later.append(line)
+        except (ValueError, OSError):  # the pipe was closed by stop()
+            pass
 
     def output(self) -> str:
-        """What the process printed: its stdout lines read so far and the end of its stderr log."""
+        """What the process printed: its stdout lines (up to ready, then the last ones) and the end of its stderr
+        log."""
         self.log.flush()
         with open(self.log_path) as f:
-            return "".join(self.lines) + f.read()[-8000:]
+            return "".join(self.lines) + "".join(getattr(self, "_later", ())) + f.read()[-8000:]
 
     def stop(self) -> None:
         if self.proc.poll() is None:
             stop_process_group(self.proc, timeout_s=10)
+        if hasattr(self, "_reader"):
+            self._reader.join(timeout=5)  # the child is gone: the reader sees end of file
         self.proc.stdout.close()
         self.log.close()
