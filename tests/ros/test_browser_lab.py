@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """rostest: the browser lab page, in headless Chromium, runs the simulated system. It loads from the bridge
 with no request leaving this machine; "run demo" takes the session from IDLE through FOLLOW and back to IDLE
-with the 12 patterns (3 textures x 4 directions) in the haptics log; the emergency stop works from the
+with the patterns of the objects it visits in the haptics log (~demo_objects: 1 visits the soft object, four
+patterns; 3 all three objects, the 12 patterns of 3 textures x 4 directions); the emergency stop works from the
 button and from Escape, and reset brings the swarm back to IDLE. Set DANDELION_LAB_SCREENSHOT=<png> to
 save a screenshot of the page during FOLLOW (docs/browser_lab.png was made so)."""
 import os
@@ -16,7 +17,7 @@ import rostest
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "bridge"))
 from lab_page import LabPage  # noqa: E402
 
-PATTERNS = {t + d for t in "SER" for d in "FBRL"}
+TEXTURES = "SER"               # the page's objects in order: sponge (soft), rubber (elastic), wood (rigid)
 STATE = "document.querySelector('[data-testid=state]').textContent"
 TIMELINE = "[...document.getElementById('timeline').children].map((li) => li.dataset.state)"
 LOG = "[...document.querySelector('[data-testid=haptics-log]').children].map((li) => li.dataset.pattern)"
@@ -30,6 +31,8 @@ class BrowserLabTest(unittest.TestCase):
             self.assertLess(time.monotonic(), deadline, "the bridge never set ~bound_port")
             time.sleep(0.2)
         self.port = rospy.get_param("/unity_bridge/bound_port")
+        self.demo_objects = rospy.get_param("~demo_objects", len(TEXTURES))
+        self.patterns = {t + d for t in TEXTURES[:self.demo_objects] for d in "FBRL"}
         self.profile = tempfile.TemporaryDirectory()
         self.page = LabPage(self.profile.name)
 
@@ -42,7 +45,7 @@ class BrowserLabTest(unittest.TestCase):
 
     def test_demo_and_emergency_from_the_page(self):
         page = self.page
-        page.do("goto", url=f"http://127.0.0.1:{self.port}/")
+        page.do("goto", url=f"http://127.0.0.1:{self.port}/?demo_objects={self.demo_objects}")
         page.wait_text("connection", "connected")
         self.state_is("IDLE", 90)
 
@@ -64,13 +67,17 @@ class BrowserLabTest(unittest.TestCase):
         self.assertNotIn("EMERGENCY", timeline)
         played = page.do("eval", js=LOG)
         rospy.loginfo(f"browser lab: haptics log {played}")
-        self.assertEqual(set(played), PATTERNS, f"haptics log: {played}")
+        self.assertEqual(set(played), self.patterns, f"haptics log: {played}")
         self.assertFalse(page.do("eval", js="window.lab.demoRunning"))
 
         # Emergency from the button, then (after reset) from the Escape key, each during a forced takeoff.
         for how in ("button", "escape"):
             page.do("click", testid="takeoff")
-            page.do("wait", js=f"{STATE} !== 'IDLE'", timeout_s=30)
+            try:
+                page.do("wait", js=f"{STATE} !== 'IDLE'", timeout_s=30)
+            except AssertionError as e:   # say what the takeoff service answered
+                answer = page.do("eval", js="document.getElementById('service-result').textContent")
+                raise AssertionError(f"no takeoff after the button ({how}); the page shows: {answer!r}") from e
             if how == "button":
                 page.do("click", testid="emergency")
             else:

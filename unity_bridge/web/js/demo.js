@@ -1,7 +1,8 @@
 // "run demo": a scripted hand for the virtual environment. It approaches the objects (proximity: the
 // swarm takes off), waits until the swarm follows, slides through each object forward, backward, right
 // and left (12 contacts: 3 textures x 4 directions, each direction taken by the haptics node from the
-// hand's velocity), and leaves (proximity off: the swarm lands).
+// hand's velocity), and leaves (proximity off: the swarm lands). The page's ?demo_objects=N visits only the
+// first N objects (N = 1: one texture's four directions, a quick run-through).
 import { HAND_START_M, OBJECTS } from './virtual_env.js';
 
 const PASS_V_M_S = 0.12;   // peak speed through an object (a contact lasts ~1.3 s: a whole sweep plays)
@@ -38,8 +39,8 @@ export class Demo {
     this.step = -1;
   }
 
-  start() {
-    this.steps = demoSteps();
+  start(objectCount = OBJECTS.length) {
+    this.steps = demoSteps(OBJECTS.slice(0, Math.max(1, objectCount)));
     this.step = -1;
     this.running = true;
     this.env.target = null;

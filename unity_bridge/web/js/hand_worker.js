@@ -65,7 +65,7 @@ onmessage = (e) => {
   else if (m.kind === 'hands') m.names.forEach((name, i) => addHand(name, OTHER_HAND_START_M.map((x, k) => (k === 1 ? x * (i + 1) : x))));
   else if (m.kind === 'publishHand') { publishHand = m.on; for (const h of envs.values()) h.publishHand = m.on; }
   else if (m.kind === 'demo') {
-    if (m.run && !demo.running) { demo.start(); postMessage({ kind: 'demo', running: true }); }
+    if (m.run && !demo.running) { demo.start(m.objects); postMessage({ kind: 'demo', running: true }); }
     else if (!m.run && demo.running) demo.stop();
   }
 };

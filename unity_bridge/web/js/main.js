@@ -89,7 +89,9 @@ $('land').onclick = () => call('/dandelion/land');
 $('reset').onclick = () => call('/dandelion/reset');
 $('emergency').onclick = emergency;
 $('topology').onchange = (e) => call('/dandelion/set_topology', 'dandelion/SetTopology', { topology: e.target.value });
-$('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning });
+// ?demo_objects=N: the demo visits only the first N objects (demo.js).
+const demoObjects = Number(new URLSearchParams(window.location.search).get('demo_objects')) || undefined;
+$('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning, objects: demoObjects });
 $('publish-hand').onchange = (e) => hand.postMessage({ kind: 'publishHand', on: e.target.checked });
 $('hand-select').onchange = (e) => e.target.blur();   // the keys move the chosen hand at once
 
