@@ -121,10 +121,15 @@ def test_die_hang_and_battery_critical_the_others_keep_flying(flight4):
     f.swarm.land(1.0, ["cf1", "cf3"])
 
 
-def test_five_percent_packet_loss_with_resending(monkeypatch):
+def test_five_percent_packet_loss_with_resending(monkeypatch, tmp_path):
     """5 % loss each way on every drone from the end of cflib's handshake; cflib's 0.2 s resend (off by
     default over UDP) carries the connect and the param writes; the watchdog does not cry wolf; the drones
-    fly and vibrate."""
+    fly and vibrate. The TOCs come from a cache a lossless connect warmed, as on a lab's second connect: an
+    uncached connect is ~1150 round trips, each lost one waiting 0.2 s (~30 s per drone); the cached one
+    still fetches every parameter's value through the loss (tests/unit/test_sim_cflib.py connects one drone
+    cached through 10 % loss)."""
+    cache = str(tmp_path)
+    Flight(3, cache=cache).close()
     from cflib.crtp.udpdriver import UdpDriver
     orig = UdpDriver.__init__
 
@@ -144,9 +149,8 @@ def test_five_percent_packet_loss_with_resending(monkeypatch):
         if data[:2] == bytes([P.header(P.PORT_PLATFORM, 1), 0]) and self.links[k].drop == 0:
             self.set_fault(self.names[k], drop=0.05)       # the protocol version was asked: handshake done
     monkeypatch.setattr(sim_server.SimServer, "_handle_datagram", handle)
-    # The stock TOCs are ~1150 round trips uncached; every lost one waits cflib's 0.2 s resend, so an
-    # uncached connect through 5 % loss takes ~30 s per drone: allow two minutes.
-    f = Flight(3, land_duration_s=1.0, connect_timeout_s=120.0, params_timeout_s=120.0)
+    # Every lost round trip waits cflib's 0.2 s resend: allow two minutes.
+    f = Flight(3, cache=cache, land_duration_s=1.0, connect_timeout_s=120.0, params_timeout_s=120.0)
     try:
         assert all(f.connected.values()), f.events
         assert f.sim.param("cf1", "stabilizer.estimator") == 2
