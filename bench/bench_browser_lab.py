@@ -5,8 +5,9 @@ connected. Prints measured figures and ratios; never fails on time.
   1. fps: frames the page's three.js view rendered per second of wall time (window.lab.view.frames), and
      /dandelion/state messages it received per second, over --window-s, with a ROS node publishing a
      10-drone SwarmState at 100 Hz (plus /dandelion/markers at 10 Hz);
-     and the CPU the browser used (the page driver and Chromium, from /proc), once with the view's software
-     cap (10 fps without a GPU) and once with ?max_fps=60;
+     and the CPU the browser used (the page driver and Chromium, from /proc), with the view's software
+     cap (10 fps without a GPU), with ?max_fps=60, and with the software cap and Chromium's own compositing
+     (in the GPU process, SwiftShader without a GPU) where the tests composite on the CPU;
   2. ping-pong: a websockets client sending ROS#'s frames (binary JSON) publishes /bench/ping, a rospy
      node echoes it on /bench/pong, p50/p99 over --pings, in alternating batches without the page, with
      the page connected (its subscriptions and its 50 Hz hand stream) at each cap, and without it again.
@@ -150,19 +151,22 @@ def main():
                               "listening on ws://", env, cwd=ROOT)
         procs.append(bridge)
         port = int(re.search(r"ws://[0-9.]+:([0-9]+)", bridge.lines[-1]).group(1))
-        caps = {"software cap": "", "60 fps": "?max_fps=60"}
+        # name -> (query, compositing): the view's two caps with the page composited on the CPU (the tests'
+        # setting), and the software cap with Chromium's default compositing (SwiftShader in the GPU process).
+        caps = {"software cap": ("", "software"), "60 fps": ("?max_fps=60", "software"),
+                "software cap, GPU-process compositing": ("", "gpu")}
         results = {"without": [], **{name: [] for name in caps}}
 
-        def open_page(query=""):
-            pg = LabPage(profile.name)
+        def open_page(query="", compositing="software"):
+            pg = LabPage(profile.name, compositing)
             pg.do("goto", url=f"http://127.0.0.1:{port}/{query}")
             pg.wait_text("connection", "connected")
             pg.do("wait", js="window.lab.panels.lastState === 'FOLLOW'", timeout_s=30)
             return pg
 
         count = "({f: window.lab.view.frames, t: performance.now(), n: window.lab.panels.errors.get('cf1').length})"
-        for name, query in caps.items():
-            page = open_page(query)
+        for name, (query, compositing) in caps.items():
+            page = open_page(query, compositing)
             c0, f0 = tree_cpu_s(page.proc.pid), page.do("eval", js=count)
             time.sleep(args.window_s)
             c1, f1 = tree_cpu_s(page.proc.pid), page.do("eval", js=count)
@@ -176,8 +180,8 @@ def main():
             page = None
         for b in range(args.batches):
             results["without"] += asyncio.run(pings(port, args.pings))
-            for name, query in caps.items():
-                page = open_page(query)
+            for name, (query, compositing) in caps.items():
+                page = open_page(query, compositing)
                 results[name] += asyncio.run(pings(port, args.pings))
                 page.close()
                 page = None
@@ -191,12 +195,13 @@ def main():
     load = os.getloadavg()
     print(f"browser lab benchmark (load average {load[0]:.1f} on {os.cpu_count()} CPUs)")
     for name, v in views.items():
-        print(f"  page ({v['info']}), {v['drones']} drones at 100 Hz: {v['fps']:.1f} frames/s (target >= "
+        print(f"  page, {name} ({v['info']}), {v['drones']} drones at 100 Hz: {v['fps']:.1f} frames/s (target >= "
               f"{TARGET['fps']:.0f}; ratio {v['fps'] / TARGET['fps']:.2f}), {v['states_hz']:.0f} states/s received, "
               f"browser CPU {v['browser_cores']:.2f} cores, last render call {v['render_ms']:.1f} ms (CPU side)")
-    if len(views) == 2:
-        (n0, v0), (n1, v1) = views.items()
-        print(f"  browser CPU, {n1} / {n0}: {v1['browser_cores'] / max(v0['browser_cores'], 1e-9):.2f}")
+    (n0, v0), *others = views.items()
+    for n1, v1 in others:
+        print(f"  {n1} / {n0}: browser CPU {v1['browser_cores'] / max(v0['browser_cores'], 1e-9):.2f}, "
+              f"frames/s {v1['fps'] / max(v0['fps'], 1e-9):.2f}")
     wo = sorted(results["without"])
     print(f"  ROS#-style ping-pong without the page: p50 {pct(wo, 0.5):.3f} ms, p99 {pct(wo, 0.99):.3f} ms "
           f"({len(wo)} pings)")

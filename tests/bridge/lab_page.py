@@ -10,24 +10,38 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
 # The browser shares this 2-core host with the software Crazyflies and the nodes that fly them, and the page
-# takes about 1.6 cores whatever it is given (docs/browser.md "Benchmark"): it runs at a lower priority and,
+# takes half a core or more (docs/browser.md "Benchmark"): it runs at a lower priority and,
 # where there are two CPUs or more, on the last CPU only, as an operator's browser on another machine would,
 # so that it never starves the simulated drones' physics loop and the links' watchdogs.
 BROWSER_NICE = 10
+# Chromium raises its GPU and compositor threads to nice -8 where it may (as root, or with CAP_SYS_NICE),
+# which undid the lower priority above: measured, the GPU process's main thread ran at nice -8 and took a
+# whole core. Without CAP_SYS_NICE (dropped from the bounding set before the driver starts, so neither it nor
+# Chromium gets it back at exec) and with RLIMIT_NICE at 0, no process of the browser can raise its priority.
+CAP_SYS_NICE = 23
+PR_CAPBSET_DROP = 24
 
 
 def _browser_priority():
+    import ctypes
+    import resource
     os.nice(BROWSER_NICE)
+    resource.setrlimit(resource.RLIMIT_NICE, (0, 0))
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    libc.prctl(PR_CAPBSET_DROP, CAP_SYS_NICE, 0, 0, 0)   # fails harmlessly without CAP_SETPCAP (not root)
     cpus = sorted(os.sched_getaffinity(0))
     if len(cpus) > 1:
         os.sched_setaffinity(0, {cpus[-1]})
 
 
 class LabPage:
-    def __init__(self, profile_dir):
+    def __init__(self, profile_dir, compositing="software"):
+        """``compositing``: "software" (the page composited on the CPU, the default) or "gpu" (Chromium's
+        default, in the GPU process: SwiftShader on a machine without a GPU; for the benchmark's comparison)."""
+        env = {**os.environ, "CHROMIUM": CHROMIUM, "LAB_PAGE_COMPOSITING": compositing}
         self.proc = subprocess.Popen([NODE, os.path.join(HERE, "lab_page_driver.mjs"), str(profile_dir)], cwd=HERE,
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     env={**os.environ, "CHROMIUM": CHROMIUM}, preexec_fn=_browser_priority)
+                                     env=env, preexec_fn=_browser_priority)
 
     def do(self, op, **kw):
         """Run one command; its value, or AssertionError with the driver's error and the page's console."""

@@ -4,7 +4,8 @@
 // Commands: {"op":"goto","url"}, {"op":"eval","js"} (an expression, awaited), {"op":"wait","js","timeout_s"}
 // (until the expression is truthy), {"op":"click","testid"}, {"op":"select","testid","value"},
 // {"op":"press"|"keydown"|"keyup","key"}, {"op":"requests"} (every URL the page requested), {"op":"console"},
-// {"op":"screenshot","path"}, {"op":"quit"}.
+// {"op":"screenshot","path"}, {"op":"quit"}. Environment: CHROMIUM (the browser), LAB_PAGE_COMPOSITING (gpu: keep
+// Chromium's compositing in the GPU process, SwiftShader here; otherwise on the CPU).
 import { chromium } from 'playwright-core';
 import readline from 'node:readline';
 
@@ -14,7 +15,11 @@ const browser = await chromium.launchPersistentContext(userDataDir, {
   headless: true,
   viewport: { width: 1400, height: 800 },
   args: ['--no-sandbox', '--disable-quic', '--no-first-run', '--disable-background-networking',
-         '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader'],
+         '--disable-component-update', '--disable-sync', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
+         // The page's compositing on the CPU: SwiftShader (software GL) compositing kept the GPU process's main
+         // thread busy a whole core and the page at 2 frames/s (bench/bench_browser_lab.py compares both);
+         // WebGL still draws through SwiftShader. LAB_PAGE_COMPOSITING=gpu keeps Chromium's default.
+         ...(process.env.LAB_PAGE_COMPOSITING === 'gpu' ? [] : ['--disable-gpu-compositing'])],
 });
 const page = browser.pages()[0] || await browser.newPage();
 const requests = [];

@@ -19,23 +19,36 @@ $('render-info').textContent = view.renderInfo();
 let lastState = null;
 const healthSubs = new Map();
 
+// SwarmState arrives at 100 Hz: every message goes to the timeline, the error plot's history and the hand
+// worker (a state change at once); the text, the 3-D scene and the selects show the latest one at
+// DISPLAY_HZ, since on a machine without a GPU each repaint is CPU work.
+const DISPLAY_HZ = 20;
+let displayTimer = null;
+
+function showLatest() {
+  displayTimer = null;
+  const m = lastState;
+  syncHands(m.hands || []);
+  panels.showState(m);
+  view.updateState(m);
+  syncTopology(m.topology);
+  for (const d of m.drones) {
+    if (!healthSubs.has(d.name)) {
+      const t = lab.conn.topic(`/${d.name}/health`, 'dandelion/DroneHealth');
+      t.subscribe((h) => panels.onHealth(h));
+      healthSubs.set(d.name, t);
+    }
+  }
+}
+
 function onUp(ros) {
   healthSubs.clear();
   const conn = lab.conn;
   conn.topic('/dandelion/state', 'dandelion/SwarmState', { queue_length: 1 }).subscribe((m) => {
     if (!lastState || lastState.state !== m.state) hand.postMessage({ kind: 'state', state: m.state });
     lastState = m;
-    syncHands(m.hands || []);
     panels.onState(m);
-    view.updateState(m);
-    syncTopology(m.topology);
-    for (const d of m.drones) {
-      if (!healthSubs.has(d.name)) {
-        const t = conn.topic(`/${d.name}/health`, 'dandelion/DroneHealth');
-        t.subscribe((h) => panels.onHealth(h));
-        healthSubs.set(d.name, t);
-      }
-    }
+    if (displayTimer === null) displayTimer = setTimeout(showLatest, 1000 / DISPLAY_HZ);
   });
   conn.topic('/dandelion/markers', 'visualization_msgs/MarkerArray', { queue_length: 1, throttle_rate: 100 })
     .subscribe((m) => view.updateMarkers(m));

@@ -6,6 +6,9 @@ const MAX_ROWS = 500;
 
 function stampS(h) { return h.stamp.secs + h.stamp.nsecs * 1e-9; }
 
+// A text node rewritten with the same text still invalidates the layout: write only what changed.
+function setText(el, text) { if (el.textContent !== text) el.textContent = text; }
+
 function clock(t) { return new Date(t * 1000).toISOString().slice(11, 21); }
 
 export class Panels {
@@ -23,6 +26,7 @@ export class Panels {
     this.healthRows = new Map();
   }
 
+  // Every SwarmState (100 Hz): the timeline (no state is missed, however short) and the error history.
   onState(msg) {
     const t = stampS(msg.header);
     if (msg.state !== this.lastState) {
@@ -35,20 +39,27 @@ export class Panels {
       this.lastState = msg.state;
       this.stateEl.textContent = msg.state;
     }
-    this.infoEl.textContent = `${msg.topology}, ${msg.state_age_s.toFixed(1)} s; hand ${msg.hand_valid ? 'tracked' : 'LOST'}`;
-    // With several hands, each hand's session (SwarmState.hands, the default hand first); the fields above are
-    // the default hand's.
-    const hands = msg.hands || [];
-    this.handsEl.textContent = hands.length > 1
-      ? hands.map((h) => `${h.name} ${h.state}${h.hand_valid ? '' : ' (hand LOST)'}`).join(' | ') : '';
     for (const d of msg.drones) {
       let row = this.errors.get(d.name);
       if (!row) { row = []; this.errors.set(d.name, row); }
       row.push([t, Math.hypot(d.error.x, d.error.y, d.error.z)]);
       while (row.length && row[0][0] < t - PLOT_WINDOW_S) row.shift();
-      this._healthRow(d.name).finger.textContent = hands.length > 1 && d.hand ? `${d.hand} ${d.finger}` : d.finger;
     }
     this.now = t;
+  }
+
+  // The text of the latest state, at the page's display rate (main.js): each write that changes the page
+  // costs a repaint, which software rendering does on the CPU.
+  showState(msg) {
+    setText(this.infoEl, `${msg.topology}, ${msg.state_age_s.toFixed(1)} s; hand ${msg.hand_valid ? 'tracked' : 'LOST'}`);
+    // With several hands, each hand's session (SwarmState.hands, the default hand first); the fields above are
+    // the default hand's.
+    const hands = msg.hands || [];
+    setText(this.handsEl, hands.length > 1
+      ? hands.map((h) => `${h.name} ${h.state}${h.hand_valid ? '' : ' (hand LOST)'}`).join(' | ') : '');
+    for (const d of msg.drones) {
+      setText(this._healthRow(d.name).finger, hands.length > 1 && d.hand ? `${d.hand} ${d.finger}` : d.finger);
+    }
   }
 
   drawPlot() {
@@ -96,10 +107,10 @@ export class Panels {
 
   onHealth(msg) {
     const r = this._healthRow(msg.name);
-    r.link.textContent = msg.link_up ? 'up' : msg.link_state;
-    r.battery.textContent = `${msg.battery_v.toFixed(2)} V` + ['', ' LOW', ' CRITICAL'][msg.battery_state];
-    r.vibration.textContent = `${msg.vibration_actuator || '?'}/${msg.vibration_mode}`;
-    r.health.textContent = msg.health;
+    setText(r.link, msg.link_up ? 'up' : msg.link_state);
+    setText(r.battery, `${msg.battery_v.toFixed(2)} V` + ['', ' LOW', ' CRITICAL'][msg.battery_state]);
+    setText(r.vibration, `${msg.vibration_actuator || '?'}/${msg.vibration_mode}`);
+    setText(r.health, msg.health);
   }
 
   onHapticsPlayed(msg) {
