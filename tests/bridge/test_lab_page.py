@@ -160,8 +160,12 @@ def test_the_page_against_a_bridge(roscore, page):
             page.do("select", testid="hand", value="left")
             page.do("keydown", key="w")      # the left hand starts in front of the sponge: forward into it
             try:
+                # First the predicted BEGIN (the page's default 0.15 s ahead, as ContactPublisher.cs), then the
+                # touch's own BEGIN.
+                predicted, _ = await raw.recv_until(lambda f: f.get("topic") == "/dandelion/contact"
+                                                    and f["msg"]["event"] == 0, 30)
                 begin, _ = await raw.recv_until(lambda f: f.get("topic") == "/dandelion/contact"
-                                                and f["msg"]["event"] == 0, 30)
+                                                and f["msg"]["event"] == 0, 10)
             finally:
                 page.do("keyup", key="w")
             await old.send({"op": "advertise", "topic": "/dandelion/contact", "type": "dandelion/Contact"})
@@ -183,14 +187,17 @@ def test_the_page_against_a_bridge(roscore, page):
                                 ".some((li) => li.dataset.hand === 'left')")
             await raw.ws.close()
             await old.ws.close()
-            return shown, options, left_pose, begin, legacy
+            return shown, options, left_pose, predicted, begin, legacy
 
-        shown, options, left_pose, begin, legacy = asyncio.run(two_hands())
+        shown, options, left_pose, predicted, begin, legacy = asyncio.run(two_hands())
         assert shown == "right FOLLOW | left IDLE (hand LOST)"
         assert options == [["", "right (default)"], ["left", "left"]]
         assert left_pose["msg"]["header"]["frame_id"] == "world"
         assert abs(left_pose["msg"]["pose"]["position"]["y"] - 0.3) < 1e-6
+        assert (predicted["msg"]["hand"], predicted["msg"]["surface"]) == ("left", "sponge")
+        assert 0.0 < predicted["msg"]["time_to_contact_s"] <= 0.15 + 1e-6, predicted["msg"]   # a float32
         assert (begin["msg"]["hand"], begin["msg"]["surface"]) == ("left", "sponge")
+        assert begin["msg"]["time_to_contact_s"] == 0.0, begin["msg"]
         assert legacy is not None, "the old client's Contact never arrived"
         assert (legacy["msg"]["hand"], legacy["msg"]["time_to_contact_s"]) == ("", 0.0)
         assert "left: SF" in page.do("eval", js="document.querySelector('[data-testid=haptics-log]').textContent")

@@ -5,13 +5,13 @@
 // pose, proximity and contacts (plain rosbridge v2 JSON: advertise + publish) and reports the hands back.
 // One virtual hand per hand of SwarmState.hands: the default hand ('') from the start, the others (e.g. 'left')
 // once the state names them, each on its own topics (virtual_env.js handTopics). The demo drives the default hand.
-import { CONTACT_TOPIC, OTHER_HAND_START_M, VirtualEnv, handTopics } from './virtual_env.js';
+import { CONTACT_TOPIC, OTHER_HAND_START_M, PREDICT_AHEAD_S, VirtualEnv, handTopics } from './virtual_env.js';
 import { Demo } from './demo.js';
 
 const RECONNECT_S = 1.0;  // as connection.js (which imports roslib: import maps do not reach workers)
 const POSE_TYPE = 'geometry_msgs/PoseStamped', BOOL_TYPE = 'std_msgs/Bool', CONTACT_TYPE = 'dandelion/Contact';
 
-let url = null, ws = null, up = false, stateName = null, publishHand = true;
+let url = null, ws = null, up = false, stateName = null, publishHand = true, predictAheadS = PREDICT_AHEAD_S;
 const envs = new Map();     // hand name ('' = the default hand) -> VirtualEnv
 
 function send(obj) { if (up && ws.readyState === WebSocket.OPEN) ws.send(JSON.stringify(obj)); }
@@ -46,6 +46,7 @@ function addHand(hand, start) {
                                contact: (m) => send({ op: 'publish', topic: CONTACT_TOPIC, msg: m }) },
                              (text) => postMessage({ kind: 'event', text }), hand, start);
   env.publishHand = publishHand;
+  env.predictAheadS = predictAheadS;
   envs.set(hand, env);
   advertise(hand);
   return env;
@@ -64,6 +65,7 @@ onmessage = (e) => {
   else if (m.kind === 'state') stateName = m.state;
   else if (m.kind === 'hands') m.names.forEach((name, i) => addHand(name, OTHER_HAND_START_M.map((x, k) => (k === 1 ? x * (i + 1) : x))));
   else if (m.kind === 'publishHand') { publishHand = m.on; for (const h of envs.values()) h.publishHand = m.on; }
+  else if (m.kind === 'predict') { predictAheadS = m.aheadS; for (const h of envs.values()) h.predictAheadS = m.aheadS; }
   else if (m.kind === 'demo') {
     if (m.run && !demo.running) { demo.start(m.objects); postMessage({ kind: 'demo', running: true }); }
     else if (!m.run && demo.running) demo.stop();

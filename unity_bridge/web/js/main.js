@@ -3,7 +3,7 @@ import * as THREE from 'three';
 import { Connection, bridgeUrl } from './connection.js';
 import { View3D } from './view3d.js';
 import { Panels } from './panels.js';
-import { OBJECTS } from './virtual_env.js';
+import { OBJECTS, PREDICT_AHEAD_S } from './virtual_env.js';
 import { StudyPanel } from './study.js';
 
 const $ = (id) => document.getElementById(id);
@@ -83,6 +83,13 @@ hand.onmessage = (e) => {
     for (const [name, h] of Object.entries(m.hands)) view.setVirtualHand(h.pos, name);
   }
 };
+// ?predict_s=S: predicted contacts this far ahead (virtual_env.js; 0: none, as a scene without prediction).
+const predictS = new URLSearchParams(window.location.search).get('predict_s');
+if (predictS !== null && Number.isFinite(Number(predictS)) && Number(predictS) >= 0) {
+  hand.postMessage({ kind: 'predict', aheadS: Number(predictS) });
+} else if (predictS !== null) {
+  console.warn(`?predict_s=${predictS}: not a number >= 0; predicted contacts stay ${PREDICT_AHEAD_S} s ahead`);
+}
 hand.postMessage({ kind: 'connect', url: bridgeUrl() });
 lab.conn = new Connection(bridgeUrl(), onUp, onStatus);
 
