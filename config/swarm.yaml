@@ -40,6 +40,9 @@ land:
   clear_radius_m: 0.35
   clear_timeout_s: 3.0
   clear_speed_m_s: 0.5
+  # The crazyflie node's ~land_duration_s: the land watch (a landing drone with the hand come under it is
+  # taken back and moved clear) acts only while that and a clearing fit before machine.land_timeout_s.
+  duration_s: 3.0
 
 driver:                     # the crazyflie node's services the swarm node calls (Takeoff, Land, Trigger). Unset keys
   {}                        # take the ROS contract's names (README "ROS interface"); set takeoff_service,

@@ -553,3 +553,102 @@ def test_a_frozen_stream_goes_stale_like_a_silent_one():
         assert off.tick(0.04 * (k + 1)).hand_valid
     with pytest.raises(ConfigError, match="mocap.repeated_hand_pose_is_stale"):
         SwarmParams.from_dict({"mocap": {"repeated_hand_pose_is_stale": "yes"}}, "test")
+
+
+def _land_from_hold(sup, hand, drones, rng, t_max=8.0, seen=None, hand_at=None, descent_m_s=0.3):
+    """HOLD, then a land request; every tick feeds mocap (the drones in ``seen`` only; default all), the
+    commanded drones track their setpoints perfectly, the others (the high-level commander's land) come
+    straight down at descent_m_s once a land went to the driver. hand_at(t): the hand over time. Returns the
+    per-tick (t, drones (N, 3), hand, TickResult)."""
+    sup.machine = replace(sup.machine, state=SwarmState.HOLD)
+    drones = np.array(drones, float)
+    landing = np.zeros(len(drones), bool)
+    seen = range(len(drones)) if seen is None else seen
+    sup.post(Event(EventKind.LAND_REQUEST), 0.0)
+    t, log = 0.0, []
+    while t < t_max:
+        t = round(t + 0.04, 6)
+        h = np.asarray(hand if hand_at is None else hand_at(t), float)
+        sup.set_hand(h + rng.normal(0.0, NOISE_M, 3), t)
+        for i in seen:
+            sup.set_drone(i, drones[i] + rng.normal(0.0, NOISE_M, 3), t)
+        out = sup.tick(t)
+        for a in out.driver_actions:
+            if a.kind == DriverKind.LAND:
+                landing[:] = True
+            elif a.kind == DriverKind.LAND_DRONE:
+                landing[a.drone] = True
+        if out.setpoints is not None:
+            landing &= ~out.commanded
+            drones = np.where(out.commanded[:, None], out.setpoints.position, drones)
+        drones[landing, 2] = np.maximum(0.0, drones[landing, 2] - descent_m_s * 0.04)
+        log.append((t, drones.copy(), h, out))
+    return log
+
+
+def _lands(log, kind=DriverKind.LAND):
+    return [(t, d, a) for t, d, _, out in log for a in out.driver_actions if a.kind == kind]
+
+
+def test_a_blind_drone_moves_clear_of_the_hand_on_its_estimate_before_landing():
+    """Found by the fault campaign: a drone whose own mocap was stale when the swarm landed was held where it
+    was last seen and came straight down over the fingers (0.112–0.142 m from the hand). It now moves out of
+    the hand's column on its onboard estimate (its setpoint, from where it was last seen) like the others; its
+    clearing counts as done a while after its setpoint got there, as nothing measures it."""
+    rng = np.random.default_rng(5)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    hand = np.array([-0.5, 0.0, 0.6])
+    drones = [[-0.4, 0.3, 0.9], [-0.45, 0.02, 0.9], [-0.4, -0.3, 0.9]]
+    sup.set_drone(1, drones[1], 0.0)           # drone 1 seen once, then its mocap is gone
+    log = _land_from_hold(sup, hand, drones, rng, seen=[0, 2])
+    lands = _lands(log)
+    assert len(lands) == 1
+    t_land, at, _ = lands[0]
+    r = sup.params.land_clear_radius_m
+    assert np.linalg.norm(at[1, :2] - hand[:2]) > r - 0.01           # the blind drone left the column too
+    assert all(out.commanded[1] for t, _, _, out in log if t < t_land)   # streamed all along its clearing
+    assert t_land < sup.params.land_clear_timeout_s                   # done, not timed out
+
+
+def test_the_land_watch_takes_a_drone_back_when_the_hand_comes_under_it():
+    """Found by the fault campaign: the drones were clear of the hand when their land went to the high-level
+    commander, then the hand moved on under one of them (or showed up there: its stream had been stale, or a
+    marker swap ended) and that drone came straight down on it (0.117–0.143 m). A landing drone with the hand
+    now in its column is taken back (streamed: it stops), moved clear and landed again."""
+    rng = np.random.default_rng(6)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    drones = [[-0.5, 0.4, 0.9], [-0.5, 0.0, 0.9], [-0.5, -0.4, 0.9]]
+    far, under = np.array([-1.1, 0.0, 0.5]), np.array([-0.55, 0.02, 0.5])
+
+    def hand_at(t):                 # the hand moves in under drone 1 at 0.4 m/s once the land began
+        return far + (under - far) * min(1.0, max(0.0, t - 0.2) * 0.4 / np.linalg.norm(under - far))
+    log = _land_from_hold(sup, far, drones, rng, hand_at=hand_at)
+    lands = _lands(log)
+    assert len(lands) == 1 and lands[0][0] < 0.1                     # clear of the hand: landed at once
+    again = [(t, a.drone) for t, _, a in _lands(log, DriverKind.LAND_DRONE)]
+    assert again and {d for _, d in again} == {1}                    # drone 1 taken back, landed again
+    assert any(out.commanded[1] for t, _, _, out in log if 0.2 < t < again[0][0])   # streamed meanwhile
+    dh = np.array([np.linalg.norm(d[1] - h) for _, d, h, _ in log])
+    assert dh.min() > sup.params.control.safety.min_hand_separation_m - 0.01
+    _, d_end, h_end, _ = log[-1]
+    assert d_end[1, 2] == 0.0 and np.linalg.norm(d_end[1, :2] - h_end[:2]) > sup.params.land_clear_radius_m - 0.04
+
+
+def test_drones_one_above_the_other_are_spread_apart_before_landing():
+    """Found by the fault campaign: the land's clearing left two drones 0.12 m apart horizontally (0.15 m in
+    3D, as the safety filter keeps them, but at different heights); the high-level commander took both
+    straight down to the floor, where they met (0.097 m). Before a land the drones are now spread to the
+    drone separation horizontally, even with no hand under them."""
+    rng = np.random.default_rng(7)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    drones = [[-0.2, 0.05, 0.7], [-0.2, 0.0, 0.95], [-0.2, -0.4, 0.8]]
+    log = _land_from_hold(sup, [-1.2, 0.0, 0.5], drones, rng)
+    lands = _lands(log)
+    assert len(lands) == 1
+    _, at, _ = lands[0]
+    sep = sup.params.control.safety.min_drone_separation_m
+    assert np.linalg.norm(at[0, :2] - at[1, :2]) >= sep
+    d_end = log[-1][1]
+    assert np.all(d_end[:, 2] == 0.0)
+    xy = d_end[:, :2]
+    assert min(np.linalg.norm(xy[i] - xy[j]) for i in range(3) for j in range(i + 1, 3)) >= sep

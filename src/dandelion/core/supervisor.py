@@ -28,7 +28,8 @@ from dandelion.config import ConfigError, number, renamed_keys, unknown_keys
 from dandelion.core.params import _mapping as _section_mapping
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
-    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState,
+    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, FLYING_AFTER_TAKEOFF, Machine,
+    MachineParams, SwarmState,
     step as machine_step)
 
 # ---------------------------------------------------------------------------------------------- parameters
@@ -125,6 +126,7 @@ class SwarmParams:
     land_clear_radius_m: float = _swarm_field("land.clear_radius_m", 0.35, nonneg=True)
     land_clear_timeout_s: float = _swarm_field("land.clear_timeout_s", 3.0, nonneg=True)
     land_clear_speed_m_s: float = _swarm_field("land.clear_speed_m_s", 0.5, positive=True)
+    land_duration_s: float = _swarm_field("land.duration_s", 3.0, positive=True)
     # overrides of the ROS contract's driver services
     driver: Dict[str, str] = _swarm_field("driver", dict, _driver)
     markers: Dict[str, float] = _swarm_field("markers", lambda: dict(MARKER_DEFAULTS), _markers)
@@ -174,6 +176,13 @@ class SwarmParams:
 DRIVER_KEYS = ("takeoff_service", "land_service", "emergency_service", "drone_land_service",
                "drone_takeoff_service")
 MARKER_DEFAULTS = {"drone_diameter_m": 0.1, "hand_diameter_m": 0.08, "rate_hz": 20.0}
+CLEAR_DONE_M = 0.04             # a drone this close to its clearing target (horizontally) is there
+LAND_SPACING_MARGIN_M = 2 * CLEAR_DONE_M   # landing drones' spacing beyond the drone separation: two drones
+                                           # each "there" are still that far apart
+LAND_SPACING_SWEEPS = 4
+BLIND_SETTLE_S = 1.0            # a blind drone's clearing is done this long after its setpoint got there
+LAND_WATCH_HYSTERESIS_M = 0.05  # the land watch takes a drone back this far inside land.clear_radius_m
+LAND_WATCH_MAX_RETAKES = 2      # per drone and land
 
 
 # ----------------------------------------------------------------------------------------------- the loop
@@ -275,6 +284,9 @@ class Supervisor:
         self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
         self._clear_sp = None
         self._rest: List[Optional[np.ndarray]] = [None] * self.n   # IDLE: where each drone rests on the ground
+        self._landing: Dict[int, float] = {}    # drone -> when its land went to the high-level commander
+        self._retaken: Dict[int, int] = {}      # drone -> how often the land watch took it back (this land)
+        self._blind_at: Dict[int, float] = {}   # blind drone -> when its clearing setpoint reached its target
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
 
     # -- inputs ----------------------------------------------------------------------------------------
@@ -337,32 +349,99 @@ class Supervisor:
 
     # -- landing clear of the hand ---------------------------------------------------------------------
     def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
-        """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
-        last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
-        their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
-        (it is not moved blind); the others still move clear. targets: the ones chosen earlier (the hand may
-        have moved since, or its pose been corrected: a marker swap that ended); each is kept while it is
-        outside the column of the hand where it is now, else that drone gets a new one."""
+        """Where each drone (default: the active ones) goes before landing, at its height; None when no drone
+        needs to move. The high-level commander lands straight down, so
+        - a drone above (or level with) the last known hand and within land.clear_radius_m of it horizontally
+          moves radially out to that radius; a drone whose own mocap is stale too, from where it was last seen:
+          it flies on its onboard estimate, which holds a short sideways move far better than the fingers under
+          it would take its coming straight down;
+        - drones closer than the drone separation horizontally (one above the other) would meet on the floor:
+          they are spread apart to it (plus LAND_SPACING_MARGIN_M), and kept off the airborne drones out of the
+          swarm, which come down where they are.
+        targets: the ones chosen earlier (the hand may have moved since, or its pose been corrected: a marker
+        swap that ended); each is kept while it is outside the column of the hand where it is now, else that
+        drone gets a new one."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
-        active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
+        ok = np.all(np.isfinite(pos), axis=1)
+        members = [i for i in sorted(self.machine.active if drones is None else drones) if ok[i]]
         h = self.hand.position
         earlier = targets
         targets = pos.copy() if earlier is None else earlier.copy()
         need = False
         r = p.land_clear_radius_m
-        for i in active:
-            d = pos[i, :2] - h[:2]
-            dist = float(np.linalg.norm(d))
+        free = []
+        for i in members:
             if earlier is not None and np.linalg.norm(earlier[i, :2] - h[:2]) >= r:
                 continue                # the target chosen earlier still clears the hand: keep it
-            if pos[i, 2] > max(h[2] - 0.1, p.landed_height_m) and dist < r:
-                u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
-                targets[i, :2] = h[:2] + u * (r + 0.02)
+            free.append(i)
+            if self._in_column(pos[i], h, r):
+                targets[i, :2] = self._out_of_column(pos[i, :2], h, r)
                 need = True
+        if drones is None or earlier is None:
+            need |= self._spread(targets, members, free if earlier is not None else members, pos, h, r)
         return targets if need else None
+
+    def _in_column(self, q, h, r) -> bool:
+        """q (3,) is above (or level with) the hand h and within r of it horizontally."""
+        return bool(q[2] > max(h[2] - 0.1, self.params.landed_height_m) and np.linalg.norm(q[:2] - h[:2]) < r)
+
+    @staticmethod
+    def _out_of_column(q_xy, h, r):
+        d = q_xy - h[:2]
+        dist = float(np.linalg.norm(d))
+        u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
+        return h[:2] + u * (r + 0.02)
+
+    def _spread(self, targets, members, movable, pos, h, r) -> bool:
+        """Push the movable members' targets apart horizontally (in place) to the drone separation plus
+        LAND_SPACING_MARGIN_M from every other member's target and from the airborne drones out of the swarm
+        (at their measured positions), keeping them out of the hand's column. True when one moved."""
+        sep = self.control.safety.min_drone_separation_m + LAND_SPACING_MARGIN_M
+        low = self.params.landed_height_m
+        up = [i for i in members if pos[i, 2] > low]
+        others = [j for j in range(self.n) if j not in members and np.all(np.isfinite(pos[j])) and pos[j, 2] > low]
+        movable = [i for i in movable if i in up]
+        moved = False
+        for _ in range(LAND_SPACING_SWEEPS):
+            changed = False
+            for a, i in enumerate(up):
+                for j in up[a + 1:] + others:
+                    d = targets[i, :2] - (targets[j, :2] if j in up else pos[j, :2])
+                    dn = float(np.linalg.norm(d))
+                    if dn >= sep * (1 - 1e-9):
+                        continue
+                    mi, mj = i in movable, j in movable and j in up
+                    if not (mi or mj):
+                        continue
+                    u = d / dn if dn > 1e-9 else np.array([0.0, 1.0])
+                    push = (sep - dn) / (2 if mi and mj else 1)
+                    if mi:
+                        targets[i, :2] += u * push
+                    if mj:
+                        targets[j, :2] -= u * push
+                    changed = True
+            for i in movable:
+                if self._in_column(np.array([*targets[i, :2], pos[i, 2]]), h, r):
+                    targets[i, :2] = self._out_of_column(targets[i, :2], h, r)
+            moved |= changed
+            if not changed:
+                break
+        return moved
+
+    def _cleared(self, i: int, now_s: float, q, sp_i, target) -> bool:
+        """Drone i is where its clearing took it: measured within CLEAR_DONE_M of its target horizontally; a blind
+        drone (its mocap stale: nothing measures it) once its setpoint has been at the target for
+        BLIND_SETTLE_S (it lags its setpoint)."""
+        if self._fresh(i, now_s):
+            self._blind_at.pop(i, None)
+            return float(np.linalg.norm(q[:2] - target[:2])) < CLEAR_DONE_M
+        if not np.all(np.isfinite(sp_i)) or float(np.linalg.norm(sp_i[:2] - target[:2])) > 1e-3:
+            self._blind_at.pop(i, None)
+            return False
+        return now_s - self._blind_at.setdefault(i, now_s) >= BLIND_SETTLE_S
 
     def _fresh(self, i: int, now_s: float) -> bool:
         d = self.drones[i]
@@ -377,10 +456,11 @@ class Supervisor:
             targets = moved
             self._clearing = (t0, targets, reason)
         pos = self._positions()
-        active = [i for i in sorted(self.machine.active) if self._fresh(i, now_s)]
-        done = all(np.linalg.norm(pos[i, :2] - targets[i, :2]) < 0.04 for i in active)
+        members = [i for i in sorted(self.machine.active) if np.all(np.isfinite(pos[i]))]
+        done = all([self._cleared(i, now_s, pos[i], self._clear_sp[i], targets[i]) for i in members])
         if done or now_s - t0 >= self.params.land_clear_timeout_s:
             self._clearing = None
+            self._blind_at.clear()
             out.driver_actions.append(DriverAction(DriverKind.LAND, reason + (
                 "" if done else f"; not clear of the hand after {self.params.land_clear_timeout_s:g} s")))
             return None
@@ -479,10 +559,11 @@ class Supervisor:
             targets = np.tile(target, (self.n, 1))
             moved = self._clear_targets(now_s, [i], targets)      # the hand as it is now (see _clear_step)
             target = moved[i] if moved is not None else target
-            done = float(np.linalg.norm(pos[i, :2] - target[:2])) < 0.04
+            done = self._cleared(i, now_s, pos[i], spi, target)
             timeout = now_s - t0 >= p.land_clear_timeout_s
             if sp is None or done or timeout:
                 del self._drone_clearing[i]
+                self._blind_at.pop(i, None)
                 if self.machine.state is not SwarmState.EMERGENCY:
                     out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, reason + (
                         "" if done or sp is None else f"; not clear of the hand after {p.land_clear_timeout_s:g} s"),
@@ -518,6 +599,7 @@ class Supervisor:
         out = self._empty(now_s)
         self._fire(event, now_s, out)
         out.state, out.last_event = self.machine.state, self.machine.last_event
+        self._track_landing(out, now_s)
         return out
 
     def _empty(self, now_s: float) -> TickResult:
@@ -597,9 +679,16 @@ class Supervisor:
             sp = self._clear_step(now_s, dt, out)
         if s is not SwarmState.LAND:
             self._clearing = None
+        # The rows the state streams; in LAND after the high-level commander took over, none but the drones
+        # the land watch took back (their rows are streamed alone, the other drones are obstacles).
+        streamed = active if sp is not None else np.array([], dtype=int)
+        self._watch_landing(now_s, pos, hand_valid, out)
+        if sp is None and self._drone_clearing and s is SwarmState.LAND:
+            sp = Setpoints(pos.copy(), mode=SetpointMode.POSITION)
         sp, clearing = self._drone_clear_step(now_s, dt, sp, pos, out)
-        if clearing:
-            active = np.array(sorted(set(active.tolist()) | set(clearing)), dtype=int)
+        active = np.array(sorted(set(streamed.tolist()) | set(clearing)), dtype=int)
+        if sp is not None and not len(active):
+            sp = None
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
             sp, fixed = self._with_obstacles(sp, pos, active)
@@ -619,7 +708,69 @@ class Supervisor:
         out.min_drone_separation_m = min_pairwise(pos)
         out.min_hand_separation_m = (float(np.nanmin(np.linalg.norm(pos - hand_pos, axis=1)))
                                      if self.hand is not None and np.any(np.isfinite(pos)) else math.nan)
+        self._track_landing(out, now_s)
         return out
+
+    # -- the land watch ----------------------------------------------------------------------------------
+    def _track_landing(self, out: TickResult, now_s: float) -> None:
+        """Which drones the high-level commander is landing (the land watch's drones), from the driver actions
+        of a tick or a service call."""
+        for a in out.driver_actions:
+            if a.kind == DriverKind.LAND:
+                self._landing.update({i: now_s for i in range(self.n)
+                                      if i not in self._no_link and i not in self._drone_clearing})
+            elif a.kind == DriverKind.LAND_DRONE:
+                self._landing[a.drone] = now_s
+            elif a.kind == DriverKind.TAKEOFF_DRONE:
+                self._landing.pop(a.drone, None)
+                self._retaken.pop(a.drone, None)
+            elif a.kind in (DriverKind.TAKEOFF, DriverKind.EMERGENCY_STOP):
+                self._landing.clear()
+                self._retaken.clear()
+        if self.machine.state in (SwarmState.IDLE, SwarmState.EMERGENCY, SwarmState.TAKEOFF):
+            self._landing.clear()
+            self._retaken.clear()
+
+    def _watch_landing(self, now_s: float, pos: np.ndarray, hand_valid: bool, out: TickResult) -> None:
+        """The high-level commander lands straight down and sees nothing: a hand that comes into the column of
+        a landing drone (it moved on after the drones were cleared of it, or it was not seen when the land
+        began) would have that drone come down on the fingers. Such a drone (its link and mocap working) is
+        taken back: streamed, it stops where it is, moves out of the hand's column (as before a land) and
+        lands again. At most LAND_WATCH_MAX_RETAKES times per drone and land, and in LAND only while there is
+        time for that clearing and a land (land.duration_s) before machine.land_timeout_s stops the motors."""
+        p = self.params
+        s = self.machine.state
+        if (not self._landing or not hand_valid or self.hand is None or p.land_clear_radius_m <= 0
+                or p.land_clear_timeout_s <= 0 or s not in (SwarmState.LAND,) + tuple(FLYING_AFTER_TAKEOFF)):
+            return
+        if s is SwarmState.LAND and (now_s - self.machine.since_s + p.land_clear_timeout_s + p.land_duration_s
+                                     > p.machine.land_timeout_s):
+            return
+        h = self.hand.position
+        for i in sorted(self._landing):
+            if (i in self._no_link or i in self._drone_clearing or not self._fresh(i, now_s)
+                    or self._retaken.get(i, 0) >= LAND_WATCH_MAX_RETAKES
+                    or not self._in_column(pos[i], h, p.land_clear_radius_m - LAND_WATCH_HYSTERESIS_M)):
+                continue
+            targets = self._clear_targets(now_s, [i])
+            if targets is None:
+                continue
+            del self._landing[i]
+            self._retaken[i] = self._retaken.get(i, 0) + 1
+            why = f"the hand came under {self.names[i]} while it landed"
+            self._drone_clearing[i] = (now_s, targets[i], why, pos[i].copy())
+            self._forget_last_setpoint(i)
+            out.log.append(f"taking {self.names[i]} back from its land: {why}")
+
+    def _forget_last_setpoint(self, i: int) -> None:
+        """The safety filter's rate limit must not measure drone i's next setpoint from an old one."""
+        last = getattr(self.safety, "last_output", None)
+        lp, lv = last() if last is not None else (None, None)
+        if lp is None or lp.shape[0] != self.n:
+            self.safety.reset()
+            return
+        lp[i], lv[i] = np.nan, np.nan
+        self.safety.set_last_output(lp, lv)
 
 
 def min_pairwise(pos: np.ndarray) -> float:
