@@ -80,6 +80,8 @@ safety:
   min_hand_separation_m: 0.20
   v_max_m_s: 1.0
   a_max_m_s2: 5.0
+  hand_brake_m_s2: 0.5      # near the hand, setpoints approach it no faster than the drone stops from at this
+                            # deceleration before the keep-out (v <= sqrt(2 a d)); larger: closer, faster, less margin
 
 formation:
   offsets_m: [[0.10, 0.30], [0.20, 0.00], [0.10, -0.30]]   # from the hand (x forward, y left), one per drone

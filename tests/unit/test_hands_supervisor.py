@@ -224,7 +224,7 @@ def test_a_drone_whose_point_lies_in_the_other_hand_is_held_outside_it():
     r = sup.params.control.safety.min_hand_separation_m
     assert closest[0] >= r - 1e-6                           # never a setpoint inside the other hand
     assert np.linalg.norm(plant.dyn.position[0] - left) > r - 0.03
-    assert any("from hand 2" in v for v in out.violations)  # and it says so
+    assert any("hand 2" in v for v in out.violations)       # and it says so (held off it, or braked toward it)
 
 
 def test_drones_of_both_hands_keep_apart_when_the_hands_come_close():

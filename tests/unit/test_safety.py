@@ -131,3 +131,27 @@ def test_property_never_nan_always_inside_geofence_within_limits(pos, vel, acc, 
     assert np.all(out.position <= np.array(P.geofence_max_m) + 1e-12)
     assert np.all(np.linalg.norm(out.velocity, axis=1) <= P.v_max_m_s + 1e-9)
     assert np.all(np.linalg.norm(out.acceleration, axis=1) <= P.a_max_m_s2 + 1e-9)
+
+
+def test_a_drone_approaching_the_hand_is_braked_to_stop_outside_its_keep_out():
+    """Found by the fault campaign (no fault involved): the approach's setpoint reached the hand's keep-out
+    sphere with the drone flying at ~0.4 m/s; held there, the drone went on 0.05 m into it on its own
+    momentum, and a drone that leads its decelerating setpoint had even less room. The speed toward the hand
+    is now held to sqrt(2 a d), d the nearer of drone and setpoint to the sphere: in stepped time against the
+    drone model at 25 Hz, a stream running into the hand at 0.4 m/s stops the drone outside it."""
+    from dandelion.core.dynamics import DroneDynamics, DroneModelParams
+    f = SafetyFilter(P)
+    dt, r = 0.04, P.min_hand_separation_m
+    dyn = DroneDynamics([HAND + [0.6, 0.0, 0.0]], DroneModelParams(jitter_m=0.0))
+    dyn.motors_on[:] = True
+    closest = np.inf
+    for k in range(100):
+        x = max(0.6 - 0.4 * k * dt, 0.05)          # the raw stream: at 0.4 m/s into the hand, then held inside
+        raw = sp([HAND + [x, 0.0, 0.0]], vel=[[-0.4 if x > 0.05 else 0.0, 0.0, 0.0]])
+        out, _ = f.apply(raw, dyn.position, HAND, dt)
+        p, v, a = out.effective()
+        dyn.step(dt, p, v, a)
+        closest = min(closest, float(np.linalg.norm(dyn.position[0] - HAND)))
+    assert closest > r, closest
+    # and it got there: held where the braking leaves room for the drone's lead on a slowing setpoint
+    assert abs(np.linalg.norm(dyn.position[0] - HAND) - (r + f.brake_lead_m)) < 0.01

@@ -123,6 +123,9 @@ class SafetyParams:
     min_hand_separation_m: float = _param(0.20, positive=True)
     v_max_m_s: float = _param(1.0, positive=True)
     a_max_m_s2: float = _param(5.0, positive=True)
+    # Near a hand the setpoints' speed toward it is held to what the drone stops from before the keep-out
+    # sphere at this deceleration: v <= sqrt(2 a d), d the drone's (or setpoint's, the nearer) distance to it.
+    hand_brake_m_s2: float = _param(0.5, positive=True)
 
     @classmethod
     def from_dict(cls, d, source="swarm.yaml", section="safety"):

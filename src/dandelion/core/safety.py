@@ -4,7 +4,10 @@ In order: (1) reject non-finite input — a drone whose position setpoint is NaN
 setpoint, else its current position, else the geofence centre; non-finite velocity/acceleration feed-forward
 becomes zero; (2) speed and acceleration limits: the setpoint moves at most v_max·dt per call, the velocity
 feed-forward is capped at v_max and changes by at most a_max·dt per call, the acceleration feed-forward is
-capped at a_max; (3) separation: setpoints closer than min_hand_separation_m to the hand are pushed radially
+capped at a_max; (3) separation: near a hand the setpoint's speed toward it (its velocity feed-forward and
+its step since the last one) is held to sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the
+setpoint (the nearer) to the hand's keep-out sphere, so that the drone has room to stop before it rather than
+arrive at it at speed; setpoints closer than min_hand_separation_m to the hand are pushed radially
 out, pairs of drones closer than min_drone_separation_m are pushed apart symmetrically; (4) the geofence box
 (last, so the output is always inside it). Every intervention is reported as a human-readable string.
 
@@ -15,6 +18,7 @@ import math
 
 import numpy as np
 
+from dandelion.core.dynamics import DroneModelParams
 from dandelion.core.params import SafetyParams
 from dandelion.core.setpoint import Setpoints
 
@@ -55,6 +59,9 @@ class SafetyFilter:
         self.counts = {}
         self._screen = None       # (n, dt_s, buffer (5, n, 3), limits (4, 1), hand limit, pair limit, no-self)
         self._small = None        # (dt_s, squared limits..., geofence lo xyz, hi xyz) for _all_clear_small
+        # A drone tracking a setpoint that slows down at a (no acceleration feed-forward) runs a / ω² ahead of
+        # it (its closed loop, dandelion.core.dynamics): the braking keeps that much more room.
+        self.brake_lead_m = self.params.hand_brake_m_s2 / DroneModelParams().omega_xy ** 2
 
     def reset(self):
         self._last_pos = self._last_vel = None
@@ -76,7 +83,7 @@ class SafetyFilter:
         self.counts[kind] = self.counts.get(kind, 0) + 1
         out.append(msg)
 
-    def _all_clear(self, setpoints: Setpoints, hand_pos, dt_s) -> bool:
+    def _all_clear(self, setpoints: Setpoints, hand_pos, dt_s, drone_pos=None) -> bool:
         """True when the full filter would change nothing and report nothing: everything finite, the
         previous setpoint known, every limit met with a margin of 1e-9 relative (far wider than the
         rounding difference between squared and plain norms, or the Gram-matrix distances), inside the
@@ -88,8 +95,13 @@ class SafetyFilter:
                 or dt_s is None or not (math.isfinite(dt_s) and dt_s > 0)):
             return False
         n = pos.shape[0]
+        if drone_pos is not None:
+            drone_pos = np.asarray(drone_pos, float)
+            if drone_pos.shape != pos.shape:
+                return False
         if n <= SMALL_N:
-            return self._all_clear_small(pos, vel, acc, last, last_v, setpoints.yaw_deg, hand_pos, dt_s)
+            return self._all_clear_small(pos, vel, acc, last, last_v, setpoints.yaw_deg, hand_pos, dt_s,
+                                         drone_pos)
         yaw = setpoints.yaw_deg
         if not math.isfinite(yaw.sum()):
             return False
@@ -114,6 +126,8 @@ class SafetyFilter:
             return False
         if not ((pos >= self.lo).all() and (pos <= self.hi).all()):
             return False
+        if not self._brake_clear(sq, hand, drone_pos, dt_s):
+            return False
         if n > 1:
             if n <= 16:
                 d = pos[:, None, :] - pos[None, :, :]
@@ -126,7 +140,19 @@ class SafetyFilter:
                 return False
         return True
 
-    def _all_clear_small(self, pos, vel, acc, last, last_v, yaw, hand_pos, dt_s) -> bool:
+    def _brake_clear(self, sq, hand, drone_pos, dt_s) -> bool:
+        """The screen's braking test (numpy path): no row moves (feed-forward or step) faster than the bound
+        allows at its distance, tested on the whole speed (the full filter bounds only the part toward the
+        hand), so a cleared row is never braked."""
+        p = self.params
+        d = np.sqrt(sq[4])
+        if drone_pos is not None:
+            dd = drone_pos - hand
+            d = np.fmin(d, np.sqrt((dd * dd).sum(axis=1)))
+        room = 2.0 * p.hand_brake_m_s2 * (d - p.min_hand_separation_m - self.brake_lead_m) * (1 - 1e-9)
+        return bool((np.maximum(sq[0], sq[1] / (dt_s * dt_s)) <= room).all())
+
+    def _all_clear_small(self, pos, vel, acc, last, last_v, yaw, hand_pos, dt_s, drone_pos=None) -> bool:
         """_all_clear on plain floats, for a few drones (where numpy's per-call overhead dominates): the same
         tests with the same margins; NaN compares false, so non-finite input is never cleared."""
         hx, hy, hz = np.asarray(hand_pos, float).reshape(3).tolist()
@@ -141,14 +167,23 @@ class SafetyFilter:
                                  *self.lo.tolist(), *self.hi.tolist())
         _, v2, s2, dv2, a2, h2, d2, lx, ly, lz, ux, uy, uz = lim
         pts = pos.tolist()
-        for (px, py, pz), (vx, vy, vz), (ax, ay, az), (qx, qy, qz), (wx, wy, wz) in zip(
-                pts, vel.tolist(), acc.tolist(), last.tolist(), last_v.tolist()):
-            if not (vx * vx + vy * vy + vz * vz <= v2
-                    and (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 <= s2
+        brake2, r, inv_dt2 = 2.0 * self.params.hand_brake_m_s2 * (1 - 1e-9), \
+            self.params.min_hand_separation_m + self.brake_lead_m, 1.0 / (dt_s * dt_s)
+        drones = pts if drone_pos is None else np.asarray(drone_pos, float).tolist()
+        for (px, py, pz), (vx, vy, vz), (ax, ay, az), (qx, qy, qz), (wx, wy, wz), (dx, dy, dz) in zip(
+                pts, vel.tolist(), acc.tolist(), last.tolist(), last_v.tolist(), drones):
+            sv = vx * vx + vy * vy + vz * vz
+            ss = (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2
+            sh = (px - hx) ** 2 + (py - hy) ** 2 + (pz - hz) ** 2
+            if not (sv <= v2 and ss <= s2
                     and (vx - wx) ** 2 + (vy - wy) ** 2 + (vz - wz) ** 2 <= dv2
                     and ax * ax + ay * ay + az * az <= a2
-                    and (px - hx) ** 2 + (py - hy) ** 2 + (pz - hz) ** 2 >= h2
+                    and sh >= h2
                     and lx <= px <= ux and ly <= py <= uy and lz <= pz <= uz):
+                return False
+            # the braking bound (see _brake_clear); a NaN drone position leaves the setpoint's distance
+            dh = math.sqrt(min(sh, (dx - hx) ** 2 + (dy - hy) ** 2 + (dz - hz) ** 2))
+            if not max(sv, ss * inv_dt2) <= brake2 * (dh - r):
                 return False
         for i, (px, py, pz) in enumerate(pts):
             for qx, qy, qz in pts[i + 1:]:
@@ -169,6 +204,43 @@ class SafetyFilter:
                 pos[j] = pos[i] + u * r
                 self._note(msgs, "separation", f"drone {j + 1}: {dn[j]:.3f} m from drone {i + 1} (out of the "
                            f"swarm), pushed to {r:.2f} m")
+
+    def _brake_toward_hands(self, pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed=None):
+        """In place: each row's speed toward each hand (its velocity feed-forward, and its step from the last
+        setpoint) at most sqrt(2 hand_brake_m_s2 d), d the distance to the keep-out sphere of the drone or of
+        the setpoint, whichever is nearer (a drone ahead of its setpoint has less room than the setpoint).
+        A bounded row's acceleration feed-forward loses its part toward the hand. Without such a bound a setpoint arrives at the sphere at full approach speed and the drone overshoots into it on its
+        own momentum."""
+        p = self.params
+        r, a_b = p.min_hand_separation_m, p.hand_brake_m_s2
+        lead = self.brake_lead_m
+        stepped = last is not None and dt is not None
+        for k, hand in enumerate(hands):
+            # From where the setpoint is (its last output; this one's step is what is bounded) and the drone.
+            base = np.where(np.isfinite(last), last, pos) if stepped else pos
+            off = base - hand
+            d_sp = _norm(off)
+            d_dr = _norm(drone_pos - hand)
+            d = np.maximum(0.0, np.fmin(d_sp, d_dr) - r - lead)
+            allow = np.sqrt(2.0 * a_b * d)
+            u = off / np.maximum(d_sp, 1e-9)[:, None]
+            v_in = -(vel * u).sum(axis=1)
+            s_in = -((pos - base) * u).sum(axis=1) / dt if stepped else np.zeros(len(pos))
+            s_in = np.where(np.isfinite(s_in), s_in, 0.0)
+            over = ((v_in > allow * (1 + 1e-9)) | (s_in > allow * (1 + 1e-9))) & (d_sp > 1e-9)
+            if fixed is not None:
+                over &= ~fixed
+            for i in _rows(over):
+                if v_in[i] > allow[i]:
+                    vel[i] += (v_in[i] - allow[i]) * u[i]
+                    inward = float(acc[i] @ u[i])
+                    if inward < 0.0:
+                        acc[i] -= inward * u[i]
+                if s_in[i] > allow[i]:
+                    pos[i] += (s_in[i] - allow[i]) * dt * u[i]
+                what = f"hand {k + 1}" if several else "the hand"
+                self._note(msgs, "brake", f"drone {i + 1}: {max(v_in[i], s_in[i]):.2f} m/s toward {what} "
+                           f"{d[i]:.3f} m from its keep-out, limited to {allow[i]:.2f} m/s")
 
     def _keep_off_hands(self, pos, vel, acc, hands, several, msgs, fixed=None):
         """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place. A
@@ -199,7 +271,7 @@ class SafetyFilter:
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool))
         if hand_pos is not None and np.size(hand_pos) > 3:
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s)
-        if self._all_clear(setpoints, hand_pos, dt_s):
+        if self._all_clear(setpoints, hand_pos, dt_s, drone_pos):
             pos, vel = setpoints.position, setpoints.velocity
             self._last_pos = pos.copy()
             self._last_vel = vel.copy()
@@ -273,6 +345,7 @@ class SafetyFilter:
         if not len(hands):
             self._note(msgs, "hand", "hand position unknown: hand separation not enforced")
         else:
+            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed)
             self._keep_off_hands(pos, vel, acc, hands, several, msgs)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
