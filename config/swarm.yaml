@@ -15,6 +15,11 @@ mocap:
   # new sample (a frozen hand stream goes stale like a silent one). Off here: the sim's scripted hand, the
   # browser's virtual hand and libmotioncapture's mock repeat their poses exactly while at rest.
   repeated_hand_pose_is_stale: false
+  # A hand pose further from the last one than a hand moves at hand_max_speed_m_s (a marker swap, the fit
+  # snapping to another object) is held back until the stream has been continuous for hand_reacquire_s (the
+  # hand is stale meanwhile: HOLD; the drones keep off both poses). 0 switches it off.
+  hand_max_speed_m_s: 3.0
+  hand_reacquire_s: 1.0
 
 machine:                    # dandelion.core.state_machine.MachineParams
   grace_s: 2.0              # proximity may be gone this long before the session ends

@@ -139,8 +139,8 @@ def test_seeded_campaign_holds_every_invariant(tmp_path):
     assert s["violating_sessions"] == 0, "\n".join(s["replay"]) + "\n" + (tmp_path / "violations.jsonl").read_text()
 
 
-@pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 826)]
-                         + [(2, i) for i in (116, 202, 258, 318, 487)])
+@pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
+                         + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):
     """Seed 1 of the campaign: 303 cleared the drones of a swapped hand's pose and landed one straight down by
     the real hand (0.132 m); 404 took off a drone whose pose had jumped on the ground (0.066 m from its
@@ -151,7 +151,8 @@ def test_sessions_the_campaign_found_violating_now_hold(seed, index):
     the high-level commander was landing (the hand moved on, or showed up there after being unseen or
     swapped); seed 1: 733 landed two drones 0.12 m apart horizontally, which met on the floor (0.097 m);
     seed 1: 826 and seed 2: 487 (no fault) approached the hand's keep-out at ~0.4 m/s and overshot into it
-    on momentum (0.149, 0.150 m).
+    on momentum (0.149, 0.150 m); seed 1: 779 and seed 2: 246, 385 followed a hand pose a marker swap moved
+    0.3–0.45 m in one sample (or back), through the real hand or into a swapped pose among the drones.
     docs/safety.md has the mechanisms."""
     r = run_session(Scenario.generate(session_seed(seed, index)))
     assert r["violations"] == []

@@ -652,3 +652,35 @@ def test_drones_one_above_the_other_are_spread_apart_before_landing():
     assert np.all(d_end[:, 2] == 0.0)
     xy = d_end[:, :2]
     assert min(np.linalg.norm(xy[i] - xy[j]) for i in range(3) for j in range(i + 1, 3)) >= sep
+
+
+def test_a_hand_pose_that_jumps_is_held_back_and_the_drones_keep_off_both_poses():
+    """Found by the fault campaign: a marker swap moved the hand's pose 0.3–0.45 m in one sample (or moved it
+    back at the swap's end); the follow controller went after it at the safety filter's full speed, through
+    where the hand really was (0.146 m), or a swapped pose appeared among the drones (0.137 m). A pose that
+    jumped faster than a hand moves is now held back until the stream has been continuous for
+    mocap.hand_reacquire_s (the hand goes stale: HOLD), and meanwhile the drones keep off both poses."""
+    rng = np.random.default_rng(8)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    hand = np.array([-0.5, 0.0, 0.6])
+    drones = hand + sup.offsets
+    sup.machine = replace(sup.machine, state=SwarmState.FOLLOW)
+    sup.follow.reset(0.0, hand, drones)
+    jumped = drones[1] + [0.0, 0.05, -0.1]           # the swapped pose: 0.11 m from drone 1
+    t, log, lines = 0.0, [], []
+    while t < 3.0:
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, hand if t < 1.0 else jumped, drones, rng)
+        lines += out.log
+        if out.setpoints is not None:
+            drones = np.where(out.commanded[:, None], out.setpoints.position, drones)   # perfect tracking
+        log.append((t, drones.copy(), out))
+    r = sup.params.control.safety.min_hand_separation_m
+    held = [(t, d, out) for t, d, out in log if 1.1 <= t < 2.0]      # mocap.hand_reacquire_s: 1 s
+    at_jump = next(d for t, d, _ in log if t >= 1.0)
+    assert held and all(out.state in (SwarmState.FOLLOW, SwarmState.HOLD) for _, _, out in held)
+    for _, d, _ in held:
+        assert np.linalg.norm(d - at_jump, axis=1).max() < 0.12          # not after the jumped pose
+        assert min(np.linalg.norm(d - hand, axis=1).min(), np.linalg.norm(d - jumped, axis=1).min()) > r - 1e-6
+    assert any("jumped" in line for line in lines) and any("taken as the hand" in line for line in lines)
+    assert log[-1][2].hand_valid and np.linalg.norm(log[-1][2].hand_pos - jumped) < 0.01   # then taken

@@ -118,6 +118,8 @@ class SwarmParams:
     mocap_timeout_s: float = _swarm_field("mocap.timeout_s", 0.25, positive=True)
     mocap_ground_jump_m: float = _swarm_field("mocap.ground_jump_m", 0.05, positive=True)
     mocap_repeated_hand_pose_is_stale: bool = _swarm_field("mocap.repeated_hand_pose_is_stale", False, _boolean)
+    mocap_hand_max_speed_m_s: float = _swarm_field("mocap.hand_max_speed_m_s", 3.0, nonneg=True)
+    mocap_hand_reacquire_s: float = _swarm_field("mocap.hand_reacquire_s", 1.0, nonneg=True)
     machine: MachineParams = _swarm_field("machine", MachineParams(), _machine)
     takeoff_done_height_m: float = _swarm_field("takeoff.done_height_m", 0.35, positive=True)
     takeoff_settle_speed_m_s: float = _swarm_field("takeoff.settle_speed_m_s", 0.15, positive=True)
@@ -180,6 +182,7 @@ CLEAR_DONE_M = 0.04             # a drone this close to its clearing target (hor
 LAND_SPACING_MARGIN_M = 2 * CLEAR_DONE_M   # landing drones' spacing beyond the drone separation: two drones
                                            # each "there" are still that far apart
 LAND_SPACING_SWEEPS = 4
+HAND_GATE_SLACK_M = 0.03        # the hand-jump gate's allowance beyond hand_max_speed_m_s × Δt (noise, latency)
 BLIND_SETTLE_S = 1.0            # a blind drone's clearing is done this long after its setpoint got there
 LAND_WATCH_HYSTERESIS_M = 0.05  # the land watch takes a drone back this far inside land.clear_radius_m
 LAND_WATCH_MAX_RETAKES = 2      # per drone and land
@@ -287,16 +290,58 @@ class Supervisor:
         self._landing: Dict[int, float] = {}    # drone -> when its land went to the high-level commander
         self._retaken: Dict[int, int] = {}      # drone -> how often the land watch took it back (this land)
         self._blind_at: Dict[int, float] = {}   # blind drone -> when its clearing setpoint reached its target
+        self._hand_raw = None                   # (position, t_s) of the last hand pose received (gated or not)
+        self._hand_suspect_since = None         # the hand stream jumped at this time: its poses are held back
+        self.gate_log: List[str] = []           # what the gate decided since the last tick (into its log)
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
         """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False). With
-        mocap.repeated_hand_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement (_sample)."""
+        mocap.repeated_hand_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement
+        (_sample). A pose that jumped from the one before it faster than a hand moves is held back (_gate)."""
         p = np.asarray(position, float).reshape(3)
         if not np.all(np.isfinite(p)):
             return False
+        if not self._gate(p, float(t_s)):
+            return False
         self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_hand_pose_is_stale)
+        return True
+
+    def _gate(self, p: np.ndarray, t_s: float) -> bool:
+        """Whether the hand pose p received at t_s is taken as the hand. A pose further from the one received
+        before it than mocap.hand_max_speed_m_s allows in the time between (plus HAND_GATE_SLACK_M) is a jump no
+        hand makes: a marker swap, or the tracker's fit snapping to another object (or back). Following it
+        would sweep the drones, at the safety filter's full speed, through where the hand may really be. The
+        stream is then suspect: its poses are held back (the hand goes stale after mocap.timeout_s: HOLD)
+        until it has been continuous for mocap.hand_reacquire_s, or until it is back where the hand was last
+        taken (the jump is over). 0 switches the gate off."""
+        pr = self.params
+        last_raw, self._hand_raw = self._hand_raw, (p, t_s)
+        if pr.mocap_hand_max_speed_m_s <= 0 or last_raw is None:
+            return True
+
+        def reach(since):
+            return pr.mocap_hand_max_speed_m_s * max(0.0, t_s - since) + HAND_GATE_SLACK_M
+        if float(np.linalg.norm(p - last_raw[0])) > reach(last_raw[1]):
+            back = self.hand is not None and float(np.linalg.norm(p - self.hand.position)) <= reach(self.hand.t_s)
+            if self._hand_suspect_since is not None and back:
+                self._hand_suspect_since = None
+                self.gate_log.append(f"{pr.hand_subject}: its pose is back where the hand was")
+                return True
+            if self._hand_suspect_since is None:
+                self.gate_log.append(f"{pr.hand_subject}: its pose jumped {np.linalg.norm(p - last_raw[0]):.2f} m "
+                                     f"in {t_s - last_raw[1]:.3f} s (a marker swap?): held back until it has been "
+                                     f"continuous for {pr.mocap_hand_reacquire_s:g} s")
+            self._hand_suspect_since = t_s
+            return False
+        if self._hand_suspect_since is None:
+            return True
+        if t_s - self._hand_suspect_since < pr.mocap_hand_reacquire_s:
+            return False
+        self._hand_suspect_since = None
+        self.gate_log.append(f"{pr.hand_subject}: its pose has been continuous for {pr.mocap_hand_reacquire_s:g} s: "
+                             "taken as the hand")
         return True
 
     def set_drone(self, index: int, position, t_s: float) -> bool:
@@ -360,42 +405,60 @@ class Supervisor:
           swarm, which come down where they are.
         targets: the ones chosen earlier (the hand may have moved since, or its pose been corrected: a marker
         swap that ended); each is kept while it is outside the column of the hand where it is now, else that
-        drone gets a new one."""
+        drone gets a new one. While the hand's stream is suspect (_gate) the hand may be at either pose: the
+        columns of both are cleared."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
         ok = np.all(np.isfinite(pos), axis=1)
         members = [i for i in sorted(self.machine.active if drones is None else drones) if ok[i]]
-        h = self.hand.position
+        hands = self._possible_hands()
         earlier = targets
         targets = pos.copy() if earlier is None else earlier.copy()
         need = False
         r = p.land_clear_radius_m
         free = []
         for i in members:
-            if earlier is not None and np.linalg.norm(earlier[i, :2] - h[:2]) >= r:
+            if earlier is not None and all(np.linalg.norm(earlier[i, :2] - h[:2]) >= r for h in hands):
                 continue                # the target chosen earlier still clears the hand: keep it
             free.append(i)
-            if self._in_column(pos[i], h, r):
-                targets[i, :2] = self._out_of_column(pos[i, :2], h, r)
+            if self._in_column(pos[i], hands, r):
+                targets[i, :2] = self._out_of_column(pos[i], hands, r)
                 need = True
         if drones is None or earlier is None:
-            need |= self._spread(targets, members, free if earlier is not None else members, pos, h, r)
+            need |= self._spread(targets, members, free if earlier is not None else members, pos, hands, r)
         return targets if need else None
 
-    def _in_column(self, q, h, r) -> bool:
-        """q (3,) is above (or level with) the hand h and within r of it horizontally."""
-        return bool(q[2] > max(h[2] - 0.1, self.params.landed_height_m) and np.linalg.norm(q[:2] - h[:2]) < r)
+    def _possible_hands(self) -> List[np.ndarray]:
+        """Where the hand may be: its last pose taken, and while its stream is suspect the pose it jumped to."""
+        hands = [self.hand.position] if self.hand is not None else []
+        if self._hand_suspect_since is not None and self._hand_raw is not None:
+            hands.append(self._hand_raw[0])
+        return hands
 
-    @staticmethod
-    def _out_of_column(q_xy, h, r):
-        d = q_xy - h[:2]
-        dist = float(np.linalg.norm(d))
-        u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
-        return h[:2] + u * (r + 0.02)
+    def _in_column(self, q, hands, r) -> bool:
+        """q (3,) is above (or level with) one of the hands and within r of it horizontally."""
+        low = self.params.landed_height_m
+        return any(q[2] > max(h[2] - 0.1, low) and np.linalg.norm(q[:2] - h[:2]) < r for h in hands)
 
-    def _spread(self, targets, members, movable, pos, h, r) -> bool:
+    def _out_of_column(self, q, hands, r):
+        """q's (3,) horizontal position moved radially out of the column of each hand it is in (r + 0.02)."""
+        xy = np.array(q[:2], float)
+        for _ in range(4):
+            moved = False
+            for h in hands:
+                if self._in_column(np.array([*xy, q[2]]), [h], r):
+                    d = xy - h[:2]
+                    dist = float(np.linalg.norm(d))
+                    u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
+                    xy = h[:2] + u * (r + 0.02)
+                    moved = True
+            if not moved:
+                break
+        return xy
+
+    def _spread(self, targets, members, movable, pos, hands, r) -> bool:
         """Push the movable members' targets apart horizontally (in place) to the drone separation plus
         LAND_SPACING_MARGIN_M from every other member's target and from the airborne drones out of the swarm
         (at their measured positions), keeping them out of the hand's column. True when one moved."""
@@ -424,8 +487,9 @@ class Supervisor:
                         targets[j, :2] -= u * push
                     changed = True
             for i in movable:
-                if self._in_column(np.array([*targets[i, :2], pos[i, 2]]), h, r):
-                    targets[i, :2] = self._out_of_column(targets[i, :2], h, r)
+                q = np.array([*targets[i, :2], pos[i, 2]])
+                if self._in_column(q, hands, r):
+                    targets[i, :2] = self._out_of_column(q, hands, r)
             moved |= changed
             if not changed:
                 break
@@ -625,6 +689,9 @@ class Supervisor:
             self._drone_v.copy()
         out.mocap_age_s, out.hand_age_s = ages, hand_age
 
+        if self.gate_log:
+            out.log.extend(self.gate_log)
+            self.gate_log = []
         for ev, t in self._pending:
             self._fire(ev, now_s, out)
         self._pending.clear()
@@ -691,6 +758,10 @@ class Supervisor:
             sp = None
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
+            if self._hand_suspect_since is not None and self._hand_raw is not None:
+                # The hand's stream jumped: until it is taken (or back), the hand may be at either pose.
+                both = [h for h in (hand_pos, self._hand_raw[0]) if np.all(np.isfinite(h))]
+                obstacle_hand = np.array(both) if len(both) > 1 else both[0]
             sp, fixed = self._with_obstacles(sp, pos, active)
             sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed)
             out.violations = list(violations)
@@ -740,17 +811,18 @@ class Supervisor:
         time for that clearing and a land (land.duration_s) before machine.land_timeout_s stops the motors."""
         p = self.params
         s = self.machine.state
-        if (not self._landing or not hand_valid or self.hand is None or p.land_clear_radius_m <= 0
+        if (not self._landing or not (hand_valid or self._hand_suspect_since is not None) or self.hand is None
+                or p.land_clear_radius_m <= 0
                 or p.land_clear_timeout_s <= 0 or s not in (SwarmState.LAND,) + tuple(FLYING_AFTER_TAKEOFF)):
             return
         if s is SwarmState.LAND and (now_s - self.machine.since_s + p.land_clear_timeout_s + p.land_duration_s
                                      > p.machine.land_timeout_s):
             return
-        h = self.hand.position
+        hands = self._possible_hands()
         for i in sorted(self._landing):
             if (i in self._no_link or i in self._drone_clearing or not self._fresh(i, now_s)
                     or self._retaken.get(i, 0) >= LAND_WATCH_MAX_RETAKES
-                    or not self._in_column(pos[i], h, p.land_clear_radius_m - LAND_WATCH_HYSTERESIS_M)):
+                    or not self._in_column(pos[i], hands, p.land_clear_radius_m - LAND_WATCH_HYSTERESIS_M)):
                 continue
             targets = self._clear_targets(now_s, [i])
             if targets is None:
