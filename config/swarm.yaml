@@ -15,6 +15,11 @@ mocap:
   # new sample (a frozen hand stream goes stale like a silent one). Off here: the sim's scripted hand, the
   # browser's virtual hand and libmotioncapture's mock repeat their poses exactly while at rest.
   repeated_hand_pose_is_stale: false
+  # A hand pose further from the last one than a hand moves at hand_max_speed_m_s (a marker swap, the fit
+  # snapping to another object) is held back until the stream has been continuous for hand_reacquire_s (the
+  # hand is stale meanwhile: HOLD; the drones keep off both poses). 0 switches it off.
+  hand_max_speed_m_s: 3.0
+  hand_reacquire_s: 1.0
 
 machine:                    # dandelion.core.state_machine.MachineParams
   grace_s: 2.0              # proximity may be gone this long before the session ends
@@ -40,6 +45,9 @@ land:
   clear_radius_m: 0.35
   clear_timeout_s: 3.0
   clear_speed_m_s: 0.5
+  # The crazyflie node's ~land_duration_s: the land watch (a landing drone with the hand come under it is
+  # taken back and moved clear) acts only while that and a clearing fit before machine.land_timeout_s.
+  duration_s: 3.0
 
 driver:                     # the crazyflie node's services the swarm node calls (Takeoff, Land, Trigger). Unset keys
   {}                        # take the ROS contract's names (README "ROS interface"); set takeoff_service,
@@ -77,6 +85,8 @@ safety:
   min_hand_separation_m: 0.20
   v_max_m_s: 1.0
   a_max_m_s2: 5.0
+  hand_brake_m_s2: 0.5      # near the hand, setpoints approach it no faster than the drone stops from at this
+                            # deceleration before the keep-out (v <= sqrt(2 a d)); larger: closer, faster, less margin
 
 formation:
   offsets_m: [[0.10, 0.30], [0.20, 0.00], [0.10, -0.30]]   # from the hand (x forward, y left), one per drone

@@ -28,7 +28,8 @@ from dandelion.config import ConfigError, number, renamed_keys, unknown_keys
 from dandelion.core.params import _mapping as _section_mapping
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
-    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, Machine, MachineParams, SwarmState,
+    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, FLYING_AFTER_TAKEOFF, Machine,
+    MachineParams, SwarmState,
     step as machine_step)
 
 # ---------------------------------------------------------------------------------------------- parameters
@@ -117,6 +118,8 @@ class SwarmParams:
     mocap_timeout_s: float = _swarm_field("mocap.timeout_s", 0.25, positive=True)
     mocap_ground_jump_m: float = _swarm_field("mocap.ground_jump_m", 0.05, positive=True)
     mocap_repeated_hand_pose_is_stale: bool = _swarm_field("mocap.repeated_hand_pose_is_stale", False, _boolean)
+    mocap_hand_max_speed_m_s: float = _swarm_field("mocap.hand_max_speed_m_s", 3.0, nonneg=True)
+    mocap_hand_reacquire_s: float = _swarm_field("mocap.hand_reacquire_s", 1.0, nonneg=True)
     machine: MachineParams = _swarm_field("machine", MachineParams(), _machine)
     takeoff_done_height_m: float = _swarm_field("takeoff.done_height_m", 0.35, positive=True)
     takeoff_settle_speed_m_s: float = _swarm_field("takeoff.settle_speed_m_s", 0.15, positive=True)
@@ -125,6 +128,7 @@ class SwarmParams:
     land_clear_radius_m: float = _swarm_field("land.clear_radius_m", 0.35, nonneg=True)
     land_clear_timeout_s: float = _swarm_field("land.clear_timeout_s", 3.0, nonneg=True)
     land_clear_speed_m_s: float = _swarm_field("land.clear_speed_m_s", 0.5, positive=True)
+    land_duration_s: float = _swarm_field("land.duration_s", 3.0, positive=True)
     # overrides of the ROS contract's driver services
     driver: Dict[str, str] = _swarm_field("driver", dict, _driver)
     markers: Dict[str, float] = _swarm_field("markers", lambda: dict(MARKER_DEFAULTS), _markers)
@@ -174,6 +178,14 @@ class SwarmParams:
 DRIVER_KEYS = ("takeoff_service", "land_service", "emergency_service", "drone_land_service",
                "drone_takeoff_service")
 MARKER_DEFAULTS = {"drone_diameter_m": 0.1, "hand_diameter_m": 0.08, "rate_hz": 20.0}
+CLEAR_DONE_M = 0.04             # a drone this close to its clearing target (horizontally) is there
+LAND_SPACING_MARGIN_M = 2 * CLEAR_DONE_M   # landing drones' spacing beyond the drone separation: two drones
+                                           # each "there" are still that far apart
+LAND_SPACING_SWEEPS = 4
+HAND_GATE_SLACK_M = 0.03        # the hand-jump gate's allowance beyond hand_max_speed_m_s × Δt (noise, latency)
+BLIND_SETTLE_S = 1.0            # a blind drone's clearing is done this long after its setpoint got there
+LAND_WATCH_HYSTERESIS_M = 0.05  # the land watch takes a drone back this far inside land.clear_radius_m
+LAND_WATCH_MAX_RETAKES = 2      # per drone and land
 
 
 # ----------------------------------------------------------------------------------------------- the loop
@@ -275,16 +287,61 @@ class Supervisor:
         self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
         self._clear_sp = None
         self._rest: List[Optional[np.ndarray]] = [None] * self.n   # IDLE: where each drone rests on the ground
+        self._landing: Dict[int, float] = {}    # drone -> when its land went to the high-level commander
+        self._retaken: Dict[int, int] = {}      # drone -> how often the land watch took it back (this land)
+        self._blind_at: Dict[int, float] = {}   # blind drone -> when its clearing setpoint reached its target
+        self._hand_raw = None                   # (position, t_s) of the last hand pose received (gated or not)
+        self._hand_suspect_since = None         # the hand stream jumped at this time: its poses are held back
+        self.gate_log: List[str] = []           # what the gate decided since the last tick (into its log)
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
         """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False). With
-        mocap.repeated_hand_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement (_sample)."""
+        mocap.repeated_hand_pose_is_stale a pose equal to the last one, bit for bit, is no new measurement
+        (_sample). A pose that jumped from the one before it faster than a hand moves is held back (_gate)."""
         p = np.asarray(position, float).reshape(3)
         if not np.all(np.isfinite(p)):
             return False
+        if not self._gate(p, float(t_s)):
+            return False
         self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_hand_pose_is_stale)
+        return True
+
+    def _gate(self, p: np.ndarray, t_s: float) -> bool:
+        """Whether the hand pose p received at t_s is taken as the hand. A pose further from the one received
+        before it than mocap.hand_max_speed_m_s allows in the time between (plus HAND_GATE_SLACK_M) is a jump no
+        hand makes: a marker swap, or the tracker's fit snapping to another object (or back). Following it
+        would sweep the drones, at the safety filter's full speed, through where the hand may really be. The
+        stream is then suspect: its poses are held back (the hand goes stale after mocap.timeout_s: HOLD)
+        until it has been continuous for mocap.hand_reacquire_s, or until it is back where the hand was last
+        taken (the jump is over). 0 switches the gate off."""
+        pr = self.params
+        last_raw, self._hand_raw = self._hand_raw, (p, t_s)
+        if pr.mocap_hand_max_speed_m_s <= 0 or last_raw is None:
+            return True
+
+        def reach(since):
+            return pr.mocap_hand_max_speed_m_s * max(0.0, t_s - since) + HAND_GATE_SLACK_M
+        if float(np.linalg.norm(p - last_raw[0])) > reach(last_raw[1]):
+            back = self.hand is not None and float(np.linalg.norm(p - self.hand.position)) <= reach(self.hand.t_s)
+            if self._hand_suspect_since is not None and back:
+                self._hand_suspect_since = None
+                self.gate_log.append(f"{pr.hand_subject}: its pose is back where the hand was")
+                return True
+            if self._hand_suspect_since is None:
+                self.gate_log.append(f"{pr.hand_subject}: its pose jumped {np.linalg.norm(p - last_raw[0]):.2f} m "
+                                     f"in {t_s - last_raw[1]:.3f} s (a marker swap?): held back until it has been "
+                                     f"continuous for {pr.mocap_hand_reacquire_s:g} s")
+            self._hand_suspect_since = t_s
+            return False
+        if self._hand_suspect_since is None:
+            return True
+        if t_s - self._hand_suspect_since < pr.mocap_hand_reacquire_s:
+            return False
+        self._hand_suspect_since = None
+        self.gate_log.append(f"{pr.hand_subject}: its pose has been continuous for {pr.mocap_hand_reacquire_s:g} s: "
+                             "taken as the hand")
         return True
 
     def set_drone(self, index: int, position, t_s: float) -> bool:
@@ -337,32 +394,118 @@ class Supervisor:
 
     # -- landing clear of the hand ---------------------------------------------------------------------
     def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
-        """Where each drone (default: the active ones) goes before landing: drones above (or level with) the
-        last known hand and within land.clear_radius_m of it horizontally move radially out to that radius at
-        their height; None when no drone needs to. A drone whose own mocap is stale holds where it was last seen
-        (it is not moved blind); the others still move clear. targets: the ones chosen earlier (the hand may
-        have moved since, or its pose been corrected: a marker swap that ended); each is kept while it is
-        outside the column of the hand where it is now, else that drone gets a new one."""
+        """Where each drone (default: the active ones) goes before landing, at its height; None when no drone
+        needs to move. The high-level commander lands straight down, so
+        - a drone above (or level with) the last known hand and within land.clear_radius_m of it horizontally
+          moves radially out to that radius; a drone whose own mocap is stale too, from where it was last seen:
+          it flies on its onboard estimate, which holds a short sideways move far better than the fingers under
+          it would take its coming straight down;
+        - drones closer than the drone separation horizontally (one above the other) would meet on the floor:
+          they are spread apart to it (plus LAND_SPACING_MARGIN_M), and kept off the airborne drones out of the
+          swarm, which come down where they are.
+        targets: the ones chosen earlier (the hand may have moved since, or its pose been corrected: a marker
+        swap that ended); each is kept while it is outside the column of the hand where it is now, else that
+        drone gets a new one. While the hand's stream is suspect (_gate) the hand may be at either pose: the
+        columns of both are cleared."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
-        active = [i for i in sorted(self.machine.active if drones is None else drones) if self._fresh(i, now_s)]
-        h = self.hand.position
+        ok = np.all(np.isfinite(pos), axis=1)
+        members = [i for i in sorted(self.machine.active if drones is None else drones) if ok[i]]
+        hands = self._possible_hands()
         earlier = targets
         targets = pos.copy() if earlier is None else earlier.copy()
         need = False
         r = p.land_clear_radius_m
-        for i in active:
-            d = pos[i, :2] - h[:2]
-            dist = float(np.linalg.norm(d))
-            if earlier is not None and np.linalg.norm(earlier[i, :2] - h[:2]) >= r:
+        free = []
+        for i in members:
+            if earlier is not None and all(np.linalg.norm(earlier[i, :2] - h[:2]) >= r for h in hands):
                 continue                # the target chosen earlier still clears the hand: keep it
-            if pos[i, 2] > max(h[2] - 0.1, p.landed_height_m) and dist < r:
-                u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
-                targets[i, :2] = h[:2] + u * (r + 0.02)
+            free.append(i)
+            if self._in_column(pos[i], hands, r):
+                targets[i, :2] = self._out_of_column(pos[i], hands, r)
                 need = True
+        if drones is None or earlier is None:
+            need |= self._spread(targets, members, free if earlier is not None else members, pos, hands, r)
         return targets if need else None
+
+    def _possible_hands(self) -> List[np.ndarray]:
+        """Where the hand may be: its last pose taken, and while its stream is suspect the pose it jumped to."""
+        hands = [self.hand.position] if self.hand is not None else []
+        if self._hand_suspect_since is not None and self._hand_raw is not None:
+            hands.append(self._hand_raw[0])
+        return hands
+
+    def _in_column(self, q, hands, r) -> bool:
+        """q (3,) is above (or level with) one of the hands and within r of it horizontally."""
+        low = self.params.landed_height_m
+        return any(q[2] > max(h[2] - 0.1, low) and np.linalg.norm(q[:2] - h[:2]) < r for h in hands)
+
+    def _out_of_column(self, q, hands, r):
+        """q's (3,) horizontal position moved radially out of the column of each hand it is in (r + 0.02)."""
+        xy = np.array(q[:2], float)
+        for _ in range(4):
+            moved = False
+            for h in hands:
+                if self._in_column(np.array([*xy, q[2]]), [h], r):
+                    d = xy - h[:2]
+                    dist = float(np.linalg.norm(d))
+                    u = d / dist if dist > 1e-6 else np.array([1.0, 0.0])
+                    xy = h[:2] + u * (r + 0.02)
+                    moved = True
+            if not moved:
+                break
+        return xy
+
+    def _spread(self, targets, members, movable, pos, hands, r) -> bool:
+        """Push the movable members' targets apart horizontally (in place) to the drone separation plus
+        LAND_SPACING_MARGIN_M from every other member's target and from the airborne drones out of the swarm
+        (at their measured positions), keeping them out of the hand's column. True when one moved."""
+        sep = self.control.safety.min_drone_separation_m + LAND_SPACING_MARGIN_M
+        low = self.params.landed_height_m
+        up = [i for i in members if pos[i, 2] > low]
+        others = [j for j in range(self.n) if j not in members and np.all(np.isfinite(pos[j])) and pos[j, 2] > low]
+        movable = [i for i in movable if i in up]
+        moved = False
+        for _ in range(LAND_SPACING_SWEEPS):
+            changed = False
+            for a, i in enumerate(up):
+                for j in up[a + 1:] + others:
+                    d = targets[i, :2] - (targets[j, :2] if j in up else pos[j, :2])
+                    dn = float(np.linalg.norm(d))
+                    if dn >= sep * (1 - 1e-9):
+                        continue
+                    mi, mj = i in movable, j in movable and j in up
+                    if not (mi or mj):
+                        continue
+                    u = d / dn if dn > 1e-9 else np.array([0.0, 1.0])
+                    push = (sep - dn) / (2 if mi and mj else 1)
+                    if mi:
+                        targets[i, :2] += u * push
+                    if mj:
+                        targets[j, :2] -= u * push
+                    changed = True
+            for i in movable:
+                q = np.array([*targets[i, :2], pos[i, 2]])
+                if self._in_column(q, hands, r):
+                    targets[i, :2] = self._out_of_column(q, hands, r)
+            moved |= changed
+            if not changed:
+                break
+        return moved
+
+    def _cleared(self, i: int, now_s: float, q, sp_i, target) -> bool:
+        """Drone i is where its clearing took it: measured within CLEAR_DONE_M of its target horizontally; a blind
+        drone (its mocap stale: nothing measures it) once its setpoint has been at the target for
+        BLIND_SETTLE_S (it lags its setpoint)."""
+        if self._fresh(i, now_s):
+            self._blind_at.pop(i, None)
+            return float(np.linalg.norm(q[:2] - target[:2])) < CLEAR_DONE_M
+        if not np.all(np.isfinite(sp_i)) or float(np.linalg.norm(sp_i[:2] - target[:2])) > 1e-3:
+            self._blind_at.pop(i, None)
+            return False
+        return now_s - self._blind_at.setdefault(i, now_s) >= BLIND_SETTLE_S
 
     def _fresh(self, i: int, now_s: float) -> bool:
         d = self.drones[i]
@@ -377,10 +520,11 @@ class Supervisor:
             targets = moved
             self._clearing = (t0, targets, reason)
         pos = self._positions()
-        active = [i for i in sorted(self.machine.active) if self._fresh(i, now_s)]
-        done = all(np.linalg.norm(pos[i, :2] - targets[i, :2]) < 0.04 for i in active)
+        members = [i for i in sorted(self.machine.active) if np.all(np.isfinite(pos[i]))]
+        done = all([self._cleared(i, now_s, pos[i], self._clear_sp[i], targets[i]) for i in members])
         if done or now_s - t0 >= self.params.land_clear_timeout_s:
             self._clearing = None
+            self._blind_at.clear()
             out.driver_actions.append(DriverAction(DriverKind.LAND, reason + (
                 "" if done else f"; not clear of the hand after {self.params.land_clear_timeout_s:g} s")))
             return None
@@ -479,10 +623,11 @@ class Supervisor:
             targets = np.tile(target, (self.n, 1))
             moved = self._clear_targets(now_s, [i], targets)      # the hand as it is now (see _clear_step)
             target = moved[i] if moved is not None else target
-            done = float(np.linalg.norm(pos[i, :2] - target[:2])) < 0.04
+            done = self._cleared(i, now_s, pos[i], spi, target)
             timeout = now_s - t0 >= p.land_clear_timeout_s
             if sp is None or done or timeout:
                 del self._drone_clearing[i]
+                self._blind_at.pop(i, None)
                 if self.machine.state is not SwarmState.EMERGENCY:
                     out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, reason + (
                         "" if done or sp is None else f"; not clear of the hand after {p.land_clear_timeout_s:g} s"),
@@ -518,6 +663,7 @@ class Supervisor:
         out = self._empty(now_s)
         self._fire(event, now_s, out)
         out.state, out.last_event = self.machine.state, self.machine.last_event
+        self._track_landing(out, now_s)
         return out
 
     def _empty(self, now_s: float) -> TickResult:
@@ -543,6 +689,9 @@ class Supervisor:
             self._drone_v.copy()
         out.mocap_age_s, out.hand_age_s = ages, hand_age
 
+        if self.gate_log:
+            out.log.extend(self.gate_log)
+            self.gate_log = []
         for ev, t in self._pending:
             self._fire(ev, now_s, out)
         self._pending.clear()
@@ -597,11 +746,22 @@ class Supervisor:
             sp = self._clear_step(now_s, dt, out)
         if s is not SwarmState.LAND:
             self._clearing = None
+        # The rows the state streams; in LAND after the high-level commander took over, none but the drones
+        # the land watch took back (their rows are streamed alone, the other drones are obstacles).
+        streamed = active if sp is not None else np.array([], dtype=int)
+        self._watch_landing(now_s, pos, hand_valid, out)
+        if sp is None and self._drone_clearing and s is SwarmState.LAND:
+            sp = Setpoints(pos.copy(), mode=SetpointMode.POSITION)
         sp, clearing = self._drone_clear_step(now_s, dt, sp, pos, out)
-        if clearing:
-            active = np.array(sorted(set(active.tolist()) | set(clearing)), dtype=int)
+        active = np.array(sorted(set(streamed.tolist()) | set(clearing)), dtype=int)
+        if sp is not None and not len(active):
+            sp = None
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
+            if self._hand_suspect_since is not None and self._hand_raw is not None:
+                # The hand's stream jumped: until it is taken (or back), the hand may be at either pose.
+                both = [h for h in (hand_pos, self._hand_raw[0]) if np.all(np.isfinite(h))]
+                obstacle_hand = np.array(both) if len(both) > 1 else both[0]
             sp, fixed = self._with_obstacles(sp, pos, active)
             sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed)
             out.violations = list(violations)
@@ -619,7 +779,70 @@ class Supervisor:
         out.min_drone_separation_m = min_pairwise(pos)
         out.min_hand_separation_m = (float(np.nanmin(np.linalg.norm(pos - hand_pos, axis=1)))
                                      if self.hand is not None and np.any(np.isfinite(pos)) else math.nan)
+        self._track_landing(out, now_s)
         return out
+
+    # -- the land watch ----------------------------------------------------------------------------------
+    def _track_landing(self, out: TickResult, now_s: float) -> None:
+        """Which drones the high-level commander is landing (the land watch's drones), from the driver actions
+        of a tick or a service call."""
+        for a in out.driver_actions:
+            if a.kind == DriverKind.LAND:
+                self._landing.update({i: now_s for i in range(self.n)
+                                      if i not in self._no_link and i not in self._drone_clearing})
+            elif a.kind == DriverKind.LAND_DRONE:
+                self._landing[a.drone] = now_s
+            elif a.kind == DriverKind.TAKEOFF_DRONE:
+                self._landing.pop(a.drone, None)
+                self._retaken.pop(a.drone, None)
+            elif a.kind in (DriverKind.TAKEOFF, DriverKind.EMERGENCY_STOP):
+                self._landing.clear()
+                self._retaken.clear()
+        if self.machine.state in (SwarmState.IDLE, SwarmState.EMERGENCY, SwarmState.TAKEOFF):
+            self._landing.clear()
+            self._retaken.clear()
+
+    def _watch_landing(self, now_s: float, pos: np.ndarray, hand_valid: bool, out: TickResult) -> None:
+        """The high-level commander lands straight down and sees nothing: a hand that comes into the column of
+        a landing drone (it moved on after the drones were cleared of it, or it was not seen when the land
+        began) would have that drone come down on the fingers. Such a drone (its link and mocap working) is
+        taken back: streamed, it stops where it is, moves out of the hand's column (as before a land) and
+        lands again. At most LAND_WATCH_MAX_RETAKES times per drone and land, and in LAND only while there is
+        time for that clearing and a land (land.duration_s) before machine.land_timeout_s stops the motors."""
+        p = self.params
+        s = self.machine.state
+        if (not self._landing or not (hand_valid or self._hand_suspect_since is not None) or self.hand is None
+                or p.land_clear_radius_m <= 0
+                or p.land_clear_timeout_s <= 0 or s not in (SwarmState.LAND,) + tuple(FLYING_AFTER_TAKEOFF)):
+            return
+        if s is SwarmState.LAND and (now_s - self.machine.since_s + p.land_clear_timeout_s + p.land_duration_s
+                                     > p.machine.land_timeout_s):
+            return
+        hands = self._possible_hands()
+        for i in sorted(self._landing):
+            if (i in self._no_link or i in self._drone_clearing or not self._fresh(i, now_s)
+                    or self._retaken.get(i, 0) >= LAND_WATCH_MAX_RETAKES
+                    or not self._in_column(pos[i], hands, p.land_clear_radius_m - LAND_WATCH_HYSTERESIS_M)):
+                continue
+            targets = self._clear_targets(now_s, [i])
+            if targets is None:
+                continue
+            del self._landing[i]
+            self._retaken[i] = self._retaken.get(i, 0) + 1
+            why = f"the hand came under {self.names[i]} while it landed"
+            self._drone_clearing[i] = (now_s, targets[i], why, pos[i].copy())
+            self._forget_last_setpoint(i)
+            out.log.append(f"taking {self.names[i]} back from its land: {why}")
+
+    def _forget_last_setpoint(self, i: int) -> None:
+        """The safety filter's rate limit must not measure drone i's next setpoint from an old one."""
+        last = getattr(self.safety, "last_output", None)
+        lp, lv = last() if last is not None else (None, None)
+        if lp is None or lp.shape[0] != self.n:
+            self.safety.reset()
+            return
+        lp[i], lv[i] = np.nan, np.nan
+        self.safety.set_last_output(lp, lv)
 
 
 def min_pairwise(pos: np.ndarray) -> float:
