@@ -30,10 +30,12 @@ def test_a_prediction_comes_as_far_ahead_as_it_says(predict_s):
     """The predicted BEGIN's time to contact is when the touch's BEGIN came (the hand keeps its speed up to the
     face), within one 20 ms tick, and never more than the window ahead."""
     sent = contacts(predict_s)
-    for pred, real in zip(sent, sent[1:]):
-        if pred["event"] == 0 and pred["time_to_contact_s"] > 0 and real["event"] == 0:
-            assert 0 < pred["time_to_contact_s"] < predict_s
-            assert abs(real["t_s"] - pred["t_s"] - pred["time_to_contact_s"]) <= 0.02 + 1e-9, (pred, real)
+    pairs = [(pred, real) for pred, real in zip(sent, sent[1:])
+             if pred["event"] == 0 and pred["time_to_contact_s"] > 0 and real["event"] == 0]
+    assert len(pairs) == 2, sent          # both passes through the sponge were predicted, then touched
+    for pred, real in pairs:
+        assert 0 < pred["time_to_contact_s"] < predict_s
+        assert abs(real["t_s"] - pred["t_s"] - pred["time_to_contact_s"]) <= 0.02 + 1e-9, (pred, real)
 
 
 def test_no_prediction_with_predict_s_zero():
