@@ -21,5 +21,6 @@ def listen(cls, drones):
                                      queue_size=50))
     cls.subs.append(rospy.Subscriber("/rosout", Log, cls.inbox.callback(cls.logs.append), queue_size=100))
     cls.pub = rospy.Publisher(contract.CONTACT, Contact, queue_size=10)
-    wait_for_connections([cls.pub] + cls.subs[:len(drones) + 1], 30)
+    if not wait_for_connections([cls.pub] + cls.subs[:len(drones) + 1], 30):
+        raise AssertionError("the haptics node's topics never connected to the test within 30 s")
     rospy.sleep(0.3)

@@ -9,11 +9,22 @@ import time
 import rospy
 
 
+def is_connected(endpoint) -> bool:
+    """True when a rospy Publisher has a subscriber linked, or a Subscriber has finished the handshake with a
+    publisher. A Subscriber's get_num_connections() is not enough: rospy counts a link before its connecting
+    thread has even opened the socket, and a message published in that window never reaches it. The handshake
+    is done once the transport knows its remote end (rospy sets it after reading the publisher's header)."""
+    if isinstance(endpoint, rospy.Subscriber):
+        return any(getattr(c, "remote_endpoint", (None,))[0] is not None and not getattr(c, "done", False)
+                   for c in list(endpoint.impl.connections))
+    return endpoint.get_num_connections() > 0
+
+
 def wait_for_connections(endpoints, timeout_s: float, poll_s: float = 0.05) -> bool:
-    """Wait until every rospy Publisher/Subscriber in ``endpoints`` has at least one connection.
-    True when they all have; False after timeout_s or on shutdown."""
+    """Wait until every rospy Publisher/Subscriber in ``endpoints`` is connected (is_connected).
+    True when they all are; False after timeout_s or on shutdown."""
     deadline = time.monotonic() + timeout_s
-    while not all(e.get_num_connections() > 0 for e in endpoints):
+    while not all(is_connected(e) for e in endpoints):
         if time.monotonic() > deadline or rospy.is_shutdown():
             return False
         time.sleep(poll_s)
