@@ -331,6 +331,38 @@ def test_a_drone_sitting_the_session_out_is_not_taken_off():
         [DriverKind.TAKEOFF]
 
 
+def _three_on_the_ground():
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    sup.set_hand([-0.5, 0.0, 0.7], 0.0)
+    for i, p in enumerate(START):
+        sup.set_drone(i, p, 0.0)
+    return sup
+
+
+def takeoffs(out):
+    return [(a.kind, a.drone) for a in out.driver_actions if a.kind in (DriverKind.TAKEOFF, DriverKind.TAKEOFF_DRONE)]
+
+
+def test_a_battery_going_critical_in_the_proximity_tick_keeps_its_drone_down():
+    """Found by the fault campaign: the proximity came first in the tick's queue, so the takeoff went out for
+    every drone before the critical battery took drone 1 out of the swarm. Health is applied first."""
+    sup = _three_on_the_ground()
+    sup.post(Event(EventKind.PROXIMITY_ENTER), 0.0)
+    sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), 0.0)
+    assert takeoffs(sup.tick(0.0)) == [(DriverKind.TAKEOFF_DRONE, 0), (DriverKind.TAKEOFF_DRONE, 2)]
+    # a service call acts on a health event still queued for the next tick
+    sup = _three_on_the_ground()
+    sup.post(Event(EventKind.LINK_LOST, drone=2, detail="radio"), 0.0)
+    assert takeoffs(sup.handle(Event(EventKind.TAKEOFF_REQUEST), 0.0)) == [(DriverKind.TAKEOFF_DRONE, 0),
+                                                                           (DriverKind.TAKEOFF_DRONE, 1)]
+    # and other queued events wait for the tick, in the order they came
+    sup = _three_on_the_ground()
+    sup.post(Event(EventKind.PROXIMITY_ENTER), 0.0)
+    sup.post(Event(EventKind.PROXIMITY_LEAVE), 0.0)
+    sup.handle(Event(EventKind.RESET_REQUEST), 0.0)
+    assert [e.kind for e, _ in sup._pending] == [EventKind.PROXIMITY_ENTER, EventKind.PROXIMITY_LEAVE]
+
+
 def test_link_lost_lands_the_swarm():
     def when(sup, t):
         return sup.machine.state is SwarmState.FOLLOW and t - sup.machine.since_s > 1.0

@@ -28,8 +28,8 @@ from dandelion.config import ConfigError, number, renamed_keys, unknown_keys
 from dandelion.core.params import _mapping as _section_mapping
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.state_machine import (
-    LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING, FLYING_AFTER_TAKEOFF, Machine,
-    MachineParams, SwarmState,
+    DRONE_EVENTS, LINK_LOSS_POLICIES, TIMER_FIELDS, Action, ActionKind, Event, EventKind, FLYING,
+    FLYING_AFTER_TAKEOFF, Machine, MachineParams, SwarmState,
     step as machine_step)
 
 # ---------------------------------------------------------------------------------------------- parameters
@@ -355,6 +355,18 @@ class Supervisor:
         """Queue an external event (proximity, service, drone health) for the next tick."""
         self._pending.append((event, float(now_s)))
 
+    def _fire_pending(self, now_s: float, out: TickResult, drone_events_only: bool = False) -> None:
+        """Fire the queued events, each drone's health (link, battery) before the rest: events that reach the
+        same tick happened together, and a takeoff decided in it must already leave out a drone whose battery
+        went critical or whose link went down. The order within each group is the order they came in.
+        drone_events_only: fire the health events and keep the rest queued (a service call fires now)."""
+        is_health = [e.kind in DRONE_EVENTS for e, _ in self._pending]
+        health = [e for (e, _), h in zip(self._pending, is_health) if h]
+        rest = [(e, t) for (e, t), h in zip(self._pending, is_health) if not h]
+        self._pending = rest if drone_events_only else []
+        for ev in health + ([] if drone_events_only else [e for e, _ in rest]):
+            self._fire(ev, now_s, out)
+
     def set_topology(self, name: str, now_s: float) -> Tuple[bool, str]:
         """Switch the follow controller; in FOLLOW the new one starts from where the drones are now."""
         try:
@@ -661,6 +673,7 @@ class Supervisor:
         """Fire one external event now (a service call: the caller wants the answer at once). The result
         carries only transitions, driver actions and log lines; the next tick carries the rest."""
         out = self._empty(now_s)
+        self._fire_pending(now_s, out, drone_events_only=True)     # a service acts on the health already known
         self._fire(event, now_s, out)
         out.state, out.last_event = self.machine.state, self.machine.last_event
         self._track_landing(out, now_s)
@@ -692,9 +705,7 @@ class Supervisor:
         if self.gate_log:
             out.log.extend(self.gate_log)
             self.gate_log = []
-        for ev, t in self._pending:
-            self._fire(ev, now_s, out)
-        self._pending.clear()
+        self._fire_pending(now_s, out)
 
         # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events); in IDLE also
         # a drone whose pose jumped on the ground (no takeoff on it).
