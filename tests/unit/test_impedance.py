@@ -97,6 +97,29 @@ def test_recomputes_when_the_period_drifts_but_not_for_jitter():
     assert np.allclose(ad, zoh_discretize(M, D, K, 0.012)[0])
 
 
+def test_a_jittering_loop_computes_each_period_once():
+    """A real-time loop's period jitters around its nominal value every tick: the matrices of the periods met
+    are kept, so after the first few ticks none costs a matrix exponential, and each period's matrices are
+    those of a period within the tolerance."""
+    tol = 0.02
+    links = ImpedanceLinks(1, ImpedanceParams(period_tolerance=tol))
+    rng = np.random.default_rng(3)
+    periods = 0.01 * (1 + rng.uniform(-0.15, 0.15, 2000))       # +-15 % jitter, far beyond the tolerance
+    for t in periods:
+        links.step(np.zeros((1, 3)), float(t))
+    assert links.recomputations <= 2 * 0.3 / tol               # the span 0.3 covered by bins of width tol
+    before = links.recomputations
+    for t in periods[:200]:
+        ad, bd = links.matrices(float(t))
+        exact = zoh_discretize(M, D, K, float(t))[0]
+        # no further from the exact matrices than those of a period tol away
+        bound = max(np.abs(zoh_discretize(M, D, K, float(t) * (1 + tol))[0] - exact).max(),
+                    np.abs(zoh_discretize(M, D, K, float(t) / (1 + tol))[0] - exact).max())
+        assert np.abs(ad - exact).max() <= bound * 1.001, t
+    assert links.recomputations == before
+    assert links.matrices(0.0123)[0] is links.matrices(0.0123)[0]
+
+
 def test_links_are_independent():
     links = ImpedanceLinks(3, ImpedanceParams())
     f = np.zeros((3, 3))

@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from dandelion.core.apf import apf_velocity
-from dandelion.core.impedance import ImpedanceLinks
+from dandelion.core.impedance import MATRIX_CACHE_SIZE, ImpedanceLinks
 from dandelion.core.params import ControlParams
 from dandelion.core.setpoint import SetpointMode, Setpoints
 from dandelion.core.topology import HAND, Topology
@@ -200,8 +200,7 @@ class ImpedanceCascade(FollowController):
         # Per link: [Δx, Δẋ (the state, 6) | the parent's reference row (9)]; links.dx/dv view columns 0:6.
         self._x = np.zeros((t.n_links, 15))
         self._state = self._x[:, :6]
-        self._maps_for = None                                   # the A_d the cached map was built from
-        self._map = None
+        self._maps = {}                                         # id(A_d) -> (A_d, its link map)
         self._map_still = self._link_map(np.eye(2), np.zeros(2))     # dt = 0: the state does not move
         self._force_in = None                                   # (3,) how an external force enters a step
         # Feed-forward of the links' response to the hand's motion (follow.tracking): a shadow link driven
@@ -270,9 +269,12 @@ class ImpedanceCascade(FollowController):
         buf[n, 6:9] = hand_acc
         if dt_s > 0:
             ad, bd = links.matrices(dt_s)
-            if ad is not self._maps_for:
-                self._map, self._maps_for = self._link_map(ad, bd), ad
-            m = self._map
+            hit = self._maps.get(id(ad))
+            if hit is None or hit[0] is not ad:
+                if len(self._maps) >= MATRIX_CACHE_SIZE:
+                    self._maps.clear()
+                hit = self._maps[id(ad)] = (ad, self._link_map(ad, bd))
+            m = hit[1]
         else:
             m = self._map_still
         dot = np.dot                                            # cheaper than @ for these small 2-D arrays

@@ -47,20 +47,24 @@ def critically_damped_closed_form(mass_kg: float, stiffness_n_m: float, period_s
     return ad, bd
 
 
+MATRIX_CACHE_SIZE = 256       # periods whose ZOH matrices a link set keeps (a loop's jitter visits a few dozen)
+
+
 class ImpedanceLinks:
     """L independent links, each with a 3-axis state, stepped together (vectorized over links and axes).
 
     State: dx (L, 3) m and dv (L, 3) m/s. ``step(force, period_s)`` advances one period with the force held
     (ZOH) and returns the new (dx, dv, da); da is the link's acceleration (m/s²) at the new state under the
-    same force. The ZOH matrices are recomputed whenever the period differs from the cached one by more than
-    params.period_tolerance (relative): the measured loop period drifts."""
+    same force. The measured loop period jitters from tick to tick: the ZOH matrices of every period met are
+    kept, and a period within params.period_tolerance (relative) of one already met reuses its matrices; only
+    a period unlike any before costs a matrix exponential (``recomputations`` counts them)."""
 
     def __init__(self, n_links: int, params: ImpedanceParams = ImpedanceParams()):
         self.params = params
         self.dx = np.zeros((n_links, 3))
         self.dv = np.zeros((n_links, 3))
-        self._period_s = None
-        self._ad = self._bd = None
+        self._cache = {}              # log-period bin -> [(period_s, A_d, B_d)]
+        self._log_step = math.log1p(params.period_tolerance)
         self.recomputations = 0
 
     @property
@@ -68,14 +72,23 @@ class ImpedanceLinks:
         return self.dx.shape[0]
 
     def matrices(self, period_s: float):
-        """The ZOH matrices for period_s, from the cache when within tolerance."""
-        if (self._period_s is None
-                or abs(period_s - self._period_s) > self.params.period_tolerance * self._period_s):
-            p = self.params
-            self._ad, self._bd = zoh_discretize(p.mass_kg, p.damping_ns_m, p.stiffness_n_m, period_s)
-            self._period_s = period_s
-            self.recomputations += 1
-        return self._ad, self._bd
+        """The ZOH matrices for period_s: those of a period met before within the tolerance, else computed
+        (exactly for period_s) and kept. The same period always returns the same array objects."""
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"impedance: period_s must be a finite number > 0, got {period_s!r}")
+        tol = self.params.period_tolerance
+        k = math.floor(math.log(period_s) / self._log_step)
+        for b in (k, k - 1, k + 1):       # a period within tol of period_s lies in its bin or a neighbour
+            for t, ad, bd in self._cache.get(b, ()):
+                if abs(period_s - t) <= tol * t:
+                    return ad, bd
+        if sum(len(v) for v in self._cache.values()) >= MATRIX_CACHE_SIZE:
+            self._cache.clear()
+        p = self.params
+        ad, bd = zoh_discretize(p.mass_kg, p.damping_ns_m, p.stiffness_n_m, period_s)
+        self._cache.setdefault(k, []).append((period_s, ad, bd))
+        self.recomputations += 1
+        return ad, bd
 
     def force(self, parent_velocity):
         """F = force_sign · K_v · v_parent (N per axis)(default sign −1: the drone lags)."""
