@@ -316,6 +316,83 @@ def test_streams_are_refused_until_takeoff_while_landing_and_after_an_emergency_
     assert HealthEventKind.EMERGENCY_STOP in r.kinds()
 
 
+def test_a_setpoint_issued_after_a_retakable_land_takes_the_drone_back_and_one_issued_before_does_not():
+    r = Rig(land_take_back_margin_s=0.1)
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s)
+    r.step(0.05)
+    t_land = r.clock.t_s
+    assert r.drone.land(1.0, retakable=True)
+    r.step(0.2)
+    n_sent = len(r.cf.calls("commander.send_position_setpoint"))
+    # Issued before the land (it was on its way when the land came), within the margin after it, without an
+    # issue time, or ahead of the driver's clock by more than the margin: the land goes on.
+    for issued_s, why in ((t_land - 0.01, "before its land"), (t_land + 0.1, "before its land"),
+                          (None, "no issue time"), (r.clock.t_s + 0.15, "ahead of this host's clock")):
+        assert r.drone.send_setpoint((0, 0, 0.4), issued_s=issued_s) is False, issued_s
+        assert r.drone.mode is FlightMode.LANDING and why in r.drone.stream_refusal, (issued_s, r.drone.stream_refusal)
+    assert len(r.cf.calls("commander.send_position_setpoint")) == n_sent
+    assert HealthEventKind.LAND_TAKEN_BACK not in r.kinds()
+    # Issued after the land and the margin (ahead of the clock by less than the margin is the margin's case):
+    # streamed at once, the drone is taken back and the land's end no longer makes it idle.
+    assert r.drone.send_setpoint((0.1, 0.2, 0.4), issued_s=r.clock.t_s + 0.05)
+    assert r.drone.mode is FlightMode.STREAMING
+    assert r.cf.sent[-1][1:] == ("commander.send_position_setpoint", (0.1, 0.2, 0.4, 0.0))
+    ev = r.events[-1]
+    assert ev.kind is HealthEventKind.LAND_TAKEN_BACK and ev.severity == "warn"
+    assert "issued 0.25 s after the land" in ev.message and "(0.10, 0.20, 0.40) m" in ev.message, ev.message
+    for _ in range(10):                            # streamed on past the land's end: the IDLE switch is cancelled
+        r.step(0.1)
+        assert r.drone.send_setpoint((0.1, 0.2, 0.4), issued_s=r.clock.t_s)
+    assert r.drone.mode is FlightMode.STREAMING and r.kinds().count(HealthEventKind.LAND_TAKEN_BACK) == 1
+    # A new land is the new reference: what was issued after the first land but before this one is refused.
+    t_first = t_land
+    t_land = r.clock.t_s
+    assert r.drone.land(1.0, retakable=True)
+    assert r.drone.send_setpoint((0, 0, 0.4), issued_s=t_first + 1.0) is False
+    assert r.drone.mode is FlightMode.LANDING
+    r.step(1.0)
+    assert r.drone.mode is FlightMode.IDLE
+    assert r.drone.send_setpoint((0, 0, 0.4), issued_s=r.clock.t_s) is False     # landed: take off first
+    assert "idle" in r.drone.stream_refusal
+
+
+def test_final_lands_and_the_drivers_own_lands_are_never_taken_back():
+    # A land sent without the take-back right (the node's shutdown land, the swarm API's default).
+    r = Rig(setpoint_timeout_s=0.3, hold_land_timeout_s=1.0, land_duration_s=2.0)
+    r.take_off()
+    assert r.drone.land(2.0)
+    r.step(0.5)
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s) is False
+    assert "final" in r.drone.stream_refusal and r.drone.mode is FlightMode.LANDING
+    # The hold timeout's land: whoever stalled must not fly the drone again on waking up.
+    r.step(2.0)
+    r.take_off()
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s)
+    r.step(1.4)
+    assert r.kinds()[-1] is HealthEventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
+    r.step(0.5)
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s) is False
+    assert "no setpoint in hold" in r.drone.stream_refusal
+    # The battery-critical land stays final when a retakable land request (the swarm's) follows it.
+    r.step(2.0)
+    r.take_off()
+    for _ in range(3):
+        r.cf.log.deliver("dandelion_status", {"pm.vbat": 3.0, "pm.state": 0, "supervisor.info": 0})
+    r.step(TICK_S)
+    assert r.kinds()[-1] is HealthEventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
+    r.step(0.3)
+    assert r.drone.land(2.0, retakable=True)
+    r.step(0.3)
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s) is False
+    assert "battery critical" in r.drone.stream_refusal and r.drone.mode is FlightMode.LANDING
+    # An emergency-stopped drone takes no stream, however late it was issued.
+    r.drone.emergency_stop()
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s + 0.05) is False
+    assert "emergency" in r.drone.stream_refusal
+    assert HealthEventKind.LAND_TAKEN_BACK not in r.kinds()
+
+
 def test_malformed_and_out_of_range_setpoints_are_refused_with_an_event():
     r = Rig()
     r.take_off()

@@ -58,6 +58,7 @@ class HealthEventKind(str, enum.Enum):
     BATTERY_CRITICAL = "battery_critical"
     SETPOINT_TIMEOUT = "setpoint_timeout"
     AUTO_LAND = "auto_land"
+    LAND_TAKEN_BACK = "land_taken_back"  # a stream issued after a land took the drone back from it
     EMERGENCY_STOP = "emergency_stop"
     SUPERVISOR = "supervisor"          # crashed / locked / tumbled bits appeared
     COMMAND_FAILED = "command_failed"  # a param write or command could not be sent
@@ -65,7 +66,8 @@ class HealthEventKind(str, enum.Enum):
 
 SEVERITY = {HealthEventKind.CONNECTED: "info", HealthEventKind.LINK_RESTORED: "info",
             HealthEventKind.BATTERY_LOW: "warn", HealthEventKind.SETPOINT_TIMEOUT: "warn",
-            HealthEventKind.AUTO_LAND: "warn", HealthEventKind.COMMAND_FAILED: "warn"}
+            HealthEventKind.AUTO_LAND: "warn", HealthEventKind.COMMAND_FAILED: "warn",
+            HealthEventKind.LAND_TAKEN_BACK: "warn"}
 
 
 @dataclass(frozen=True)
@@ -173,14 +175,17 @@ class DroneLink(abc.ABC):
 
     @abc.abstractmethod
     def land(self, duration_s: float, height_m: float = 0.0, yaw_deg: Optional[float] = None,
-             group_mask: int = 0) -> "CommandResult":
-        """High-level commander land; the motors stop when it ends. yaw None keeps the current yaw."""
+             group_mask: int = 0, retakable: bool = False) -> "CommandResult":
+        """High-level commander land; the motors stop when it ends. yaw None keeps the current yaw.
+        retakable: a stream issued after this land may take the drone back from it (send_setpoint)."""
 
     @abc.abstractmethod
     def send_setpoint(self, position_m: Sequence[float], velocity_m_s: Optional[Sequence[float]] = None,
                       acceleration_m_s2: Optional[Sequence[float]] = None, yaw_deg: float = 0.0,
-                      mode: SetpointMode = SetpointMode.POSITION) -> bool:
-        """Stream one setpoint (world frame); the driver keeps re-sending the latest at setpoint_rate_hz."""
+                      mode: SetpointMode = SetpointMode.POSITION, issued_s: Optional[float] = None) -> bool:
+        """Stream one setpoint (world frame); the driver keeps re-sending the latest at setpoint_rate_hz.
+        issued_s: when the caller issued it, on the driver's clock (None: unknown); only a setpoint issued
+        after a retakable land (docs/driver.md "Taking a drone back from its land") streams to a landing drone."""
 
     @abc.abstractmethod
     def send_extpose(self, position_m: Sequence[float], quaternion: Sequence[float]) -> bool:
@@ -229,8 +234,9 @@ class DroneSwarm(abc.ABC):
         return {n: self.drones[n].takeoff(height_m, duration_s, group_mask=group_mask) for n in self._select(names)}
 
     def land(self, duration_s: float, names: Optional[Iterable[str]] = None, height_m: float = 0.0,
-             group_mask: int = 0) -> Dict[str, "CommandResult"]:
-        return {n: self.drones[n].land(duration_s, height_m, group_mask=group_mask) for n in self._select(names)}
+             group_mask: int = 0, retakable: bool = False) -> Dict[str, "CommandResult"]:
+        return {n: self.drones[n].land(duration_s, height_m, group_mask=group_mask, retakable=retakable)
+                for n in self._select(names)}
 
     def emergency_stop(self, names: Optional[Iterable[str]] = None) -> None:
         for n in self._select(names):

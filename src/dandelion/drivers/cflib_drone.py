@@ -73,6 +73,9 @@ class CflibDrone(DroneLink):
         self._setpoint_rx_s = None         # when the latest setpoint was given to us
         self._setpoint_tx_s = None         # when a setpoint last left for the drone
         self._hold_since_s = None
+        self._land_rx_s = None             # when the latest land was given to us
+        self._land_final = None            # why the running land may not be taken back (None: it may)
+        self.stream_refusal = ""           # why the latest refused setpoint was refused (for the node's log)
         self._extpos_pending = None
         self._extpos_tx_s = None
         self._extpos_rx_s = None
@@ -163,7 +166,7 @@ class CflibDrone(DroneLink):
     def _battery_land(self):
         if self.mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.STREAMING, FlightMode.HOLD):
             self._emit(HealthEventKind.AUTO_LAND, "battery critical: landing")
-            self.land(self.settings.land_duration_s)
+            self._land(self.settings.land_duration_s, final="the driver lands it: battery critical")
 
     # ---- connect -------------------------------------------------------------------------------------
     def connect(self) -> bool:
@@ -376,17 +379,30 @@ class CflibDrone(DroneLink):
                               duration_s, yaw_deg, group_mask, FlightMode.TAKEOFF, FlightMode.HOVER)
 
     def land(self, duration_s: float, height_m: float = 0.0, yaw_deg: Optional[float] = None,
-             group_mask: int = 0) -> CommandResult:
+             group_mask: int = 0, retakable: bool = False) -> CommandResult:
+        """retakable: a setpoint issued more than land_take_back_margin_s after this land takes the drone back
+        (send_setpoint's issued_s); otherwise the land is final, as the driver's own lands always are."""
+        return self._land(duration_s, height_m, yaw_deg, group_mask,
+                          final=None if retakable else "its land was sent as final (not retakable)")
+
+    def _land(self, duration_s, height_m=0.0, yaw_deg=None, group_mask=0, final: Optional[str] = None):
         return self._vertical("land", hl_checks.land_problem(height_m, duration_s, yaw_deg), height_m,
-                              duration_s, yaw_deg, group_mask, FlightMode.LANDING, FlightMode.IDLE)
+                              duration_s, yaw_deg, group_mask, FlightMode.LANDING, FlightMode.IDLE, final)
 
     def _vertical(self, what: str, why: str, height_m: float, duration_s: float, yaw_deg: Optional[float],
-                  group_mask: int, during: FlightMode, after: FlightMode) -> CommandResult:
-        """Takeoff and land share one shape: to a height in a time, yaw optional, then a mode until it ends."""
+                  group_mask: int, during: FlightMode, after: FlightMode, final: Optional[str] = None
+                  ) -> CommandResult:
+        """Takeoff and land share one shape: to a height in a time, yaw optional, then a mode until it ends.
+        A land notes when it was given (the take-back rule's reference) and whether it is final: a final land
+        stays final when a retakable one follows it (a battery land is not undone by a later land request)."""
         with self._lock:
             done = self._hl_check(what, why, group_mask)
             if done is not None:
                 return done
+            if during is FlightMode.LANDING:
+                if not (self.mode is FlightMode.LANDING and self._land_final is not None):
+                    self._land_final = final
+                self._land_rx_s = self.clock()
             self._hand_back_to_hl()
             yaw = None if yaw_deg is None else math.radians(yaw_deg)
             send = getattr(self.cf.high_level_commander, what)
@@ -520,7 +536,7 @@ class CflibDrone(DroneLink):
         return mems[0] if mems else None
 
     def send_setpoint(self, position_m, velocity_m_s=None, acceleration_m_s2=None, yaw_deg=0.0,
-                      mode=SetpointMode.POSITION) -> bool:
+                      mode=SetpointMode.POSITION, issued_s: Optional[float] = None) -> bool:
         try:
             mode = SetpointMode.parse(mode)
             p = tuple(float(v) for v in position_m)
@@ -528,19 +544,21 @@ class CflibDrone(DroneLink):
             a = tuple(float(x) for x in (acceleration_m_s2 if acceleration_m_s2 is not None else (0, 0, 0)))
             yaw = float(yaw_deg)
         except (TypeError, ValueError) as exc:
-            self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: {exc}")
-            return False
+            return self._malformed_setpoint(str(exc))
         if len(p) != 3 or len(v) != 3 or len(a) != 3 or not _finite(p + v + a + (yaw,)):
-            self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: non-finite or malformed {p} {v} {a} {yaw}")
-            return False
+            return self._malformed_setpoint(f"non-finite or malformed {p} {v} {a} {yaw}")
         if mode is SetpointMode.FULL_STATE and max(abs(x) for x in v + a) > FULL_STATE_LIMIT:
             # send_full_state_setpoint packs mm/s and mm/s² as int16: beyond ±32.767 it would wrap.
-            self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: velocity/acceleration beyond int16 mm range")
-            return False
+            return self._malformed_setpoint("velocity/acceleration beyond int16 mm range")
+        taken_back = None
         with self._lock:
-            if self.mode in (FlightMode.STOPPED, FlightMode.LANDING, FlightMode.IDLE) or not self.usable:
-                return False  # a landing, landed or stopped drone ignores streams until the next takeoff
             now = self.clock()
+            why = self._stream_problem(issued_s, now)
+            if why:
+                self.stream_refusal = why
+                return False
+            if self.mode is FlightMode.LANDING:
+                taken_back = issued_s - self._land_rx_s
             self._setpoint = (mode, p, v, a, yaw)
             self._setpoint_rx_s = now
             if self.mode is not FlightMode.STREAMING:
@@ -548,7 +566,41 @@ class CflibDrone(DroneLink):
                 self._hold_since_s = None
             self._send_current_setpoint(now)
             self.counters["setpoints"] += 1
+        if taken_back is not None:
+            self._emit(HealthEventKind.LAND_TAKEN_BACK, f"taken back from its land by a setpoint issued "
+                                                        f"{taken_back:.2f} s after the land: streaming to "
+                                                        f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m")
         return True
+
+    def _malformed_setpoint(self, why: str) -> bool:
+        self.stream_refusal = f"malformed: {why}"
+        self._emit(HealthEventKind.COMMAND_FAILED, f"setpoint refused: {why}")
+        return False
+
+    def _stream_problem(self, issued_s: Optional[float], now: float) -> str:
+        """Why a setpoint may not stream now ("" if it may). Idle and stopped drones take no stream until the
+        next takeoff; a landing drone only one issued after its land (a retakable one), which takes it back:
+        streamed setpoints override the high-level commander in the firmware. Call with self._lock held."""
+        if not self.usable:
+            return f"link {self.monitor.link_state.value}"
+        if self.mode is FlightMode.IDLE:
+            return "idle: take off first"
+        if self.mode is FlightMode.STOPPED:
+            return "emergency-stopped: take off first"
+        if self.mode is not FlightMode.LANDING:
+            return ""
+        margin = self.settings.land_take_back_margin_s
+        if self._land_final is not None:
+            return f"landing: {self._land_final}"
+        if not isinstance(issued_s, (int, float)) or not math.isfinite(issued_s):
+            return "landing: the setpoint carries no issue time, so it cannot take the drone back"
+        if issued_s > now + margin:
+            return (f"landing: setpoint issued more than land_take_back_margin_s ({margin:g} s) ahead of this "
+                    f"host's clock: are the hosts' clocks synchronised?")
+        if issued_s <= self._land_rx_s + margin:
+            return (f"landing: setpoint issued before its land or within land_take_back_margin_s "
+                    f"({margin:g} s) after it")
+        return ""
 
     def _send_current_setpoint(self, now):
         mode, p, v, a, yaw = self._setpoint
@@ -638,7 +690,7 @@ class CflibDrone(DroneLink):
                     self.counters["keepalive"] += 1
             elif self.mode is FlightMode.HOLD and now - self._hold_since_s > s.hold_land_timeout_s:
                 self._emit(HealthEventKind.AUTO_LAND, f"no setpoint for {s.hold_land_timeout_s:.1f} s in hold: landing")
-                if not self.land(s.land_duration_s):
+                if not self._land(s.land_duration_s, final="the driver lands it: no setpoint in hold"):
                     self._set_mode(FlightMode.IDLE)  # nothing more the host can do; do not retry every tick
 
     def _hold(self, now):

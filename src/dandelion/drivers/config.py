@@ -267,6 +267,10 @@ class DriverSettings:
     hold_land_timeout_s: float = _param(5.0, positive=True)  # still no setpoint this long after the hold: land
     # landing used by the driver itself (timeouts, battery critical)
     land_duration_s: float = _param(3.0, positive=True)
+    # A stream takes a drone back from a retakable land only when issued more than this after the land
+    # arrived, and never when issued more than this ahead of the driver's clock: it covers how far the
+    # streaming host's clock may run ahead of this one (docs/driver.md "Taking a drone back from its land").
+    land_take_back_margin_s: float = _param(0.1, nonneg=True)
     # one upload_trajectory: the memory write confirmed (31 pieces ~ 70 packets)
     trajectory_upload_timeout_s: float = _param(5.0, positive=True)
     battery_low_v: float = _param(3.4, positive=True)
