@@ -185,6 +185,51 @@ def test_takeoff_hover_trajectory_land(flight3):
     assert all(d.counters["setpoints"] > 200 for d in f.swarm.drones.values())
 
 
+def test_a_stream_issued_after_a_retakable_land_takes_the_drone_back(flight3):
+    """cf1 and cf2 land (3 s) from a hover: cf1's land retakable, cf2's final. A setpoint issued before cf1's
+    land leaves it landing; streamed setpoints issued after it take cf1 back (the software Crazyflie's
+    commander streams again: CRTP priority, the high-level planner stopped) and it stops descending, while
+    cf2 refuses the same stream and lands."""
+    from dandelion.sim.commander import PRIO_CRTP
+    from dandelion.sim.planner import PlannerState
+    f = flight3
+    cf1, cf2 = f.swarm.drones["cf1"], f.swarm.drones["cf2"]
+    fw1 = f.sim.firmware("cf1")
+    assert all(f.swarm.takeoff(HOVER_M, 1.0).values())
+    assert wait_until(lambda: all(d.mode is FlightMode.HOVER for d in f.swarm.drones.values()), 3.0)
+    time.sleep(0.3)
+    t_land = f.swarm.clock()
+    assert cf1.land(3.0, retakable=True) and cf2.land(3.0)
+    before = f.swarm.clock()
+    while f.swarm.clock() - before < 0.3:          # issued before the land, arriving after it
+        assert cf1.send_setpoint((0.0, 0.0, HOVER_M), issued_s=t_land - 0.05) is False
+        time.sleep(0.02)
+    assert cf1.mode is FlightMode.LANDING and fw1.planner.state is PlannerState.LANDING and fw1.priority != PRIO_CRTP
+    assert wait_until(lambda: f.sim.truth().position[0, 2] < HOVER_M - 0.03, 2.0), f.sim.truth().position[0]
+    # Taken back where it is, as the land watch does: it stops there.
+    hold = {n: f.sim.truth().position[i].copy() for i, n in enumerate(("cf1", "cf2"))}
+    t_back = f.swarm.clock()
+    z_back = hold["cf1"][2]
+    accepted = {"cf1": 0, "cf2": 0}
+    while f.swarm.clock() - t_back < 3.0:          # past the end of both lands
+        for n, d in (("cf1", cf1), ("cf2", cf2)):
+            accepted[n] += d.send_setpoint(hold[n], issued_s=f.swarm.clock())
+        time.sleep(0.01)
+    assert accepted["cf1"] > 0 and accepted["cf2"] == 0, accepted
+    assert cf1.mode is FlightMode.STREAMING and fw1.priority == PRIO_CRTP and fw1.planner.is_idle()
+    back = f.first("cf1", HealthEventKind.LAND_TAKEN_BACK)
+    assert back is not None and f.first("cf2", HealthEventKind.LAND_TAKEN_BACK) is None
+    truth = f.sim.truth()
+    # The land would have put it on the floor by now; streamed, it holds the height it was taken back at
+    # (0.05 m: the hold's settling after a descent at ~0.2 m/s and the estimate's noise).
+    assert truth.motors_on[0] and abs(truth.position[0, 2] - z_back) < 0.05, (truth.position[0], z_back)
+    assert not truth.motors_on[1] and truth.position[1, 2] < 0.03, truth.position[1]
+    assert "final" in cf2.stream_refusal or "idle" in cf2.stream_refusal, cf2.stream_refusal
+    assert cf1.land(1.0)
+    assert wait_until(lambda: not f.sim.truth().motors_on[0], 3.0)
+    assert not f.sim.collisions
+
+
 def test_mocap_reaches_the_estimator_as_extpos(flight3):
     """Mocap says cf1 is 0.2 m further along x than it is: its logged estimate must follow the mocap."""
     f = flight3
