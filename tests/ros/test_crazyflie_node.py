@@ -2,13 +2,15 @@
 """rostest: the crazyflie node flies three software Crazyflies through cflib: takeoff (service), streamed
 setpoints on /cf<i>/cmd_full_state, poses on /cf<i>/pose, mocap forwarded as extpos (health shows it),
 a vibration command reaching the sim's motor, Crazyswarm's per-drone land, a drone dying (its health says
-so, the others keep flying), land for all, a per-drone emergency stop."""
+so, the others keep flying), land for all, a per-drone emergency stop; then a land taken back: a setpoint
+stamped before the land service was called leaves the drone landing, setpoints stamped after it take it back."""
 import time
 import unittest
 
 import rospy
 import rostest
 from geometry_msgs.msg import PoseStamped
+from rosgraph_msgs.msg import Log
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -28,21 +30,35 @@ class CrazyflieNodeTest(unittest.TestCase):
         self.pose = {}
         self.health = {}
         self.edges = []
+        self.cf2_health = []      # every /cf2/health message (event-triggered ones included)
+        self.logs = []            # the crazyflie node's /rosout lines
         on_pose = self.inbox.callback(lambda msg, n: self.pose.__setitem__(n, msg))
         on_health = self.inbox.callback(lambda msg, n: self.health.__setitem__(n, msg))
         self.subs = [rospy.Subscriber(f"/{n}/pose", PoseStamped, on_pose, n) for n in NAMES]
         self.subs += [rospy.Subscriber(f"/{n}/health", DroneHealth, on_health, n) for n in NAMES]
         self.subs.append(rospy.Subscriber(contract.SIM_VIBRATION, VibrationEdge, self.inbox.callback(self.edges.append)))
+        self.subs.append(rospy.Subscriber("/cf2/health", DroneHealth, self.inbox.callback(self.cf2_health.append),
+                                          queue_size=100))
+        self.subs.append(rospy.Subscriber("/rosout", Log, self.inbox.callback(
+            lambda m: self.logs.append(m.msg) if m.name == "/dandelion/crazyflie" else None), queue_size=100))
         self.cmd = {n: rospy.Publisher(contract.drone_cmd_topic(i + 1), DroneCommand, queue_size=10)
                     for i, n in enumerate(NAMES)}
         self.vib = rospy.Publisher(contract.drone_vibration_topic(1), VibrationCommand, queue_size=10)
         self.fault = rospy.Publisher("/sim/fault", String, queue_size=10)
-        for s in ("/dandelion/crazyflie/takeoff", "/dandelion/crazyflie/land", "/cf2/land", "/cf1/emergency"):
+        for s in ("/dandelion/crazyflie/takeoff", "/dandelion/crazyflie/land", "/cf2/land", "/cf2/takeoff",
+                  "/cf1/emergency"):
             rospy.wait_for_service(s, timeout=60)
         wait_for_connections([self.fault], 20)
 
     def z(self, n):
         return self.pose[n].pose.position.z
+
+    def setpoint(self, name, position, stamp):
+        m = DroneCommand()
+        m.header.stamp = stamp
+        m.mode = DroneCommand.POSITION
+        m.position.x, m.position.y, m.position.z = position
+        self.cmd[name].publish(m)
 
     def stream(self, names, seconds, dx_m):
         """Setpoints at 50 Hz moving each drone dx_m along x from its home over `seconds`, then holding."""
@@ -105,6 +121,41 @@ class CrazyflieNodeTest(unittest.TestCase):
         res = rospy.ServiceProxy("/cf1/emergency", Trigger)()
         self.assertTrue(res.success, res.message)
         self.assertTrue(self.wait(lambda: self.health["cf1"].flight_mode == "stopped", 5))
+        self.land_taken_back()
+
+    def land_taken_back(self):
+        """cf2 takes off and lands (3 s) through its services. A setpoint stamped before the land was called,
+        arriving after it (as one the swarm node published just before its land may), is ignored, and the
+        node says why; setpoints stamped after the land take cf2 back: it stops descending."""
+        res = rospy.ServiceProxy("/cf2/takeoff", Takeoff)(groupMask=0, height=0.0)
+        self.assertTrue(res.success, res.message)
+        self.assertTrue(self.wait(lambda: abs(self.z("cf2") - 0.5) < 0.08 and self.health["cf2"].flight_mode == "hover",
+                                  10), (self.z("cf2"), self.health["cf2"].flight_mode))
+        before = rospy.Time.now()
+        res = rospy.ServiceProxy("/cf2/land", Land)(groupMask=0, height=0.0, duration=rospy.Duration(3.0))
+        self.assertTrue(res.success, res.message)
+        self.setpoint("cf2", (0.0, 0.0, 0.5), before)
+        self.assertTrue(self.wait(lambda: any("cf2: setpoint ignored: landing: setpoint issued before its land" in m
+                                              for m in self.logs), 10), self.logs[-5:])
+        self.assertTrue(self.wait(lambda: self.health["cf2"].flight_mode == "landing", 5), self.health["cf2"])
+        self.assertTrue(self.wait(lambda: self.z("cf2") < 0.42, 5), self.z("cf2"))     # well into its descent
+        self.assertFalse([h.last_event for h in self.cf2_health if h.last_event.startswith("land_taken_back")])
+        p = self.pose["cf2"].pose.position
+        hold = (p.x, p.y, p.z)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 3.5:          # past the end of the 3 s land
+            self.setpoint("cf2", hold, rospy.Time.now())
+            time.sleep(0.02)
+        back = [h for h in self.cf2_health if h.last_event.startswith("land_taken_back")]
+        self.assertTrue(back and back[0].flight_mode == "streaming", [h.last_event for h in self.cf2_health[-5:]])
+        self.assertIn("after the land", back[0].last_event)
+        # It held where it was taken back (it was descending then: 0.08 m for that and the estimate's noise);
+        # landed, it would be on the floor by now.
+        self.assertAlmostEqual(self.z("cf2"), hold[2], delta=0.08)
+        self.assertGreater(self.z("cf2"), 0.2)
+        res = rospy.ServiceProxy("/cf2/land", Land)(groupMask=0, height=0.0)
+        self.assertTrue(res.success, res.message)
+        self.assertTrue(self.wait(lambda: self.z("cf2") < 0.05, 10), self.z("cf2"))
 
 
 if __name__ == "__main__":

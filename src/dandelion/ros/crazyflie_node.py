@@ -16,7 +16,9 @@ Params (private):
                      ~toc_cache_dir, ~battery_low_v (see dandelion.drivers.config.DriverSettings)
   ~takeoff_height_m (0.5), ~takeoff_duration_s (2.0), ~pose_rate_hz (50), ~health_rate_hz (5), ~frame_id (world),
   ~reconnect_period_s (2.0; 0 = never retry failed or lost links)
-Topics per drone cf<id>: in /cf<id>/cmd_full_state (dandelion/DroneCommand), /cf<id>/vibration
+Topics per drone cf<id>: in /cf<id>/cmd_full_state (dandelion/DroneCommand; its header.stamp, the ROS time the
+  sender issued it, decides whether it may take a landing drone back: docs/driver.md "Taking a drone back from
+  its land"), /cf<id>/vibration
   (dandelion/VibrationCommand), /vicon/cf<id>/cf<id> (geometry_msgs/TransformStamped, forwarded as extpos);
   out /cf<id>/pose (geometry_msgs/PoseStamped, the drone's own estimate), /cf<id>/health (dandelion/DroneHealth).
 Services, Crazyswarm's names and request fields (docs/driver.md "Scripted flights"): per drone /cf<id>/takeoff,
@@ -25,11 +27,14 @@ Services, Crazyswarm's names and request fields (docs/driver.md "Scripted flight
   (std_srvs/Trigger); for all drones ~takeoff, ~land, ~go_to, ~start_trajectory, ~emergency (/crazyflie/... as the
   launch files name the node; the swarm node calls takeoff, land and emergency: contract.DRIVER_SERVICES).
   A takeoff height or duration of 0 takes ~takeoff_height_m / ~takeoff_duration_s; a land duration of 0 takes
-  ~land_duration_s. Responses: success, and a message naming what was sent or why it was refused.
+  ~land_duration_s. Responses: success, and a message naming what was sent or why it was refused. A land through
+  a service may be taken back by a setpoint stamped more than ~land_take_back_margin_s after it arrived; the
+  land this node sends on shutdown and the driver's own lands (battery critical, hold timeout) are final.
 """
 import math
 import os
 import threading
+import time
 from dataclasses import fields
 
 import rospy
@@ -49,6 +54,15 @@ from dandelion.srv import (GoTo, GoToResponse, Land, LandResponse, NotifySetpoin
 from dandelion.ros import contract
 
 PACKAGE_ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+REFUSAL_LOG_PERIOD_S = 2.0   # a drone's refused setpoints: logged at once when the reason changes, else this often
+
+
+def issued_on_driver_clock(stamp, driver_now_s: float):
+    """When a message stamped `stamp` (ROS time) was issued, on the driver's clock: the driver's now minus the
+    stamp's age on this host's ROS clock. None for an unstamped message (stamp 0)."""
+    if stamp.is_zero():
+        return None
+    return driver_now_s - (rospy.Time.now() - stamp).to_sec()
 
 
 def health_msg(h, uri, stamp) -> DroneHealth:
@@ -97,6 +111,7 @@ class CrazyflieNode:
             self._pose_pubs[n] = rospy.Publisher(contract.drone_pose_topic(n), PoseStamped, queue_size=10)
             self._health_pubs[n] = rospy.Publisher(contract.drone_health_topic(n), DroneHealth, queue_size=10, latch=True)
         self._last_kind = {}
+        self._refusal_logged = {}        # drone -> (reason, monotonic time) of its last logged refused setpoint
         self.swarm.add_listener(self.on_event)
         rospy.loginfo("crazyflie: %sconnecting %d drones: %s",
                       "" if self.radio is None else f"radio {self.radio}: ", len(self.config.crazyflies),
@@ -168,12 +183,15 @@ class CrazyflieNode:
     def on_command(self, msg: DroneCommand, drone):
         mode = SetpointMode.FULL_STATE if msg.mode == DroneCommand.FULL_STATE else SetpointMode.POSITION
         p, v, a = msg.position, msg.velocity, msg.acceleration
-        if not drone.send_setpoint((p.x, p.y, p.z), (v.x, v.y, v.z), (a.x, a.y, a.z), msg.yaw_deg, mode):
-            if drone.mode in (FlightMode.IDLE, FlightMode.LANDING, FlightMode.STOPPED):
-                rospy.logwarn_throttle(2.0, f"crazyflie: {drone.name}: setpoint ignored while {drone.mode.value} "
-                                            f"(take off first)")
-            else:
-                rospy.logwarn_throttle(2.0, f"crazyflie: {drone.name}: setpoint refused ({drone.health().last_event})")
+        issued_s = issued_on_driver_clock(msg.header.stamp, drone.clock())
+        if drone.send_setpoint((p.x, p.y, p.z), (v.x, v.y, v.z), (a.x, a.y, a.z), msg.yaw_deg, mode, issued_s):
+            self._refusal_logged.pop(drone.name, None)
+            return
+        why, now = drone.stream_refusal, time.monotonic()
+        last = self._refusal_logged.get(drone.name)
+        if last is None or last[0] != why or now - last[1] >= REFUSAL_LOG_PERIOD_S:
+            self._refusal_logged[drone.name] = (why, now)
+            rospy.logwarn(f"crazyflie: {drone.name}: setpoint ignored: {why}")
 
     def on_vibration(self, msg: VibrationCommand, drone):
         mode = drone.set_vibration(msg.on, msg.freq_hz, msg.duration_s)
@@ -220,7 +238,7 @@ class CrazyflieNode:
 
     def do_land(self, names, req):
         duration = req.duration.to_sec() if not req.duration.is_zero() else self.settings.land_duration_s
-        res = {n: self.swarm.drones[n].land(duration, req.height, group_mask=req.groupMask)
+        res = {n: self.swarm.drones[n].land(duration, req.height, group_mask=req.groupMask, retakable=True)
                for n in self._names(names)}
         return self._answer("land", res, LandResponse)
 
@@ -316,7 +334,7 @@ class CrazyflieNode:
                   if d.mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.STREAMING, FlightMode.HOLD)]
         if flying:
             rospy.logwarn("crazyflie: shutting down: landing %s first", ", ".join(flying))
-            self.swarm.land(self.settings.land_duration_s, flying)
+            self.swarm.land(self.settings.land_duration_s, flying)   # final: no stream takes them back
             rospy.rostime.wallsleep(self.settings.land_duration_s + 0.2)
         self.swarm.close()
 
