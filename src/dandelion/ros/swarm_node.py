@@ -411,7 +411,10 @@ class SwarmNode:
         sp = out.setpoints
         if sp is None:
             return
-        stamp = rospy.Time.now()
+        # Stamped with the tick's time, read before the tick ran: a setpoint computed before a land was decided
+        # (in this tick, or by a service call while it was published) is stamped before that land left, so the
+        # crazyflie node never lets it take a drone back from that land (docs/driver.md).
+        stamp = rospy.Time.from_sec(out.now_s)
         for i in np.flatnonzero(out.commanded):
             m = DroneCommand()
             m.header.stamp = stamp
