@@ -12,7 +12,10 @@ Session 1, while the swarm follows:
   d. a second client advertises proximity and leaves while Unity stays: nothing ends (longer than the grace);
   e. Unity disconnects without ever saying false: the session ends (FOLLOW -> LAND -> IDLE) although the
      hand is still tracked.
-Session 2: a well-formed client after the burst (roslibpy) starts a session and ends it with /dandelion/land.
+Session 2: a well-formed client after the burst (roslibpy) starts a session and ends it with /dandelion/land;
+  once the high-level commander lands cf2, the hand moves in under it: the swarm's land watch takes cf2 back
+  through the crazyflie node (a stream stamped after the land), moves it clear and lands it alone, and no
+  drone comes within the hand separation bound.
 Session 3: the hand's mocap disappears mid-follow: FOLLOW -> HOLD (hover in place) -> LAND -> IDLE.
 Session 4: cf1's battery goes critical (sim fault): it lands alone, the others go on; then cf3's link goes
 silent (sim fault "hang": cflib never notices over UDP, the driver's watchdog does): the swarm lands.
@@ -76,21 +79,35 @@ class Unity:
 
 
 class Hand:
-    """The hand as vicon_bridge publishes it, at rest at the object, 100 Hz; pause() is a mocap dropout."""
+    """The hand as vicon_bridge publishes it, 100 Hz: at rest at the object, or moving in a straight line at
+    move_to's speed (well below the swarm's mocap.hand_max_speed_m_s: a hand, not a marker swap); clearing
+    `visible` is a mocap dropout."""
 
     def __init__(self):
         self.pub = rospy.Publisher(contract.vicon_topic(contract.HAND_SUBJECT), TransformStamped, queue_size=10)
         self.visible = threading.Event()
         self.visible.set()
+        self.position = np.array(HAND_M, float)
+        self._target, self._speed_m_s = self.position.copy(), 1.0
         threading.Thread(target=self._run, daemon=True).start()
+
+    def move_to(self, target, speed_m_s=1.0):
+        self._target, self._speed_m_s = np.array(target, float), float(speed_m_s)
+
+    def at_target(self):
+        return np.allclose(self.position, self._target)
 
     def _run(self):
         rate = rospy.Rate(100)
         while not rospy.is_shutdown():
+            step = self._target - self.position
+            dist = float(np.linalg.norm(step))
+            self.position = self._target.copy() if dist <= self._speed_m_s * 0.01 else \
+                self.position + step * (self._speed_m_s * 0.01 / dist)
             if self.visible.is_set():
                 m = TransformStamped()
                 m.header.stamp, m.header.frame_id, m.child_frame_id = rospy.Time.now(), "world", "hand"
-                m.transform.translation.x, m.transform.translation.y, m.transform.translation.z = HAND_M
+                m.transform.translation.x, m.transform.translation.y, m.transform.translation.z = self.position
                 m.transform.rotation.w = 1.0
                 try:
                     self.pub.publish(m)
@@ -250,12 +267,36 @@ class SafetyTest(unittest.TestCase):
             topic = roslibpy.Topic(ros, contract.PROXIMITY, "std_msgs/Bool")
             topic.advertise()
             self.assertTrue(wait_for_publisher_links(BRIDGE, [contract.PROXIMITY], 30))
-            self.start_session(lambda on: topic.publish(roslibpy.Message({"data": on})))
+            mark = self.start_session(lambda on: topic.publish(roslibpy.Message({"data": on})))
+            n_back = len(w.logged("crazyflie", "land_taken_back"))
             res = roslibpy.Service(ros, contract.LAND, "std_srvs/Trigger").call(roslibpy.ServiceRequest(),
                                                                                timeout=10)
             self.assertTrue(res["success"], res)
-            w.wait_sequence_ends(["FOLLOW", "LAND", "IDLE"], 40)
-            w.wait(w.all_landed, 20, "every drone landed with motors off")
+            # The land watch through the ROS stack: once the high-level commander lands cf2 (after the
+            # clearing), the hand moves in under it, 0.2 m above the floor.
+            w.wait(lambda: w.health["cf2"].flight_mode == "landing", 20, "cf2 landing")
+            p = w.state.drones[1].position
+            self.hand.move_to((p.x, p.y, 0.2), speed_m_s=1.5)
+            try:
+                w.wait(lambda: w.logged("swarm", "taking cf2 back from its land"), 10, "the swarm taking cf2 back")
+                w.wait(lambda: len(w.logged("crazyflie", "cf2: land_taken_back")) > 0, 10,
+                       "the crazyflie node taking cf2 back")
+                w.wait_sequence_ends(["FOLLOW", "LAND", "IDLE"], 40)
+                w.wait(w.all_landed, 20, "every drone landed with motors off")
+                self.assertTrue(w.logged("swarm", "via /cf2/land"), "cf2 was not landed alone after its clearing")
+                self.assertGreater(len(w.logged("crazyflie", "land_taken_back")), n_back)
+                landed = self.session_states(mark, ("LAND", "IDLE"))
+                closest = min_valid(m.min_hand_separation_m for m in landed)
+                q = w.state.drones[1].position
+                hand = self.hand.position
+                aside = math.hypot(q.x - hand[0], q.y - hand[1])
+                rospy.loginfo(f"land watch: closest drone to the hand while landing {closest:.3f} m; cf2 landed "
+                              f"{aside:.3f} m from the hand's column")
+                self.assertGreater(closest, rospy.get_param("/swarm/safety/min_hand_separation_m") - 0.05)
+                self.assertGreater(aside, rospy.get_param("/swarm/land/clear_radius_m") - 0.05, (q, hand))
+            finally:
+                self.hand.move_to(HAND_M, speed_m_s=1.0)          # back at the object for the next sessions
+                w.wait(self.hand.at_target, 10, "the hand back at the object")
         finally:
             ros.close()
 
