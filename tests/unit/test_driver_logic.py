@@ -386,10 +386,20 @@ def test_final_lands_and_the_drivers_own_lands_are_never_taken_back():
     r.step(0.3)
     assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s) is False
     assert "battery critical" in r.drone.stream_refusal and r.drone.mode is FlightMode.LANDING
-    # An emergency-stopped drone takes no stream, however late it was issued.
+    # An emergency-stopped drone takes no stream, however late it was issued, nor after a land request.
     r.drone.emergency_stop()
     assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s + 0.05) is False
     assert "emergency" in r.drone.stream_refusal
+    assert r.drone.land(2.0, retakable=True)
+    r.step(0.3)
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s) is False
+    assert "it was stopped when the land came" in r.drone.stream_refusal
+    # Nor does a landed one: a land request on the ground opens no take-back window.
+    r.step(2.0)
+    assert r.drone.mode is FlightMode.IDLE and r.drone.land(2.0, retakable=True)
+    r.step(0.3)
+    assert r.drone.send_setpoint((0, 0, 0.5), issued_s=r.clock.t_s) is False
+    assert "it was idle when the land came" in r.drone.stream_refusal and r.drone.mode is FlightMode.LANDING
     assert HealthEventKind.LAND_TAKEN_BACK not in r.kinds()
 
 

@@ -394,12 +394,15 @@ class CflibDrone(DroneLink):
                   ) -> CommandResult:
         """Takeoff and land share one shape: to a height in a time, yaw optional, then a mode until it ends.
         A land notes when it was given (the take-back rule's reference) and whether it is final: a final land
-        stays final when a retakable one follows it (a battery land is not undone by a later land request)."""
+        stays final when a retakable one follows it (a battery land is not undone by a later land request), and
+        a land of an idle or stopped drone is final (a stream must not start a drone on the ground)."""
         with self._lock:
             done = self._hl_check(what, why, group_mask)
             if done is not None:
                 return done
             if during is FlightMode.LANDING:
+                if self.mode in (FlightMode.IDLE, FlightMode.STOPPED):
+                    final = f"it was {self.mode.value} when the land came: take off first"   # nothing to take back
                 if not (self.mode is FlightMode.LANDING and self._land_final is not None):
                     self._land_final = final
                 self._land_rx_s = self.clock()
