@@ -188,9 +188,10 @@ class CrazyflieNode:
             self._refusal_logged.pop(drone.name, None)
             return
         why, now = drone.stream_refusal, time.monotonic()
+        key = "malformed" if why.startswith("malformed") else why      # a malformed one names its values
         last = self._refusal_logged.get(drone.name)
-        if last is None or last[0] != why or now - last[1] >= REFUSAL_LOG_PERIOD_S:
-            self._refusal_logged[drone.name] = (why, now)
+        if last is None or last[0] != key or now - last[1] >= REFUSAL_LOG_PERIOD_S:
+            self._refusal_logged[drone.name] = (key, now)
             rospy.logwarn(f"crazyflie: {drone.name}: setpoint ignored: {why}")
 
     def on_vibration(self, msg: VibrationCommand, drone):
