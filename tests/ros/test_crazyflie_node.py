@@ -129,14 +129,15 @@ class CrazyflieNodeTest(unittest.TestCase):
         node says why; setpoints stamped after the land take cf2 back: it stops descending."""
         res = rospy.ServiceProxy("/cf2/takeoff", Takeoff)(groupMask=0, height=0.0)
         self.assertTrue(res.success, res.message)
-        self.assertTrue(self.wait(lambda: abs(self.z("cf2") - 0.5) < 0.08 and self.health["cf2"].flight_mode == "hover",
-                                  10), (self.z("cf2"), self.health["cf2"].flight_mode))
+        self.assertTrue(self.wait(lambda: abs(self.z("cf2") - 0.5) < 0.08
+                                  and self.health["cf2"].flight_mode == "hover", 10),
+                        (self.z("cf2"), self.health["cf2"].flight_mode))
         before = rospy.Time.now()
         res = rospy.ServiceProxy("/cf2/land", Land)(groupMask=0, height=0.0, duration=rospy.Duration(3.0))
         self.assertTrue(res.success, res.message)
         self.setpoint("cf2", (0.0, 0.0, 0.5), before)
-        self.assertTrue(self.wait(lambda: any("cf2: setpoint ignored: landing: setpoint issued before its land" in m
-                                              for m in self.logs), 10), self.logs[-5:])
+        refused = "cf2: setpoint ignored: landing: setpoint issued before its land"
+        self.assertTrue(self.wait(lambda: any(refused in m for m in self.logs), 10), self.logs[-5:])
         self.assertTrue(self.wait(lambda: self.health["cf2"].flight_mode == "landing", 5), self.health["cf2"])
         self.assertTrue(self.wait(lambda: self.z("cf2") < 0.42, 5), self.z("cf2"))     # well into its descent
         self.assertFalse([h.last_event for h in self.cf2_health if h.last_event.startswith("land_taken_back")])

@@ -4,8 +4,8 @@ Built on cflib 0.1.34's own classes: Crazyflie (with its TocCache), Commander (s
 full-state setpoints, notify-setpoint-stop), HighLevelCommander (takeoff, land, go_to, stop), Extpos (mocap
 poses), Param, Log/LogConfig and Supervisor (emergency stop). Written by hand only what cflib lacks: timeouts
 on every wait (SyncCrazyflie.open_link and Param waits have none or 60 s), a link watchdog (cflib never
-notices a hung UDP peer), the setpoint keep-alive and timeout, the extpos rate limit, and the vibromotor
-(vibration.py).
+notices a hung UDP peer), the setpoint keep-alive and timeout, which streams may take a landing drone back
+(docs/driver.md "Taking a drone back from its land"), the extpos rate limit, and the vibromotor (vibration.py).
 
 Threads: cflib's receive thread runs the log/param/link callbacks; they only record data and emit events
 (Param.set_value is never called from them). The swarm's scheduler thread calls ``tick`` at 100 Hz
