@@ -2,9 +2,10 @@
 against the 10 ms budget of the 100 Hz loop. Prints figures and ratios; never fails on time.
 
 The node's loop period is measured, so it jitters from tick to tick (±10 % here, as on a loaded host). A
-second table runs FOLLOW on such a jittering period twice in the same run: with the impedance links' cache of
-every period met (dandelion.core.impedance, what the node runs) and with a peer that keeps only the last
-period's matrices and recomputes them whenever the period moves more than the tolerance from it."""
+second table runs FOLLOW on such a jittering period twice in the same run: with the impedance links as the
+node runs them (dandelion.core.impedance: the matrices of every period met kept, a new period computed in
+closed form) and with a peer, the rule before them: only the last period's matrices kept, recomputed through
+scipy's matrix exponential whenever the period moves more than the tolerance from it."""
 from contextlib import contextmanager
 import time
 
@@ -20,7 +21,7 @@ JITTER = 0.10
 
 
 class LastPeriodLinks(ImpedanceLinks):
-    """The peer: one cached period; a period more than the tolerance from it recomputes the matrices."""
+    """The peer: one cached period; a period more than the tolerance from it recomputes the matrices (expm)."""
 
     def matrices(self, period_s):
         last = getattr(self, "_last", None)
@@ -94,7 +95,7 @@ def main():
         with links_class(LastPeriodLinks):
             peer = bench(n, SwarmState.FOLLOW, ticks=1000, jitter=JITTER)
         ours = bench(n, SwarmState.FOLLOW, ticks=1000, jitter=JITTER)
-        for name, c in (("last period only (peer)", peer), ("every period met (the node's)", ours)):
+        for name, c in (("last period, expm (peer)", peer), ("every period, closed form (the node's)", ours)):
             print(f"| {n} | {name} | {np.median(c) * 1e3:.2f} | {np.percentile(c, 99) * 1e3:.2f} | "
                   f"{c.mean() * 1e3:.3f} | {c.mean() / peer.mean():.2f} |")
 

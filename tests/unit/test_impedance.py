@@ -7,7 +7,7 @@ import pytest
 from scipy.signal import cont2discrete
 
 from dandelion.core.impedance import (ImpedanceLinks, continuous_matrices, critically_damped_closed_form,
-                                      zoh_discretize)
+                                      zoh_closed_form, zoh_discretize)
 from dandelion.core.params import ImpedanceParams
 
 M, D, K = 1.9, 12.6, 20.88
@@ -95,6 +95,17 @@ def test_recomputes_when_the_period_drifts_but_not_for_jitter():
     assert links.recomputations == 2
     ad, _ = links.matrices(0.012)
     assert np.allclose(ad, zoh_discretize(M, D, K, 0.012)[0])
+
+
+@pytest.mark.parametrize("m,d,k", [(M, D, K), (1.0, 0.1, 10.0), (1.0, 20.0, 1.0), (2.0, 0.0, 5.0),
+                                   (M, D * (1 + 1e-7), K), (M, D * (1 - 1e-7), K)])
+@pytest.mark.parametrize("period_s", [1e-5, 1e-3, 0.0099, 0.01, 0.05, 0.5, 2.0])
+def test_the_closed_form_is_the_matrix_exponential(m, d, k, period_s):
+    """Under-, over- and critically damped (the defaults), and either side of critical by a hair."""
+    ad, bd = zoh_closed_form(m, d, k, period_s)
+    ad_ref, bd_ref = zoh_discretize(m, d, k, period_s)
+    assert np.allclose(ad, ad_ref, rtol=1e-10, atol=1e-13)
+    assert np.allclose(bd, bd_ref, rtol=1e-10, atol=1e-15)
 
 
 def test_a_jittering_loop_computes_each_period_once():

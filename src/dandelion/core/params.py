@@ -81,7 +81,7 @@ class ImpedanceParams:
 
     force_sign: F = force_sign · velocity_gain · v_parent. −1 (default) makes the drone lag the hand by
     velocity_gain / stiffness seconds in steady motion (the paper's eq. 2 prints +).
-    period_tolerance: relative change of the measured period that triggers recomputing the ZOH matrices."""
+    period_tolerance: a period this close (relative) to one met before reuses its ZOH matrices."""
     mass_kg: float = _param(1.9, positive=True)
     damping_ns_m: float = _param(12.6, nonneg=True)
     stiffness_n_m: float = _param(20.88, positive=True)
