@@ -26,7 +26,9 @@ def finite_or(x, sentinel=UNKNOWN):
 
 def finite_vec(v, sentinel=0.0):
     """A vector with every NaN/Inf element replaced by ``sentinel`` (a new float array)."""
-    return np.nan_to_num(np.asarray(v, float), nan=sentinel, posinf=sentinel, neginf=sentinel)
+    a = np.array(v, float)            # a copy; np.nan_to_num does the same in about five times the time
+    a[~np.isfinite(a)] = sentinel
+    return a
 
 
 def finite_age(age_s):
