@@ -139,6 +139,16 @@ def test_seeded_campaign_holds_every_invariant(tmp_path):
     assert s["violating_sessions"] == 0, "\n".join(s["replay"]) + "\n" + (tmp_path / "violations.jsonl").read_text()
 
 
+@pytest.mark.parametrize("index", (1046, 3354))
+def test_a_pair_held_apart_flies_no_feed_forward_into_each_other(index):
+    """Seed 1, 10,000-session campaign: 1046 (no fault) crossed the two inner drones of four in the approach
+    (their formation points swap sides); the safety filter held their setpoints 0.15 m apart, but each one's
+    feed-forward still pointed at the other and the drones met at 0.098 m. 3354: the same in FOLLOW (0.099 m).
+    A pushed pair now keeps no feed-forward into each other (SafetyFilter, docs/safety.md)."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+
+
 @pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):

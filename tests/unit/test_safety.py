@@ -90,6 +90,30 @@ def test_a_setpoint_held_off_the_hand_carries_no_feed_forward_into_it():
     assert np.allclose(out.velocity[0], outward[0])           # moving away from the hand: kept
 
 
+def test_a_pair_pushed_apart_carries_no_feed_forward_into_each_other():
+    """Found by the fault campaign (no fault involved, seed 1: 1046): four drones' approach crossed the inner
+    two; their setpoints were held 0.15 m apart while each one's velocity feed-forward still pointed at the
+    other, so the drones, lagging, met at 0.098 m. Each row of a pushed pair loses the part of its feed-forward
+    that points at the other and keeps the rest; a pair moving apart is untouched."""
+    common = np.array([0.2, 0.0, 0.1])
+    closing = np.array([0.0, 0.3, 0.0])
+    vel = [common - closing, common + closing, [0.0, 0.0, 0.0]]   # drone 1 at +y flies at drone 2, and back
+    out, msgs = SafetyFilter(P).apply(sp([[1.0, 1.05, 1.0], [1.0, 0.95, 1.0], [-1.0, -1.0, 1.0]], vel=vel,
+                                         acc=vel), None, HAND, None)
+    assert any("drones 1 and 2" in m for m in msgs)
+    u = out.position[0] - out.position[1]
+    assert np.isclose(np.linalg.norm(u), P.min_drone_separation_m)
+    u /= np.linalg.norm(u)
+    for ff in (out.velocity, out.acceleration):
+        assert abs((ff[0] - ff[1]) @ u) < 1e-12                 # nothing left that closes the pair
+        assert np.allclose(ff[0], common) and np.allclose(ff[1], common)   # what points elsewhere is kept
+        assert np.allclose(ff[2], 0.0)
+    apart = [common + closing, common - closing, [0.0, 0.0, 0.0]]
+    out, _ = SafetyFilter(P).apply(sp([[1.0, 1.05, 1.0], [1.0, 0.95, 1.0], [-1.0, -1.0, 1.0]], vel=apart), None,
+                                   HAND, None)
+    assert np.allclose(out.velocity, apart)                    # already opening: kept
+
+
 def test_a_fixed_obstacle_row_stays_and_the_other_drone_takes_the_whole_push():
     """Found by the fault campaign: a drone out of the swarm (lost link, drifting) was not avoided. Its
     measured position is now a fixed row: the other drone's setpoint ends 2 min_drone_separation_m away."""

@@ -8,7 +8,8 @@ capped at a_max; (3) separation: near a hand the setpoint's speed toward it (its
 its step since the last one) is held to sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the
 setpoint (the nearer) to the hand's keep-out sphere, so that the drone has room to stop before it rather than
 arrive at it at speed; setpoints closer than min_hand_separation_m to the hand are pushed radially
-out, pairs of drones closer than min_drone_separation_m are pushed apart symmetrically; (4) the geofence box
+out, pairs of drones closer than min_drone_separation_m are pushed apart symmetrically (a pushed row or pair
+keeps no feed-forward toward the hand or into each other); (4) the geofence box
 (last, so the output is always inside it). Every intervention is reported as a human-readable string.
 
 The common case — nothing to do — is settled by a screen of a few whole-array operations (``_all_clear``)
@@ -377,6 +378,15 @@ class SafetyFilter:
                     push = (p.min_drone_separation_m - dn) / 2
                     pos[i] += u * push
                     pos[j] -= u * push
+                    # As off a hand: a pair held at the minimum whose feed-forward still points one at the
+                    # other has the drones, lagging their setpoints, fly on into each other. Each row loses its
+                    # part toward the other (never more speed or acceleration than it had).
+                    for ff in (vel, acc):
+                        toward_j, toward_i = float(ff[i] @ u), float(ff[j] @ u)
+                        if toward_j < 0.0:
+                            ff[i] -= toward_j * u
+                        if toward_i > 0.0:
+                            ff[j] -= toward_i * u
                     self._note(msgs, "separation", f"drones {i + 1} and {j + 1}: {dn:.3f} m apart, pushed to "
                                f"{p.min_drone_separation_m:.2f} m")
 
