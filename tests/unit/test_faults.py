@@ -149,6 +149,14 @@ def test_a_pair_held_apart_flies_no_feed_forward_into_each_other(index):
     assert r["violations"] == []
 
 
+def test_no_takeoff_into_a_hand_over_the_pads():
+    """Seed 1, 10,000-session campaign: 2047 ended a session with a reset while the hand moved over a landed
+    drone; the next takeoff flew that drone straight up 0.130 m from the hand. The takeoff now waits for the
+    hand to move off (Supervisor: the hand over a resting drone counts as that drone's mocap stale)."""
+    r = run_session(Scenario.generate(session_seed(1, 2047)))
+    assert r["violations"] == []
+
+
 @pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):

@@ -555,6 +555,41 @@ def test_no_takeoff_while_a_drone_s_pose_on_the_ground_jumped():
     assert sup2.mocap_ok
 
 
+def test_no_takeoff_while_the_hand_is_over_a_drone_on_the_ground():
+    """Found by the fault campaign (seed 1: 2047): a session ended with the drones landed clear of the hand,
+    the hand then moved over one of them, and the next session's takeoff (the high-level commander, straight
+    up) flew that drone up 0.130 m from the hand. A hand within land.clear_radius_m − 0.05 m of a resting
+    drone's column now counts as that drone's mocap being stale: no takeoff, the log names the drone; the
+    session starts once the hand has moved off."""
+    rng = np.random.default_rng(6)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    over = START[2] + [-0.10, -0.08, 0.55]                 # 0.13 m off drone 3's column, 0.55 m up
+    t = round(0.04, 6)
+    out = _feed(sup, t, over, START, rng)
+    assert any("drone 2: the hand is over it (0.13 m off its column)" in line for line in out.log)
+    assert not sup.mocap_ok
+    out = sup.handle(Event(EventKind.TAKEOFF_REQUEST), t)
+    assert not out.driver_actions and "mocap is stale" in out.log[0]
+    sup.post(Event(EventKind.PROXIMITY_ENTER), t)
+    for _ in range(25):                                   # a second more: the hand stays, nothing takes off
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, over, START, rng)
+        assert not out.driver_actions and out.state is SwarmState.IDLE
+    logs, took_off_at = [], None
+    for k in range(1, 11):                                # the hand moves off in -x at 1 m/s
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, over + [-0.04 * k, 0.0, 0.0], START, rng)
+        logs += out.log
+        if out.driver_actions:
+            took_off_at = k
+            break
+    assert any("drone 2: the hand moved off its column" in line for line in logs)
+    assert [a.kind for a in out.driver_actions] == [DriverKind.TAKEOFF]
+    # not before the hand was 0.30 m off the column
+    assert np.linalg.norm((over + [-0.04 * took_off_at, 0, 0])[:2] - START[2, :2]) >= 0.30
+    assert np.linalg.norm((over + [-0.04 * (took_off_at - 1), 0, 0])[:2] - START[2, :2]) < 0.30
+
+
 def test_a_frozen_stream_goes_stale_like_a_silent_one():
     """Found by the fault campaign: the hand's stream froze (its last pose kept arriving) while the hand moved
     0.30 m on toward the drones; the approach flew to the old pose, through the real hand (0.023 m). A pose

@@ -294,6 +294,7 @@ class Supervisor:
         self._hand_suspect_since = None         # the hand stream jumped at this time: its poses are held back
         self.gate_log: List[str] = []           # what the gate decided since the last tick (into its log)
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
+        self._under_hand: Dict[int, float] = {}  # resting drone -> how far (m, horizontally) the hand is from it
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
@@ -386,8 +387,9 @@ class Supervisor:
         would fly it to correct an estimate that is wrong. Such a drone's mocap counts as stale (no takeoff)
         until its pose is back where it rests. Small moves (a drone pushed on its pad) are followed."""
         if self.machine.state is not SwarmState.IDLE:
-            self._rest, self._jumped = [None] * self.n, {}
+            self._rest, self._jumped, self._under_hand = [None] * self.n, {}, {}
             return
+        self._watch_hand_over_pads(now_s, out)
         tol = self.params.mocap_ground_jump_m
         for i, d in enumerate(self.drones):
             if d is None or not self._fresh(i, now_s):
@@ -403,6 +405,28 @@ class Supervisor:
                     out.log.append(f"{self.names[i]}: its pose jumped {jump:.2f} m while on the ground (a marker "
                                    f"swap?): no takeoff until it is back where the drone rests")
                 self._jumped[i] = jump
+
+    def _watch_hand_over_pads(self, now_s: float, out: TickResult) -> None:
+        """The high-level commander takes a drone straight up: a hand over a resting drone (within
+        land.clear_radius_m − LAND_WATCH_HYSTERESIS_M of its column, the radius at which the land watch takes a
+        landing drone back) would have it fly up into the fingers. Such a drone's mocap counts as stale (no
+        takeoff; proximity stays armed) until the hand has moved off, as a drone whose pose jumped on the
+        ground. While the hand's stream is suspect, both of its poses count."""
+        p = self.params
+        r = p.land_clear_radius_m - LAND_WATCH_HYSTERESIS_M
+        hand_fresh = self.hand is not None and now_s - self.hand.t_s <= p.mocap_timeout_s
+        hands = self._possible_hands() if (hand_fresh or self._hand_suspect_since is not None) else []
+        hands = [h for h in hands if np.all(np.isfinite(h))]
+        for i, d in enumerate(self.drones):
+            near = (math.inf if d is None or not hands or r <= 0
+                    else min(float(np.linalg.norm(d.position[:2] - h[:2])) for h in hands))
+            if near < r and d.position[2] < min(h[2] for h in hands):
+                if i not in self._under_hand:
+                    out.log.append(f"{self.names[i]}: the hand is over it ({near:.2f} m off its column): no "
+                                   f"takeoff until the hand moves off")
+                self._under_hand[i] = near
+            elif self._under_hand.pop(i, None) is not None:
+                out.log.append(f"{self.names[i]}: the hand moved off its column")
 
     # -- landing clear of the hand ---------------------------------------------------------------------
     def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
@@ -708,16 +732,19 @@ class Supervisor:
         self._fire_pending(now_s, out)
 
         # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events); in IDLE also
-        # a drone whose pose jumped on the ground (no takeoff on it).
+        # a drone whose pose jumped on the ground, or with the hand over it (no takeoff on it).
         self._watch_ground(now_s, out)
         stale = [] if hand_age <= p.mocap_timeout_s else [p.hand_subject]
         stale += [self.names[i] for i in sorted(self.machine.active)
-                  if ages[i] > p.mocap_timeout_s or (i in self._jumped and i not in self.machine.down)]
+                  if ages[i] > p.mocap_timeout_s
+                  or ((i in self._jumped or i in self._under_hand) and i not in self.machine.down)]
         hand_valid = hand_age <= p.mocap_timeout_s
         if stale and self.mocap_ok:
             self.mocap_ok = False
             jumped = [f"{self.names[i]} jumped on the ground" for i in sorted(self._jumped)
                       if self.names[i] in stale]
+            jumped += [f"the hand is over {self.names[i]}" for i in sorted(self._under_hand)
+                       if self.names[i] in stale and i not in self._jumped]
             self._fire(Event(EventKind.MOCAP_STALE, detail="; ".join(["stale: " + ", ".join(stale)] + jumped)),
                        now_s, out)
         elif not stale and not self.mocap_ok:
