@@ -157,6 +157,14 @@ def test_no_takeoff_into_a_hand_over_the_pads():
     assert r["violations"] == []
 
 
+def test_a_drone_lost_in_flight_is_landed_when_its_link_is_back_after_the_session():
+    """Seed 1, 10,000-session campaign: 4131 lost its only flying drone's link in the takeoff; the session
+    counted as landed on that drone's frozen pose, and when its link came back (IDLE) nothing landed it: it
+    hovered on the high-level commander to the end (landing bound). It is landed now."""
+    r = run_session(Scenario.generate(session_seed(1, 4131)))
+    assert r["violations"] == []
+
+
 @pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):

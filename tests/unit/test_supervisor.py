@@ -590,6 +590,40 @@ def test_no_takeoff_while_the_hand_is_over_a_drone_on_the_ground():
     assert np.linalg.norm((over + [-0.04 * (took_off_at - 1), 0, 0])[:2] - START[2, :2]) < 0.30
 
 
+def test_a_drone_lost_in_flight_and_back_after_the_session_ended_is_landed():
+    """Found by the fault campaign (seed 1: 4131): the only drone flying hung its link during the takeoff, so
+    the session landed at once ("no drone left") and counted as landed on that drone's pose, frozen on the
+    ground; its link came back in IDLE, where a link up only lets a drone take part in the next session, and
+    the high-level commander hovered it until the end (no watchdog there). In IDLE, a drone whose link was
+    lost in flight is now landed once its link is back and a fresh pose shows it in the air."""
+    rng = np.random.default_rng(7)
+
+    def run(height_when_back):
+        sup = Supervisor(SwarmParams.from_dict({}, "test"), 1, now_s=0.0)
+        hand, ground = [-0.5, 0.0, 0.7], START[:1]
+        t = 0.04
+        _feed(sup, t, hand, ground, rng)
+        sup.post(Event(EventKind.PROXIMITY_ENTER), t)
+        t = 0.08
+        assert [a.kind for a in _feed(sup, t, hand, ground, rng).driver_actions] == [DriverKind.TAKEOFF]
+        sup.post(Event(EventKind.LINK_LOST, drone=0, detail="cf1: dead"), t + 0.04)
+        actions, states = [], []
+        for k in range(2, 60):
+            t = round(0.04 * (k + 1), 6)
+            if k == 20:
+                sup.post(Event(EventKind.LINK_UP, drone=0, detail="cf1: up again"), t)
+            # the pose stays on the ground (frozen) until the link is back, then shows where the drone is
+            out = _feed(sup, t, hand, ground if k < 20 else START[:1] + [0.0, 0.0, height_when_back], rng)
+            actions += out.driver_actions
+            states.append(out.state)
+        assert SwarmState.IDLE in states[:15]                # the session was over before the link came back
+        return actions
+
+    landed = [a for a in run(0.5) if a.kind == DriverKind.LAND_DRONE]
+    assert len(landed) == 1 and landed[0].drone == 0 and "still in the air (0.50 m)" in landed[0].reason
+    assert not [a for a in run(0.0) if a.kind == DriverKind.LAND_DRONE]   # back on the ground: nothing to do
+
+
 def test_a_frozen_stream_goes_stale_like_a_silent_one():
     """Found by the fault campaign: the hand's stream froze (its last pose kept arriving) while the hand moved
     0.30 m on toward the drones; the approach flew to the old pose, through the real hand (0.023 m). A pose

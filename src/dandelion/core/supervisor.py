@@ -285,6 +285,7 @@ class Supervisor:
         self._clearing = None       # (t0, targets (N, 3), reason) while moving clear of the hand before a land
         self._drone_clearing = {}   # drone -> (t0, target (3,), reason, setpoint (3,)): the same, one drone alone
         self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
+        self._lost_in_flight = set()  # drones whose link was lost while the swarm flew or landed (see tick)
         self._clear_sp = None
         self._rest: List[Optional[np.ndarray]] = [None] * self.n   # IDLE: where each drone rests on the ground
         self._landing: Dict[int, float] = {}    # drone -> when its land went to the high-level commander
@@ -405,6 +406,25 @@ class Supervisor:
                     out.log.append(f"{self.names[i]}: its pose jumped {jump:.2f} m while on the ground (a marker "
                                    f"swap?): no takeoff until it is back where the drone rests")
                 self._jumped[i] = jump
+
+    def _land_lost_drones_back(self, now_s: float, pos: np.ndarray, out: TickResult) -> None:
+        """A drone whose link was lost in flight may still be in the air when the session is over: the
+        high-level commander hovers it (it has no watchdog), and its pose may have said it was down (a frozen
+        stream) when the swarm counted as landed. In IDLE, once its link is back and its fresh pose shows it
+        above land.landed_height_m, it gets its own land; a fresh pose on the ground settles it."""
+        if self.machine.state is not SwarmState.IDLE:
+            if self.machine.state is SwarmState.EMERGENCY:
+                self._lost_in_flight.clear()                     # every motor is stopped (and the stop resent)
+            return
+        for i in sorted(self._lost_in_flight):
+            if i in self._no_link or not self._fresh(i, now_s) or not np.isfinite(pos[i, 2]):
+                continue
+            self._lost_in_flight.discard(i)
+            if pos[i, 2] > self.params.landed_height_m:
+                why = (f"{self.names[i]}: its link was lost in flight and is back, and it is still in the air "
+                       f"({pos[i, 2]:.2f} m): landing it")
+                out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, why, i))
+                out.log.append(why)
 
     def _watch_hand_over_pads(self, now_s: float, out: TickResult) -> None:
         """The high-level commander takes a drone straight up: a hand over a resting drone (within
@@ -588,9 +608,14 @@ class Supervisor:
                 self._drone_v[k - 1] = v
 
     def _fire(self, event: Event, now_s: float, out: TickResult) -> None:
-        if isinstance(event, Event) and event.kind in (EventKind.LINK_LOST, EventKind.LINK_UP):
-            (self._no_link.add if event.kind is EventKind.LINK_LOST else self._no_link.discard)(event.drone)
         before = self.machine.state
+        if isinstance(event, Event) and event.kind in (EventKind.LINK_LOST, EventKind.LINK_UP) \
+                and isinstance(event.drone, int) and 0 <= event.drone < self.n:
+            (self._no_link.add if event.kind is EventKind.LINK_LOST else self._no_link.discard)(event.drone)
+            if event.kind is EventKind.LINK_LOST and (before in FLYING or before is SwarmState.LAND):
+                self._lost_in_flight.add(event.drone)
+            elif event.kind is EventKind.LINK_UP and before is not SwarmState.IDLE:
+                self._lost_in_flight.discard(event.drone)      # the machine lands it (out of the swarm, LAND)
         self.machine, actions = machine_step(self.machine, event, now_s, self.params.machine)
         if self.machine.state is not before:
             out.transitions.append((before, self.machine.state, str(event)))
@@ -730,6 +755,7 @@ class Supervisor:
             out.log.extend(self.gate_log)
             self.gate_log = []
         self._fire_pending(now_s, out)
+        self._land_lost_drones_back(now_s, pos, out)
 
         # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events); in IDLE also
         # a drone whose pose jumped on the ground, or with the hand over it (no takeoff on it).
