@@ -165,6 +165,14 @@ def test_a_drone_lost_in_flight_is_landed_when_its_link_is_back_after_the_sessio
     assert r["violations"] == []
 
 
+def test_the_follow_formation_does_not_hang_from_a_drone_sitting_out():
+    """Seed 1, 10,000-session campaign: 1321 (tree, four drones) had its hub sit the session out on the
+    ground (a hung link); the follow references of the others started from it and dragged them low and
+    sideways, one 0.143 m from the hand. A drone out of the swarm now starts at its formation point."""
+    r = run_session(Scenario.generate(session_seed(1, 1321)))
+    assert r["violations"] == []
+
+
 @pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):

@@ -331,6 +331,22 @@ def test_a_drone_sitting_the_session_out_is_not_taken_off():
         [DriverKind.TAKEOFF]
 
 
+def test_a_drone_sitting_out_does_not_pull_the_follow_formation_toward_the_floor():
+    """Found by the fault campaign (seed 1: 1321): the tree's hub (D2) sat the session out on the ground and
+    the follow controller started its reference where that drone was, on the floor; the others hang from it,
+    so their setpoints were dragged down and sideways at up to 0.4 m/s and a drone, lagging, came 0.143 m
+    from the hand. A drone out of the swarm now starts at its formation point: in the first 2 s of FOLLOW the
+    flying drones stay within 0.2 m of theirs (0.48 m before)."""
+    def sit_out(sup, plant, t):
+        sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), t)
+    log = run_session(topology="tree", faults={"fault": (lambda sup, t: t >= 0.05, sit_out)}, t_max=40.0)
+    follow = np.array([s is SwarmState.FOLLOW for s in log["state"]])
+    assert follow.any() and np.allclose(log["drones"][follow][:, 1], START[1])   # the hub stayed down
+    first = np.argmax(follow)
+    err = np.linalg.norm(log["error"][first:first + int(2.0 / DT)][:, [0, 2]], axis=2)
+    assert err.max() < 0.2, err.max()
+
+
 def _three_on_the_ground():
     sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
     sup.set_hand([-0.5, 0.0, 0.7], 0.0)

@@ -377,7 +377,7 @@ class Supervisor:
             return False, f"unknown or invalid topology {name!r}: {exc}"
         self.follow, self.topology = new, name
         if self.machine.state is SwarmState.FOLLOW and self.hand is not None and all(self.drones):
-            self.follow.reset(now_s, self.hand.position, self._positions())
+            self.follow.reset(now_s, self.hand.position, self._follow_start())
         return True, f"follow controller is now {name}"
 
     # -- a drone's pose on the ground ------------------------------------------------------------------
@@ -668,7 +668,21 @@ class Supervisor:
             self.safety.reset()
         elif k is ActionKind.START_FOLLOW:
             hand = self.hand.position if self.hand is not None else np.full(3, np.nan)
-            self.follow.reset(now_s, hand, self._positions())
+            self.follow.reset(now_s, hand, self._follow_start())
+
+    def _follow_start(self) -> np.ndarray:
+        """Where the follow controller's references start: the drones of the swarm where they are; a drone out
+        of it (sitting the session out on the ground, lost, landing alone) as not there (NaN: the controller
+        starts it at its formation point). Its reference is still a link of the topology (a tree's hub, a
+        ring's neighbour): started where that drone really is, it would pull the others' references toward
+        the floor or wherever it drifts."""
+        pos = self._positions().copy()
+        if self.hand is None:
+            return pos                  # no formation point without a hand: where they are
+        out = np.ones(self.n, bool)
+        out[sorted(self.machine.active)] = False
+        pos[out] = np.nan
+        return pos
 
     def _drone_clear_step(self, now_s, dt, sp, pos, out):
         """Advance the drones moving clear of the hand before landing alone: their rows of the setpoints step
