@@ -173,6 +173,15 @@ def test_the_follow_formation_does_not_hang_from_a_drone_sitting_out():
     assert r["violations"] == []
 
 
+@pytest.mark.parametrize("index", (2958, 7570, 9170))
+def test_a_critical_battery_in_the_proximity_tick_keeps_its_drone_down(index):
+    """Seed 1, 10,000-session campaign: in each, a critical battery arrived in the same tick as proximity and
+    the takeoff went out for every drone before the drop was applied (dropped_relaunched), as in 1851; the
+    Supervisor now fires a tick's drone-health events first."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+
+
 @pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):
