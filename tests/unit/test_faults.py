@@ -139,6 +139,49 @@ def test_seeded_campaign_holds_every_invariant(tmp_path):
     assert s["violating_sessions"] == 0, "\n".join(s["replay"]) + "\n" + (tmp_path / "violations.jsonl").read_text()
 
 
+@pytest.mark.parametrize("index", (1046, 3354))
+def test_a_pair_held_apart_flies_no_feed_forward_into_each_other(index):
+    """Seed 1, 10,000-session campaign: 1046 (no fault) crossed the two inner drones of four in the approach
+    (their formation points swap sides); the safety filter held their setpoints 0.15 m apart, but each one's
+    feed-forward still pointed at the other and the drones met at 0.098 m. 3354: the same in FOLLOW (0.099 m).
+    A pushed pair now keeps no feed-forward into each other (SafetyFilter, docs/safety.md)."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+
+
+def test_no_takeoff_into_a_hand_over_the_pads():
+    """Seed 1, 10,000-session campaign: 2047 ended a session with a reset while the hand moved over a landed
+    drone; the next takeoff flew that drone straight up 0.130 m from the hand. The takeoff now waits for the
+    hand to move off (Supervisor: the hand over a resting drone counts as that drone's mocap stale)."""
+    r = run_session(Scenario.generate(session_seed(1, 2047)))
+    assert r["violations"] == []
+
+
+def test_a_drone_lost_in_flight_is_landed_when_its_link_is_back_after_the_session():
+    """Seed 1, 10,000-session campaign: 4131 lost its only flying drone's link in the takeoff; the session
+    counted as landed on that drone's frozen pose, and when its link came back (IDLE) nothing landed it: it
+    hovered on the high-level commander to the end (landing bound). It is landed now."""
+    r = run_session(Scenario.generate(session_seed(1, 4131)))
+    assert r["violations"] == []
+
+
+def test_the_follow_formation_does_not_hang_from_a_drone_sitting_out():
+    """Seed 1, 10,000-session campaign: 1321 (tree, four drones) had its hub sit the session out on the
+    ground (a hung link); the follow references of the others started from it and dragged them low and
+    sideways, one 0.143 m from the hand. A drone out of the swarm now starts at its formation point."""
+    r = run_session(Scenario.generate(session_seed(1, 1321)))
+    assert r["violations"] == []
+
+
+@pytest.mark.parametrize("index", (2958, 7570, 9170))
+def test_a_critical_battery_in_the_proximity_tick_keeps_its_drone_down(index):
+    """Seed 1, 10,000-session campaign: in each, a critical battery arrived in the same tick as proximity and
+    the takeoff went out for every drone before the drop was applied (dropped_relaunched), as in 1851; the
+    Supervisor now fires a tick's drone-health events first."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+
+
 @pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):

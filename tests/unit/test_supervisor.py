@@ -331,6 +331,22 @@ def test_a_drone_sitting_the_session_out_is_not_taken_off():
         [DriverKind.TAKEOFF]
 
 
+def test_a_drone_sitting_out_does_not_pull_the_follow_formation_toward_the_floor():
+    """Found by the fault campaign (seed 1: 1321): the tree's hub (D2) sat the session out on the ground and
+    the follow controller started its reference where that drone was, on the floor; the others hang from it,
+    so their setpoints were dragged down and sideways at up to 0.4 m/s and a drone, lagging, came 0.143 m
+    from the hand. A drone out of the swarm now starts at its formation point: in the first 2 s of FOLLOW the
+    flying drones stay within 0.2 m of theirs (0.48 m before)."""
+    def sit_out(sup, plant, t):
+        sup.post(Event(EventKind.BATTERY_CRITICAL, drone=1, detail="3.0 V"), t)
+    log = run_session(topology="tree", faults={"fault": (lambda sup, t: t >= 0.05, sit_out)}, t_max=40.0)
+    follow = np.array([s is SwarmState.FOLLOW for s in log["state"]])
+    assert follow.any() and np.allclose(log["drones"][follow][:, 1], START[1])   # the hub stayed down
+    first = np.argmax(follow)
+    err = np.linalg.norm(log["error"][first:first + int(2.0 / DT)][:, [0, 2]], axis=2)
+    assert err.max() < 0.2, err.max()
+
+
 def _three_on_the_ground():
     sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
     sup.set_hand([-0.5, 0.0, 0.7], 0.0)
@@ -553,6 +569,75 @@ def test_no_takeoff_while_a_drone_s_pose_on_the_ground_jumped():
         moved[0, 0] += 0.005 * k
         assert not _feed(sup2, round(0.04 * (k + 1), 6), hand, moved, rng).log
     assert sup2.mocap_ok
+
+
+def test_no_takeoff_while_the_hand_is_over_a_drone_on_the_ground():
+    """Found by the fault campaign (seed 1: 2047): a session ended with the drones landed clear of the hand,
+    the hand then moved over one of them, and the next session's takeoff (the high-level commander, straight
+    up) flew that drone up 0.130 m from the hand. A hand within land.clear_radius_m − 0.05 m of a resting
+    drone's column now counts as that drone's mocap being stale: no takeoff, the log names the drone; the
+    session starts once the hand has moved off."""
+    rng = np.random.default_rng(6)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    over = START[2] + [-0.10, -0.08, 0.55]                 # 0.13 m off drone 3's column, 0.55 m up
+    t = round(0.04, 6)
+    out = _feed(sup, t, over, START, rng)
+    assert any("drone 2: the hand is over it (0.13 m off its column)" in line for line in out.log)
+    assert not sup.mocap_ok
+    out = sup.handle(Event(EventKind.TAKEOFF_REQUEST), t)
+    assert not out.driver_actions and "mocap is stale" in out.log[0]
+    sup.post(Event(EventKind.PROXIMITY_ENTER), t)
+    for _ in range(25):                                   # a second more: the hand stays, nothing takes off
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, over, START, rng)
+        assert not out.driver_actions and out.state is SwarmState.IDLE
+    logs, took_off_at = [], None
+    for k in range(1, 11):                                # the hand moves off in -x at 1 m/s
+        t = round(t + 0.04, 6)
+        out = _feed(sup, t, over + [-0.04 * k, 0.0, 0.0], START, rng)
+        logs += out.log
+        if out.driver_actions:
+            took_off_at = k
+            break
+    assert any("drone 2: the hand moved off its column" in line for line in logs)
+    assert [a.kind for a in out.driver_actions] == [DriverKind.TAKEOFF]
+    # not before the hand was 0.30 m off the column
+    assert np.linalg.norm((over + [-0.04 * took_off_at, 0, 0])[:2] - START[2, :2]) >= 0.30
+    assert np.linalg.norm((over + [-0.04 * (took_off_at - 1), 0, 0])[:2] - START[2, :2]) < 0.30
+
+
+def test_a_drone_lost_in_flight_and_back_after_the_session_ended_is_landed():
+    """Found by the fault campaign (seed 1: 4131): the only drone flying hung its link during the takeoff, so
+    the session landed at once ("no drone left") and counted as landed on that drone's pose, frozen on the
+    ground; its link came back in IDLE, where a link up only lets a drone take part in the next session, and
+    the high-level commander hovered it until the end (no watchdog there). In IDLE, a drone whose link was
+    lost in flight is now landed once its link is back and a fresh pose shows it in the air."""
+    rng = np.random.default_rng(7)
+
+    def run(height_when_back):
+        sup = Supervisor(SwarmParams.from_dict({}, "test"), 1, now_s=0.0)
+        hand, ground = [-0.5, 0.0, 0.7], START[:1]
+        t = 0.04
+        _feed(sup, t, hand, ground, rng)
+        sup.post(Event(EventKind.PROXIMITY_ENTER), t)
+        t = 0.08
+        assert [a.kind for a in _feed(sup, t, hand, ground, rng).driver_actions] == [DriverKind.TAKEOFF]
+        sup.post(Event(EventKind.LINK_LOST, drone=0, detail="cf1: dead"), t + 0.04)
+        actions, states = [], []
+        for k in range(2, 60):
+            t = round(0.04 * (k + 1), 6)
+            if k == 20:
+                sup.post(Event(EventKind.LINK_UP, drone=0, detail="cf1: up again"), t)
+            # the pose stays on the ground (frozen) until the link is back, then shows where the drone is
+            out = _feed(sup, t, hand, ground if k < 20 else START[:1] + [0.0, 0.0, height_when_back], rng)
+            actions += out.driver_actions
+            states.append(out.state)
+        assert SwarmState.IDLE in states[:15]                # the session was over before the link came back
+        return actions
+
+    landed = [a for a in run(0.5) if a.kind == DriverKind.LAND_DRONE]
+    assert len(landed) == 1 and landed[0].drone == 0 and "still in the air (0.50 m)" in landed[0].reason
+    assert not [a for a in run(0.0) if a.kind == DriverKind.LAND_DRONE]   # back on the ground: nothing to do
 
 
 def test_a_frozen_stream_goes_stale_like_a_silent_one():

@@ -285,6 +285,7 @@ class Supervisor:
         self._clearing = None       # (t0, targets (N, 3), reason) while moving clear of the hand before a land
         self._drone_clearing = {}   # drone -> (t0, target (3,), reason, setpoint (3,)): the same, one drone alone
         self._no_link = set()       # drones whose link was reported lost (nothing can be streamed to them)
+        self._lost_in_flight = set()  # drones whose link was lost while the swarm flew or landed (see tick)
         self._clear_sp = None
         self._rest: List[Optional[np.ndarray]] = [None] * self.n   # IDLE: where each drone rests on the ground
         self._landing: Dict[int, float] = {}    # drone -> when its land went to the high-level commander
@@ -294,6 +295,7 @@ class Supervisor:
         self._hand_suspect_since = None         # the hand stream jumped at this time: its poses are held back
         self.gate_log: List[str] = []           # what the gate decided since the last tick (into its log)
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
+        self._under_hand: Dict[int, float] = {}  # resting drone -> how far (m, horizontally) the hand is from it
 
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
@@ -375,7 +377,7 @@ class Supervisor:
             return False, f"unknown or invalid topology {name!r}: {exc}"
         self.follow, self.topology = new, name
         if self.machine.state is SwarmState.FOLLOW and self.hand is not None and all(self.drones):
-            self.follow.reset(now_s, self.hand.position, self._positions())
+            self.follow.reset(now_s, self.hand.position, self._follow_start())
         return True, f"follow controller is now {name}"
 
     # -- a drone's pose on the ground ------------------------------------------------------------------
@@ -386,8 +388,9 @@ class Supervisor:
         would fly it to correct an estimate that is wrong. Such a drone's mocap counts as stale (no takeoff)
         until its pose is back where it rests. Small moves (a drone pushed on its pad) are followed."""
         if self.machine.state is not SwarmState.IDLE:
-            self._rest, self._jumped = [None] * self.n, {}
+            self._rest, self._jumped, self._under_hand = [None] * self.n, {}, {}
             return
+        self._watch_hand_over_pads(now_s, out)
         tol = self.params.mocap_ground_jump_m
         for i, d in enumerate(self.drones):
             if d is None or not self._fresh(i, now_s):
@@ -403,6 +406,47 @@ class Supervisor:
                     out.log.append(f"{self.names[i]}: its pose jumped {jump:.2f} m while on the ground (a marker "
                                    f"swap?): no takeoff until it is back where the drone rests")
                 self._jumped[i] = jump
+
+    def _land_lost_drones_back(self, now_s: float, pos: np.ndarray, out: TickResult) -> None:
+        """A drone whose link was lost in flight may still be in the air when the session is over: the
+        high-level commander hovers it (it has no watchdog), and its pose may have said it was down (a frozen
+        stream) when the swarm counted as landed. In IDLE, once its link is back and its fresh pose shows it
+        above land.landed_height_m, it gets its own land; a fresh pose on the ground settles it."""
+        if self.machine.state is not SwarmState.IDLE:
+            if self.machine.state is SwarmState.EMERGENCY:
+                self._lost_in_flight.clear()                     # every motor is stopped (and the stop resent)
+            return
+        for i in sorted(self._lost_in_flight):
+            if i in self._no_link or not self._fresh(i, now_s) or not np.isfinite(pos[i, 2]):
+                continue
+            self._lost_in_flight.discard(i)
+            if pos[i, 2] > self.params.landed_height_m:
+                why = (f"{self.names[i]}: its link was lost in flight and is back, and it is still in the air "
+                       f"({pos[i, 2]:.2f} m): landing it")
+                out.driver_actions.append(DriverAction(DriverKind.LAND_DRONE, why, i))
+                out.log.append(why)
+
+    def _watch_hand_over_pads(self, now_s: float, out: TickResult) -> None:
+        """The high-level commander takes a drone straight up: a hand over a resting drone (within
+        land.clear_radius_m − LAND_WATCH_HYSTERESIS_M of its column, the radius at which the land watch takes a
+        landing drone back) would have it fly up into the fingers. Such a drone's mocap counts as stale (no
+        takeoff; proximity stays armed) until the hand has moved off, as a drone whose pose jumped on the
+        ground. While the hand's stream is suspect, both of its poses count."""
+        p = self.params
+        r = p.land_clear_radius_m - LAND_WATCH_HYSTERESIS_M
+        hand_fresh = self.hand is not None and now_s - self.hand.t_s <= p.mocap_timeout_s
+        hands = self._possible_hands() if (hand_fresh or self._hand_suspect_since is not None) else []
+        hands = [h for h in hands if np.all(np.isfinite(h))]
+        for i, d in enumerate(self.drones):
+            near = (math.inf if d is None or not hands or r <= 0
+                    else min(float(np.linalg.norm(d.position[:2] - h[:2])) for h in hands))
+            if near < r and d.position[2] < min(h[2] for h in hands):
+                if i not in self._under_hand:
+                    out.log.append(f"{self.names[i]}: the hand is over it ({near:.2f} m off its column): no "
+                                   f"takeoff until the hand moves off")
+                self._under_hand[i] = near
+            elif self._under_hand.pop(i, None) is not None:
+                out.log.append(f"{self.names[i]}: the hand moved off its column")
 
     # -- landing clear of the hand ---------------------------------------------------------------------
     def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
@@ -564,9 +608,14 @@ class Supervisor:
                 self._drone_v[k - 1] = v
 
     def _fire(self, event: Event, now_s: float, out: TickResult) -> None:
-        if isinstance(event, Event) and event.kind in (EventKind.LINK_LOST, EventKind.LINK_UP):
-            (self._no_link.add if event.kind is EventKind.LINK_LOST else self._no_link.discard)(event.drone)
         before = self.machine.state
+        if isinstance(event, Event) and event.kind in (EventKind.LINK_LOST, EventKind.LINK_UP) \
+                and isinstance(event.drone, int) and 0 <= event.drone < self.n:
+            (self._no_link.add if event.kind is EventKind.LINK_LOST else self._no_link.discard)(event.drone)
+            if event.kind is EventKind.LINK_LOST and (before in FLYING or before is SwarmState.LAND):
+                self._lost_in_flight.add(event.drone)
+            elif event.kind is EventKind.LINK_UP and before is not SwarmState.IDLE:
+                self._lost_in_flight.discard(event.drone)      # the machine lands it (out of the swarm, LAND)
         self.machine, actions = machine_step(self.machine, event, now_s, self.params.machine)
         if self.machine.state is not before:
             out.transitions.append((before, self.machine.state, str(event)))
@@ -619,7 +668,21 @@ class Supervisor:
             self.safety.reset()
         elif k is ActionKind.START_FOLLOW:
             hand = self.hand.position if self.hand is not None else np.full(3, np.nan)
-            self.follow.reset(now_s, hand, self._positions())
+            self.follow.reset(now_s, hand, self._follow_start())
+
+    def _follow_start(self) -> np.ndarray:
+        """Where the follow controller's references start: the drones of the swarm where they are; a drone out
+        of it (sitting the session out on the ground, lost, landing alone) as not there (NaN: the controller
+        starts it at its formation point). Its reference is still a link of the topology (a tree's hub, a
+        ring's neighbour): started where that drone really is, it would pull the others' references toward
+        the floor or wherever it drifts."""
+        pos = self._positions().copy()
+        if self.hand is None:
+            return pos                  # no formation point without a hand: where they are
+        out = np.ones(self.n, bool)
+        out[sorted(self.machine.active)] = False
+        pos[out] = np.nan
+        return pos
 
     def _drone_clear_step(self, now_s, dt, sp, pos, out):
         """Advance the drones moving clear of the hand before landing alone: their rows of the setpoints step
@@ -706,18 +769,22 @@ class Supervisor:
             out.log.extend(self.gate_log)
             self.gate_log = []
         self._fire_pending(now_s, out)
+        self._land_lost_drones_back(now_s, pos, out)
 
         # Mocap freshness: the hand and every drone still in the swarm (edge-triggered events); in IDLE also
-        # a drone whose pose jumped on the ground (no takeoff on it).
+        # a drone whose pose jumped on the ground, or with the hand over it (no takeoff on it).
         self._watch_ground(now_s, out)
         stale = [] if hand_age <= p.mocap_timeout_s else [p.hand_subject]
         stale += [self.names[i] for i in sorted(self.machine.active)
-                  if ages[i] > p.mocap_timeout_s or (i in self._jumped and i not in self.machine.down)]
+                  if ages[i] > p.mocap_timeout_s
+                  or ((i in self._jumped or i in self._under_hand) and i not in self.machine.down)]
         hand_valid = hand_age <= p.mocap_timeout_s
         if stale and self.mocap_ok:
             self.mocap_ok = False
             jumped = [f"{self.names[i]} jumped on the ground" for i in sorted(self._jumped)
                       if self.names[i] in stale]
+            jumped += [f"the hand is over {self.names[i]}" for i in sorted(self._under_hand)
+                       if self.names[i] in stale and i not in self._jumped]
             self._fire(Event(EventKind.MOCAP_STALE, detail="; ".join(["stale: " + ", ".join(stale)] + jumped)),
                        now_s, out)
         elif not stale and not self.mocap_ok:
