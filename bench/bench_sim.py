@@ -7,7 +7,10 @@ process's CPU (psutil: process CPU time / wall time, 1.0 = one core), and the UD
 ping (15:0 echo, send to callback, median and p99). Targets: no deadline misses, well under one core.
 Figures and ratios are printed; nothing passes or fails on time.
 
-    python bench/bench_sim.py [--duration 60] [--count 10] [--physics-hz 500]
+    python bench/bench_sim.py [--duration 60] [--count 10] [--physics-hz 500] [--priority normal,elevated]
+
+By default it runs two windows one after the other, each against a fresh sim process: the physics thread at
+normal priority, then elevated as the sim node runs it (SCHED_FIFO 10, else nice -10, where permitted).
 """
 import argparse
 import json
@@ -31,7 +34,7 @@ def serve(args):
     if args.switch_interval_s > 0:
         sys.setswitchinterval(args.switch_interval_s)
     srv = SimServer(args.count, base_port=args.base_port, initial_positions=positions,
-                    physics_hz=args.physics_hz).start()
+                    physics_hz=args.physics_hz, elevate=args.elevate).start()
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -59,7 +62,7 @@ def serve(args):
         "ticks": st.ticks - window.get("ticks0", 0), "misses": st.deadline_misses - window.get("miss0", 0),
         "late_ms": [float(np.percentile(lat, q)) for q in (50, 99, 100)] if lat.size else [0, 0, 0],
         "rx": [srv.link_stats(i)["rx"] for i in srv.ids], "tx": [srv.link_stats(i)["tx"] for i in srv.ids],
-        "collisions": len(srv.collisions), "crashed": int(srv.truth().crashed.sum()),
+        "collisions": len(srv.collisions), "crashed": int(srv.truth().crashed.sum()), "priority": srv.priority,
     }
     with open(args.stats, "w") as f:
         json.dump(out, f)
@@ -75,10 +78,23 @@ def main():
                     help="sys.setswitchinterval in the sim process (0: Python's default 5 ms)")
     ap.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--stats", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--priority", default="normal,elevated",
+                    help="the physics thread's priority, one window each in this run: normal, elevated "
+                         "(SCHED_FIFO 10, else nice -10, as the sim node runs it), or both (default)")
+    ap.add_argument("--elevate", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.serve:
         return serve(args)
+    modes = [m.strip() for m in args.priority.split(",") if m.strip()]
+    if not modes or any(m not in ("normal", "elevated") for m in modes):
+        ap.error(f"--priority: a comma-separated list of normal, elevated; got {args.priority!r}")
+    for m in modes:
+        measure(args, m == "elevated")
+    return 0
 
+
+def measure(args, elevate):
+    """One window against a fresh sim process whose physics thread is elevated or not; prints the figures."""
     import numpy as np
     import psutil
     import tempfile
@@ -91,8 +107,8 @@ def main():
     stats_path = os.path.join(tmp, "stats.json")
     child = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--serve", "--count", str(args.count),
                               "--physics-hz", str(args.physics_hz), "--base-port", str(args.base_port),
-                              "--switch-interval-s", str(args.switch_interval_s),
-                              "--stats", stats_path], stdout=subprocess.PIPE, text=True)
+                              "--switch-interval-s", str(args.switch_interval_s), "--stats", stats_path]
+                             + (["--elevate"] if elevate else []), stdout=subprocess.PIPE, text=True)
     scfs = []
     try:
         uris = json.loads(child.stdout.readline())["uris"]
@@ -172,8 +188,9 @@ def main():
     s = json.load(open(stats_path))
     n = args.count
     cpu = s["cpu_s"] / s["wall_s"] if s["wall_s"] else float("nan")
-    print(f"\nsoftware Crazyflie bench: {n} drones, physics {args.physics_hz:.0f} Hz, window {wall:.1f} s, "
-          f"load per drone 100 Hz setpoints + 100 Hz extpos + 2 log blocks at 100 Hz + 10 Hz ping")
+    print(f"\nsoftware Crazyflie bench: {n} drones, physics {args.physics_hz:.0f} Hz at priority {s['priority']}, "
+          f"window {wall:.1f} s, load per drone 100 Hz setpoints + 100 Hz extpos + 2 log blocks at 100 Hz + "
+          f"10 Hz ping")
     print(f"physics ticks             {s['ticks']}  (expected {args.physics_hz * s['wall_s']:.0f}, "
           f"ratio {s['ticks'] / (args.physics_hz * s['wall_s']):.3f})")
     print(f"deadline misses           {s['misses']}  ({100.0 * s['misses'] / max(1, s['ticks']):.3f} % of ticks; "
@@ -191,7 +208,6 @@ def main():
         print(f"ping round trip (ms)      median {np.median(r):.3f}  p99 {np.percentile(r, 99):.3f}  "
               f"max {r.max():.3f}  ({r.size} pings, cflib send -> cflib callback)")
     print(f"collisions {s['collisions']}, crashed {s['crashed']}; datagrams in {sum(s['rx'])}, out {sum(s['tx'])}")
-    return 0
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ REALTIME_MODULES = {
     "test_driver_health.py", "test_sim_firmware.py", "test_sim_cli.py", "test_transport.py",
     "test_warning_filters.py", "test_venv_isolation.py", "test_sim_memory_cflib.py", "test_sim_params_cflib.py",
     "test_sim_platform_cflib.py", "test_sim_swarm_cflib.py", "test_sim_trajectory_cflib.py",
+    "test_thread_priority.py",
 }
 ROS_MODULES = {"test_rostests.py", "test_node_entry_points.py", "test_swarm_node_config.py",
                "test_square_ros.py", "test_two_sims.py"}

@@ -18,7 +18,6 @@ import heapq
 import itertools
 import logging
 import math
-import os
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -27,6 +26,7 @@ from dataclasses import dataclass, field, replace
 from typing import Callable, Dict, List, Optional, Sequence
 
 from dandelion.haptics.model import FingerOnset, PatternPlan
+from dandelion.thread_priority import elevate_this_thread
 
 log = logging.getLogger("dandelion.haptics")
 
@@ -290,18 +290,12 @@ class Player:
     # -- internals (the lock is held) ------------------------------------------------------------
 
     def _raise_priority(self):
-        """Called in the scheduler thread: on Linux both calls with pid 0 affect this thread only."""
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-            self.priority = "SCHED_FIFO 10"
-            return
-        except (AttributeError, PermissionError, OSError):
-            pass
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, -10)
-            self.priority = "nice -10"
-        except (AttributeError, PermissionError, OSError) as exc:
-            log.info("haptics: scheduler thread keeps normal priority (%s)", exc)
+        """Called in the scheduler thread (dandelion.thread_priority: this thread only)."""
+        got = elevate_this_thread()
+        if got.startswith("normal"):
+            log.info("haptics: scheduler thread keeps %s priority", got)
+        else:
+            self.priority = got
 
     def _loop(self):
         if self._elevate:

@@ -26,6 +26,7 @@ Params (private):
   ~mocap_noise_m     std of the position noise added to the published poses (default 0.001)
   ~frame_id          default "world"
   ~physics_hz        default 500;  ~seed  default 0
+  ~realtime          default true: the physics thread at SCHED_FIFO 10, else nice -10, where permitted
   ~firmware          stock (default: Bitcraze's buzzer deck, sound.* on its 10 ms tick) | dandelion (the paper's
                      modified firmware: vibro.freq / vibro.duty applied at once); launch/sim.launch passes dandelion
   ~vibromotors       motor types (default the package's config/vibromotors.yaml); ~motor_type a name in it
@@ -126,7 +127,8 @@ class SimNode:
                                 physics_hz=float(rospy.get_param("~physics_hz", 500.0)),
                                 seed=int(rospy.get_param("~seed", 0)),
                                 firmware=str(rospy.get_param("~firmware", "stock")),
-                                motor_type=self.motor_type, felt_threshold=self.felt_threshold)
+                                motor_type=self.motor_type, felt_threshold=self.felt_threshold,
+                                elevate=bool(rospy.get_param("~realtime", True)))
         self.rate_hz = float(rospy.get_param("~mocap_rate_hz", 100.0))
         if not (math.isfinite(self.rate_hz) and 0 < self.rate_hz <= 1000):
             raise ValueError(f"~mocap_rate_hz must be in (0, 1000], got {self.rate_hz}")
@@ -156,7 +158,8 @@ class SimNode:
         rospy.set_param("~names", list(names))
         rospy.set_param("~uris", self.server.uris)
         rospy.loginfo(f"sim_crazyflies: vibromotor {self.motor_type.name} ({self.motor_type.part}), felt at "
-                      f"{self.felt_threshold:g} of rated speed")
+                      f"{self.felt_threshold:g} of rated speed; physics {self.server.physics_hz:g} Hz, "
+                      f"priority {self.server.priority}")
         self._threads = [threading.Thread(target=self._mocap_loop, name="sim-mocap", daemon=True),
                          threading.Thread(target=self._edge_loop, name="sim-edges", daemon=True),
                          threading.Thread(target=self._speed_loop, name="sim-vibromotor", daemon=True),

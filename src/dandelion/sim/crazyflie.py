@@ -47,6 +47,8 @@ def main(argv=None) -> int:
                          "vibro.freq/vibro.duty, applied at once (docs/sim.md)")
     ap.add_argument("--status-period", type=float, default=5.0, help="seconds between status lines (0: none)")
     ap.add_argument("--log-level", default="WARNING")
+    ap.add_argument("--normal-priority", action="store_true",
+                    help="leave the physics thread at normal priority (default: SCHED_FIFO 10, else nice -10)")
     a = ap.parse_args(argv)
     logging.basicConfig(level=getattr(logging, a.log_level.upper(), logging.WARNING),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -56,7 +58,7 @@ def main(argv=None) -> int:
         n = len(ids) if ids else a.count
         pos = parse_positions(a.positions, n) if a.positions else None
         srv = SimServer(count, ids=ids, base_port=a.base_port, host=a.host, initial_positions=pos,
-                        physics_hz=a.physics_hz, seed=a.seed, firmware=a.firmware)
+                        physics_hz=a.physics_hz, seed=a.seed, firmware=a.firmware, elevate=not a.normal_priority)
         srv.start()
     except (ValueError, OSError) as exc:
         print(f"sim: {exc}", file=sys.stderr)

@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 from dandelion.core.dynamics import DroneModelParams
+from dandelion.thread_priority import elevate_this_thread
 from . import fault_injection
 from . import protocol as P
 from .firmware import DroneFirmware
@@ -48,7 +49,10 @@ class SimServer:
     firmware: "stock" (Bitcraze's: the vibromotor on the buzzer deck's sound.* params, 10 ms sound tick) or
     "dandelion" (the paper's modified firmware: also vibro.freq / vibro.duty, applied when the write is
     handled; buzzer.py). The class defaults to stock, as a Crazyflie out of the box; sim.launch picks
-    dandelion, what the paper flew.
+    dandelion, what the paper flew. elevate: run the physics thread (only it) at SCHED_FIFO 10, else nice -10,
+    where permitted (dandelion.thread_priority), so that other work on the machine delays its ticks less;
+    `priority` says what it got. Off by default (a test's process shares its cores with its clients); the sim
+    node and `python -m dandelion.sim.crazyflie` turn it on.
     """
 
     def __init__(self, count: int = None, *, ids=None, base_port: int = DEFAULT_BASE_PORT, ports=None,
@@ -58,7 +62,7 @@ class SimServer:
                  collision_distance_m: float = COLLISION_DISTANCE_M, crash_on_collision: bool = True,
                  auto_arm: bool = True, sound_tick_s: float = 0.010, extra_log=(), extra_params=(),
                  firmware: str = "stock", persistent_params_path: str = None, clock=time.monotonic,
-                 motor_type=None, felt_threshold: float = DEFAULT_FELT_THRESHOLD):
+                 motor_type=None, felt_threshold: float = DEFAULT_FELT_THRESHOLD, elevate: bool = False):
         if ids is None:
             if count is None:
                 raise ValueError("SimServer: give count or ids")
@@ -71,6 +75,7 @@ class SimServer:
         if not (math.isfinite(physics_hz) and physics_hz >= 100):
             raise ValueError(f"SimServer: physics_hz must be >= 100, got {physics_hz!r}")
         n = len(ids)
+        self.elevate, self.priority = bool(elevate), "normal"
         self.ids = ids
         self.names = [f"cf{i}" for i in ids]
         if initial_positions is None:
@@ -175,7 +180,10 @@ class SimServer:
                 fw.buzzer.boot_time_s += shift
         self._running = True
         self._physics_thread = threading.Thread(target=self._physics_loop, name="sim-physics", daemon=True)
+        self._elevated = threading.Event()
         self._physics_thread.start()
+        if self.elevate:
+            self._elevated.wait(1.0)           # so that `priority` says what the thread got
         self.io.start()
         return self
 
@@ -196,6 +204,9 @@ class SimServer:
 
     # ------------------------------------------------------------------ the threads' work
     def _physics_loop(self):
+        if self.elevate:     # only this thread: a short tick every period, woken on time (dandelion.thread_priority)
+            self.priority = elevate_this_thread()
+        self._elevated.set()
         run_on_deadline_grid(self.period_s, self.clock, lambda: self._running, self._physics_tick, self.stats)
 
     def _physics_tick(self, due_s, now_s):
