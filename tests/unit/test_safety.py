@@ -157,6 +157,34 @@ def test_property_never_nan_always_inside_geofence_within_limits(pos, vel, acc, 
     assert np.all(np.linalg.norm(out.acceleration, axis=1) <= P.a_max_m_s2 + 1e-9)
 
 
+def test_a_drone_trailing_a_receding_hand_is_braked_on_its_closing_speed_only():
+    """A drone that follows a hand at the hand's own speed does not close on it: the braking takes off the
+    speed at which the hand moves away, so following is left alone, and brakes the rest. A hand moving toward
+    the drone does not loosen the bound (nor does an unknown hand velocity)."""
+    f = SafetyFilter(P)
+    dt = 0.01
+    behind = HAND + [-0.36, 0.0, 0.0]                 # d to the keep-out 0.16 m (less the lead): allow < 0.4 m/s
+    hand_v = np.array([0.64, 0.0, 0.0])               # the square's fastest segment, away from the drone
+
+    def run(v_drone, hand_vel, reset=True):
+        g = SafetyFilter(P) if reset else f
+        raw = sp([behind], vel=[[v_drone, 0.0, 0.0]])
+        g.apply(sp([behind - [v_drone * dt, 0, 0]], vel=[[v_drone, 0.0, 0.0]]), [behind], HAND, dt,
+                hand_vel=hand_vel)
+        out, msgs = g.apply(raw, [behind], HAND, dt, hand_vel=hand_vel)
+        return out.velocity[0, 0], [m for m in msgs if "toward the hand" in m]
+
+    v, msgs = run(0.64, hand_v)
+    assert v == 0.64 and msgs == []                   # following the receding hand: untouched
+    v, msgs = run(0.64, None)
+    assert v < 0.4 and msgs                           # as if the hand stood still: braked
+    v, msgs = run(0.64, -hand_v)
+    assert v < 0.4 and msgs                           # the hand coming at it: braked, never loosened
+    v, msgs = run(1.2, hand_v)
+    assert 0.64 < v < 0.64 + 0.4 and msgs             # closing at 0.56 m/s on a receding hand: braked to
+                                                      # the hand's speed plus the bound
+
+
 def test_a_drone_approaching_the_hand_is_braked_to_stop_outside_its_keep_out():
     """Found by the fault campaign (no fault involved): the approach's setpoint reached the hand's keep-out
     sphere with the drone flying at ~0.4 m/s; held there, the drone went on 0.05 m into it on its own

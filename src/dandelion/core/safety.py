@@ -4,10 +4,10 @@ In order: (1) reject non-finite input — a drone whose position setpoint is NaN
 setpoint, else its current position, else the geofence centre; non-finite velocity/acceleration feed-forward
 becomes zero; (2) speed and acceleration limits: the setpoint moves at most v_max·dt per call, the velocity
 feed-forward is capped at v_max and changes by at most a_max·dt per call, the acceleration feed-forward is
-capped at a_max; (3) separation: near a hand the setpoint's speed toward it (its velocity feed-forward and
-its step since the last one) is held to sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the
-setpoint (the nearer) to the hand's keep-out sphere, so that the drone has room to stop before it rather than
-arrive at it at speed; setpoints closer than min_hand_separation_m to the hand are pushed radially
+capped at a_max; (3) separation: near a hand the setpoint's closing speed on it (its velocity feed-forward and
+its step since the last one, toward the hand, less the hand's own speed away from it) is held to
+sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's
+keep-out sphere, so that the drone has room to stop before it rather than arrive at it at speed; setpoints closer than min_hand_separation_m to the hand are pushed radially
 out, pairs of drones closer than min_drone_separation_m are pushed apart symmetrically (a pushed row or pair
 keeps no feed-forward toward the hand or into each other); (4) the geofence box
 (last, so the output is always inside it). Every intervention is reported as a human-readable string.
@@ -206,12 +206,15 @@ class SafetyFilter:
                 self._note(msgs, "separation", f"drone {j + 1}: {dn[j]:.3f} m from drone {i + 1} (out of the "
                            f"swarm), pushed to {r:.2f} m")
 
-    def _brake_toward_hands(self, pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed=None):
-        """In place: each row's speed toward each hand (its velocity feed-forward, and its step from the last
-        setpoint) at most sqrt(2 hand_brake_m_s2 d), d the distance to the keep-out sphere of the drone or of
-        the setpoint, whichever is nearer (a drone ahead of its setpoint has less room than the setpoint).
-        A bounded row's acceleration feed-forward loses its part toward the hand. Without such a bound a setpoint arrives at the sphere at full approach speed and the drone overshoots into it on its
-        own momentum."""
+    def _brake_toward_hands(self, pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed=None,
+                            hand_vels=None):
+        """In place: each row's closing speed on each hand (its velocity feed-forward, and its step from the
+        last setpoint, toward the hand, less the speed at which the hand moves away from the row: hand_vels
+        (H, 3) m/s, or None for hands taken as still; a hand moving toward the row counts as still) at most
+        sqrt(2 hand_brake_m_s2 d), d the distance to the keep-out sphere of the drone or of the setpoint,
+        whichever is nearer (a drone ahead of its setpoint has less room than the setpoint). A bounded row's
+        acceleration feed-forward loses its part toward the hand. Without such a bound a setpoint arrives at
+        the sphere at full approach speed and the drone overshoots into it on its own momentum."""
         p = self.params
         r, a_b = p.min_hand_separation_m, p.hand_brake_m_s2
         lead = self.brake_lead_m
@@ -225,8 +228,10 @@ class SafetyFilter:
             d = np.maximum(0.0, np.fmin(d_sp, d_dr) - r - lead)
             allow = np.sqrt(2.0 * a_b * d)
             u = off / np.maximum(d_sp, 1e-9)[:, None]
-            v_in = -(vel * u).sum(axis=1)
-            s_in = -((pos - base) * u).sum(axis=1) / dt if stepped else np.zeros(len(pos))
+            # The hand moving away from a row (along −u) gives it that much more speed toward it.
+            recede = np.zeros(len(pos)) if hand_vels is None else np.maximum(0.0, -(u @ hand_vels[k]))
+            v_in = -(vel * u).sum(axis=1) - recede
+            s_in = -((pos - base) * u).sum(axis=1) / dt - recede if stepped else np.zeros(len(pos))
             s_in = np.where(np.isfinite(s_in), s_in, 0.0)
             over = ((v_in > allow * (1 + 1e-9)) | (s_in > allow * (1 + 1e-9))) & (d_sp > 1e-9)
             if fixed is not None:
@@ -262,14 +267,17 @@ class SafetyFilter:
                 what = f"hand {k + 1}" if several else "the hand"
                 self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {what}, pushed out to {r:.2f} m")
 
-    def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None) -> tuple:
+    def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
         separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
         rows that are obstacles, not setpoints (drones out of the swarm, at their measured positions): the
         other rows are pushed out to OBSTACLE_FACTOR × min_drone_separation_m from them, the obstacles do not
-        move; their own rows are not meant to be sent."""
+        move; their own rows are not meant to be sent. hand_vel (3,) m/s, the one hand's measured velocity
+        (None: taken as still): the braking bounds a drone's speed toward the hand less the speed at which
+        the hand moves away from it (a drone trailing a hand that recedes closes on it at the difference);
+        a hand moving toward a drone is not counted, so it never loosens the bound."""
         if fixed is not None and np.any(fixed):
-            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool))
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool), hand_vel)
         if hand_pos is not None and np.size(hand_pos) > 3:
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s)
         if self._all_clear(setpoints, hand_pos, dt_s, drone_pos):
@@ -278,9 +286,9 @@ class SafetyFilter:
             self._last_vel = vel.copy()
             return Setpoints._owned(pos.copy(), vel.copy(), setpoints.acceleration.copy(), setpoints.mode,
                                     setpoints.yaw_deg.copy()), []
-        return self._apply_full(setpoints, drone_pos, hand_pos, dt_s)
+        return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel)
 
-    def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None) -> tuple:
+    def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None) -> tuple:
         """apply() without the all-clear screen: every step of the filter, in order."""
         p = self.params
         msgs = []
@@ -346,7 +354,10 @@ class SafetyFilter:
         if not len(hands):
             self._note(msgs, "hand", "hand position unknown: hand separation not enforced")
         else:
-            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed)
+            hv = None if several or hand_vel is None else np.asarray(hand_vel, float).reshape(1, 3)
+            if hv is not None and not np.all(np.isfinite(hv)):
+                hv = None
+            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed, hv)
             self._keep_off_hands(pos, vel, acc, hands, several, msgs)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are

@@ -841,7 +841,9 @@ class Supervisor:
                 both = [h for h in (hand_pos, self._hand_raw[0]) if np.all(np.isfinite(h))]
                 obstacle_hand = np.array(both) if len(both) > 1 else both[0]
             sp, fixed = self._with_obstacles(sp, pos, active)
-            sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed)
+            one_hand = obstacle_hand is not None and np.size(obstacle_hand) == 3
+            sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed,
+                                               hand_vel=self._hand_v if one_hand else None)
             out.violations = list(violations)
             commanded = np.zeros(n, bool)
             commanded[active] = True

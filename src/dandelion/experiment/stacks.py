@@ -126,7 +126,7 @@ class HeadlessStack(Stack):
             if on_tick is not None:
                 on_tick(t_list[k], ctrl)
             sp = ctrl.step(t_list[k], hand_m, hv, drone_m, dv)
-            sp, _ = safety.apply(sp, drone_m, hand_m, dt)
+            sp, _ = safety.apply(sp, drone_m, hand_m, dt, hand_vel=hv)     # as the swarm node passes it
             if log_sp is not None:
                 log_sp[k] = sp.position
             sp_queue.append(sp)
