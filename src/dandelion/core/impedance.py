@@ -1,12 +1,12 @@
 """The impedance link (docs/control.md "Impedance link": paper eqs. 1–7 with their errors corrected).
 
-Per axis, M Δẍ + D Δẋ + K Δx = F with Δx = x_c − x_d (the drone's reference minus its desired position),
-state s = [Δx, Δẋ], ṡ = A s + B F, A = [[0, 1], [−K/M, −D/M]], B = [0, 1/M]. Discretized exactly by
-zero-order hold: zoh_discretize through one matrix exponential of the augmented matrix [[A, B], [0, 0]]·T
-(equal to scipy.signal.cont2discrete(..., 'zoh')), the reference; zoh_closed_form gives the same matrices
-from a closed form, and is what the links step with (the loop's period changes every tick). The paper's closed forms (eqs. 5–6) are not used: as printed they
-are unstable. The hand enters only through F = force_sign · K_v · v (not through the state's
-velocity slot as in the paper's eq. 4).
+Per axis, M Δẍ + D Δẋ + K Δx = F with Δx = x_c − x_d (the drone's reference minus its desired position), state
+s = [Δx, Δẋ], ṡ = A s + B F, A = [[0, 1], [−K/M, −D/M]], B = [0, 1/M]. Discretized exactly by zero-order hold:
+zoh_discretize through one matrix exponential of the augmented matrix [[A, B], [0, 0]]·T (equal to
+scipy.signal.cont2discrete(..., 'zoh')), the reference; zoh_closed_form gives the same matrices from a closed
+form, and is what the links step with (the loop's period changes every tick). The paper's closed forms
+(eqs. 5–6) are not used: as printed they are unstable. The hand enters only through F = force_sign · K_v · v
+(not through the state's velocity slot as in the paper's eq. 4).
 """
 import math
 

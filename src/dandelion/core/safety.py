@@ -6,11 +6,12 @@ becomes zero; (2) speed and acceleration limits: the setpoint moves at most v_ma
 feed-forward is capped at v_max and changes by at most a_max·dt per call, the acceleration feed-forward is
 capped at a_max; (3) separation: near a hand the setpoint's closing speed on it (its velocity feed-forward and
 its step since the last one, toward the hand, less the hand's own speed away from it) is held to
-sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's
-keep-out sphere, so that the drone has room to stop before it rather than arrive at it at speed; setpoints closer than min_hand_separation_m to the hand are pushed radially
-out, pairs of drones closer than min_drone_separation_m are pushed apart symmetrically (a pushed row or pair
-keeps no feed-forward toward the hand or into each other); (4) the geofence box
-(last, so the output is always inside it). Every intervention is reported as a human-readable string.
+sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's keep-out
+sphere, so that the drone has room to stop before it rather than arrive at it at speed; setpoints closer than
+min_hand_separation_m to the hand are pushed radially out, pairs of drones closer than min_drone_separation_m
+are pushed apart symmetrically (a pushed row or pair keeps no feed-forward toward the hand or into each other);
+(4) the geofence box (last, so the output is always inside it). Every intervention is reported as a
+human-readable string.
 
 The common case — nothing to do — is settled by a screen of a few whole-array operations (``_all_clear``)
 that returns the setpoints unchanged; anything the screen cannot clear, with margins wider than the

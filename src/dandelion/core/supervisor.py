@@ -362,9 +362,8 @@ class Supervisor:
         same tick happened together, and a takeoff decided in it must already leave out a drone whose battery
         went critical or whose link went down. The order within each group is the order they came in.
         drone_events_only: fire the health events and keep the rest queued (a service call fires now)."""
-        is_health = [e.kind in DRONE_EVENTS for e, _ in self._pending]
-        health = [e for (e, _), h in zip(self._pending, is_health) if h]
-        rest = [(e, t) for (e, t), h in zip(self._pending, is_health) if not h]
+        health = [e for e, _ in self._pending if e.kind in DRONE_EVENTS]
+        rest = [(e, t) for e, t in self._pending if e.kind not in DRONE_EVENTS]
         self._pending = rest if drone_events_only else []
         for ev in health + ([] if drone_events_only else [e for e, _ in rest]):
             self._fire(ev, now_s, out)
