@@ -436,16 +436,22 @@ class Supervisor:
         hand_fresh = self.hand is not None and now_s - self.hand.t_s <= p.mocap_timeout_s
         hands = self._possible_hands() if (hand_fresh or self._hand_suspect_since is not None) else []
         hands = [h for h in hands if np.all(np.isfinite(h))]
-        for i, d in enumerate(self.drones):
-            near = (math.inf if d is None or not hands or r <= 0
-                    else min(float(np.linalg.norm(d.position[:2] - h[:2])) for h in hands))
-            if near < r and d.position[2] < min(h[2] for h in hands):
-                if i not in self._under_hand:
-                    out.log.append(f"{self.names[i]}: the hand is over it ({near:.2f} m off its column): no "
-                                   f"takeoff until the hand moves off")
-                self._under_hand[i] = near
-            elif self._under_hand.pop(i, None) is not None:
-                out.log.append(f"{self.names[i]}: the hand moved off its column")
+        if hands and r > 0:            # every drone against every hand at once (this runs every tick)
+            h = np.asarray(hands, float).reshape(-1, 3)
+            pos = self._positions()     # a drone never seen: NaN, so never under the hand
+            off = pos[:, None, :2] - h[None, :, :2]
+            near = np.sqrt((off * off).sum(axis=2)).min(axis=1)
+            under = (near < r) & (pos[:, 2] < h[:, 2].min())
+        else:
+            near, under = np.full(self.n, math.inf), np.zeros(self.n, bool)
+        for i in np.flatnonzero(under):
+            if i not in self._under_hand:
+                out.log.append(f"{self.names[i]}: the hand is over it ({near[i]:.2f} m off its column): no "
+                               f"takeoff until the hand moves off")
+            self._under_hand[int(i)] = float(near[i])
+        for i in [i for i in self._under_hand if not under[i]]:
+            del self._under_hand[i]
+            out.log.append(f"{self.names[i]}: the hand moved off its column")
 
     # -- landing clear of the hand ---------------------------------------------------------------------
     def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
