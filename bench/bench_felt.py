@@ -15,7 +15,9 @@ Per contact and finger: onset error = felt onset - (visual contact + the pattern
 direction error = (felt onset - the pattern's first felt onset) - designed onset difference; offset = END sent ->
 felt stop, for motors felt when END was sent (END goes out 50 ms before the last finger's pulse ends).
 Goals (printed as ratios): predicted onset in [-15, +50] ms for 99 %; unpredicted onset p99 <= the motor's own
-rise time to 50 % + 10 ms; offset p99 <= 50 ms; direction errors within 10 ms.
+rise time to 50 % + 10 ms (against the rated-voltage rise, and per texture against the motor model's own rise
+under that texture's drive: its 100 Hz switching never gives the motor the full voltage for long); offset p99
+<= 50 ms; direction errors within 10 ms.
 Never fails on time: prints figures. Run under `source .ws/devel/setup.bash`.
 
 Usage: python bench/bench_felt.py [--contacts N] [--only plain,kick,predicted,pred-nokick] [--ahead 0.2]
@@ -35,9 +37,11 @@ sys.path.insert(0, HERE)
 from bench_haptics import (cpu_line, cpu_times, leave_ros, load_line, node_starter, start_roscore,  # noqa: E402
                            stop_stack, write_crazyflies_yaml)
 from dandelion.haptics import PATTERN_NAMES, Pattern, load_config, plan_pattern  # noqa: E402
-from dandelion.sim.vibromotor import load_vibromotors  # noqa: E402
+from dandelion.sim.vibromotor import load_vibromotors, square_wave_response  # noqa: E402
 from dandelion.testing.processes import exit_on_sigterm  # noqa: E402
 
+_TEX = load_config(os.path.join(ROOT, "config", "haptics.yaml")).textures
+TEXTURES = {t.value[0].upper(): (f"{t.value} {p.freq_hz:g} Hz", p.freq_hz) for t, p in _TEX.items()}   # S, E, R
 RUNS = {"plain": (0, 0, False), "kick": (40, 40, False), "predicted": (40, 40, True), "pred-nokick": (0, 0, True)}
 DRONES = ("cf1", "cf2", "cf3")
 FINGERS = ("index", "middle", "ring")
@@ -191,7 +195,7 @@ def main(argv=None):
             raise SystemExit(f"unknown run {label!r} (known: {', '.join(RUNS)})")
         kick, brake, predict = RUNS[label]
         onset, direction, offset = run(label, kick, brake, predict, a.contacts, a.ahead)
-        for tex, name in (("S", "soft 3.3 Hz"), ("E", "elastic 8 Hz"), ("R", "rigid 100 Hz")):
+        for tex, (name, _) in TEXTURES.items():
             if not onset[tex]:
                 print(f"    {name:14s} onset: nothing felt")
                 continue
@@ -208,6 +212,20 @@ def main(argv=None):
                 p99 = quantiles(allon)[2] * 1e3
                 target = rise_ms[kick] + 10
                 print(f"    goal: onset p99 {p99:.1f} ms vs rise-to-50 % + 10 = {target:.1f} ms (ratio {p99 / target:.2f})")
+                # The motor's own rise under each texture's drive (its switching, and the kick if any): the 100 Hz
+                # square wave never gives the motor the full voltage for long, so its own rise is far slower.
+                ratios = []
+                for tex, (name, freq_hz) in TEXTURES.items():
+                    if not onset[tex]:
+                        continue
+                    own = square_wave_response(motor, freq_hz, 0.5, duration_s=0.6, kick_s=kick / 1e3)["felt_onset_s"]
+                    own_ms = own * 1e3
+                    tp99 = quantiles(onset[tex])[2] * 1e3
+                    ratios.append(tp99 / (own_ms + 10))
+                    print(f"    goal ({name}): onset p99 {tp99:.1f} ms vs the motor's own rise under this drive "
+                          f"{own_ms:.1f} + 10 ms (ratio {ratios[-1]:.2f})")
+                if ratios:
+                    print(f"    goal per texture: worst ratio {max(ratios):.2f}")
         if direction:
             ab = [abs(x) for x in direction]
             print(f"    direction error |felt spacing - design|: median {quantiles(ab)[1] * 1e3:.1f} ms, "
