@@ -7,8 +7,9 @@ node, the haptics node, the Unity bridge and the scripted hand (script `hold`: t
 drones follow). Once the swarm reports FOLLOW it measures, over --seconds:
   (a) mocap -> setpoint, in two legs, since the sim node keeps no per-datagram times:
       ROS leg (whole stack): the hand sample's stamp (/vicon/hand/hand) -> the first /cf<i>/cmd_full_state
-      stamped at or after it, received by this process (as the crazyflie node receives it; includes the
-      swarm loop's phase, up to one 10 ms tick);
+      stamped at or after it, received by this process (as the crazyflie node receives it); run once per
+      --loop-trigger side by side: with the loop on the timer it includes the loop's phase (up to one 10 ms
+      tick), on the hand the tick starts when the sample arrives;
       driver leg at the same N and radios: bench_driver.ros_latency (cmd_full_state published -> setpoint
       datagram read by a recording software Crazyflie), run after the stack is stopped;
       their p99s added = the bound reported against the target. Superseded: commands this process saw
@@ -22,7 +23,7 @@ drones follow). Once the swarm reports FOLLOW it measures, over --seconds:
 Prints a table with each figure and its ratio to its target, writes --json and plots figure vs N (--plot).
 
 Usage (after `source .ws/devel/setup.bash`):
-  python bench/bench_scale.py [--n 3,6,10,20] [--seconds 30] [--state-s 600] [--quick]
+  python bench/bench_scale.py [--n 3,6,10,20] [--seconds 30] [--state-s 600] [--quick] [--loop-trigger hand,timer]
   --quick: --seconds 10 --state-s 15 --driver-s 3 (a smoke of a few minutes)
   --from-json docs/scaling.json [--plot docs/scaling.png]: the table (and plot) of an earlier run
 """
@@ -162,7 +163,7 @@ def wait_for(cond, timeout_s, what, log):
         time.sleep(0.2)
 
 
-def stack_case(master, n, seconds, state_s, tmp, follow_timeout_s=90.0):
+def stack_case(master, n, seconds, state_s, tmp, trigger="hand", follow_timeout_s=90.0):
     import rospy
     from geometry_msgs.msg import TransformStamped
     from std_srvs.srv import Trigger
@@ -173,11 +174,12 @@ def stack_case(master, n, seconds, state_s, tmp, follow_timeout_s=90.0):
     path, origin = config_for(n, tmp)
     cfg = load_crazyflies(path)
     n_radios = len(cfg.radios)
-    log = os.path.join(master.logdir, f"stack{n}.out")
+    log = os.path.join(master.logdir, f"stack{n}_{trigger}.out")
     before = set(rospy.get_param_names())
     launch = subprocess.Popen(
         ["roslaunch", "dandelion", "sim.launch", f"crazyflies_yaml:={path}", f"n_radios:={n_radios}",
-         "bridge_port:=0", "base_port:=0", "bag:=false", "script:=hold", "headless:=true"],
+         "bridge_port:=0", "base_port:=0", "bag:=false", "script:=hold", "headless:=true",
+         f"loop_trigger:={trigger}"],
         env=master.env, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
     subs = []
     try:
@@ -245,7 +247,8 @@ def stack_case(master, n, seconds, state_s, tmp, follow_timeout_s=90.0):
                 lat.append((cmds[i][j][1] - h) * 1e3)
     published = sum(len(v) for v in cmds.values())
     wall = t1 - t0
-    return {"n": n, "config": origin, "n_radios": n_radios, "seconds": wall, "reached_follow": reached,
+    return {"n": n, "loop_trigger": trigger, "config": origin, "n_radios": n_radios, "seconds": wall,
+            "reached_follow": reached,
             "state_at_end": followed,
             "loadavg": load, "hand_samples": len(hand),
             "ros_leg_ms": {"p50": pct(lat, 50), "p99": pct(lat, 99), "count": len(lat)},
@@ -277,11 +280,11 @@ def tick_p99_ms(n):
 def table(results):
     rows = []
     for r in results:
-        n = r["n"]
-        tgt = latency_target_ms(n)
+        n = f"{r['n']} ({r.get('loop_trigger', 'timer')})"
+        tgt = latency_target_ms(r["n"])
         bound = r["ros_leg_ms"]["p99"] + r["driver_leg_ms"]["p99"]
         cpu = r["cpu_cores"]
-        sim_target = SIM_CPU_TARGET * n / 10.0
+        sim_target = SIM_CPU_TARGET * r["n"] / 10.0
         rows += [
             (n, "mocap -> cmd_full_state (whole stack) p50/p99 ms",
              f"{r['ros_leg_ms']['p50']:.2f} / {r['ros_leg_ms']['p99']:.2f}", ""),
@@ -319,10 +322,17 @@ def plot(results, path):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    triggers = list(dict.fromkeys(r.get("loop_trigger", "timer") for r in results))
+    every = results
+    results = [r for r in every if r.get("loop_trigger", "timer") == triggers[0]]
     ns = [r["n"] for r in results]
     fig, ax = plt.subplots(2, 2, figsize=(10, 7))
     a = ax[0][0]
-    a.plot(ns, [r["ros_leg_ms"]["p99"] for r in results], "o-", label="mocap -> cmd (stack)")
+    for t in triggers[1:]:
+        other = [r for r in every if r.get("loop_trigger", "timer") == t]
+        a.plot([r["n"] for r in other], [r["ros_leg_ms"]["p99"] for r in other], "x:",
+               label=f"mocap -> cmd (stack), loop on the {t}")
+    a.plot(ns, [r["ros_leg_ms"]["p99"] for r in results], "o-", label=f"mocap -> cmd (stack), loop on the {triggers[0]}")
     a.plot(ns, [r["driver_leg_ms"]["p99"] for r in results], "s-", label="cmd -> datagram (driver)")
     a.plot(ns, [r["ros_leg_ms"]["p99"] + r["driver_leg_ms"]["p99"] for r in results], "^-", label="sum")
     a.plot(ns, [latency_target_ms(n) for n in ns], "k--", label="target")
@@ -371,6 +381,9 @@ def main(argv=None):
     ap.add_argument("--state-s", type=float, default=600.0, help="how long the two bridge clients listen")
     ap.add_argument("--driver-s", type=float, default=10.0, help="driver leg (bench_driver.ros_latency) seconds")
     ap.add_argument("--quick", action="store_true", help="--seconds 10 --state-s 15 --driver-s 3")
+    ap.add_argument("--loop-trigger", default="hand,timer",
+                    help="the swarm loop's trigger(s), side by side per N: hand (a tick on each hand sample, the "
+                         "default) and/or timer (a tick every period, the paper's loop)")
     ap.add_argument("--json", default=os.path.join(tempfile.gettempdir(), "dandelion_scale.json"))
     ap.add_argument("--plot", default="", help="PNG path for the figure-vs-N plot (docs/scaling.png)")
     ap.add_argument("--from-json", default="", help="print the table (and --plot) of an earlier run's JSON")
@@ -385,6 +398,10 @@ def main(argv=None):
     if a.quick:
         a.seconds, a.state_s, a.driver_s = 10.0, 15.0, 3.0
     ns = [int(x) for x in a.n.split(",") if x.strip()]
+    triggers = [t.strip() for t in a.loop_trigger.split(",") if t.strip()]
+    for t in triggers:
+        if t not in ("hand", "timer"):
+            raise SystemExit(f"--loop-trigger: unknown trigger {t!r} (hand, timer)")
     print(f"scaling: N = {ns}, window {a.seconds:.0f} s, state clients {max(a.state_s, a.seconds):.0f} s, driver "
           f"leg {a.driver_s:.0f} s; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}", flush=True)
     tmp = tempfile.mkdtemp(prefix="bench-scale-")
@@ -392,13 +409,21 @@ def main(argv=None):
     results = []
     try:
         for n in ns:
-            r = stack_case(master, n, a.seconds, a.state_s, tmp)
-            r["driver_leg_ms"] = driver_leg(master, n, r["n_radios"], a.driver_s)
-            r["tick_p99_ms"], r["tick_p50_ms"] = tick_p99_ms(n)
-            print(f"  N={n}: done ({r['n_radios']} radios, reached FOLLOW {r['reached_follow']}, state at the "
-                  f"end {r['state_at_end']}, load "
-                  f"{r['loadavg'][1]:.1f})", flush=True)
-            results.append(r)
+            per_n = []
+            for trigger in triggers:
+                r = stack_case(master, n, a.seconds, a.state_s, tmp, trigger)
+                print(f"  N={n}, loop on the {trigger}: stack leg p50/p99 {r['ros_leg_ms']['p50']:.2f} / "
+                      f"{r['ros_leg_ms']['p99']:.2f} ms ({r['n_radios']} radios, reached FOLLOW "
+                      f"{r['reached_follow']}, state at the end {r['state_at_end']}, load {r['loadavg'][1]:.1f})",
+                      flush=True)
+                per_n.append(r)
+            leg = driver_leg(master, n, per_n[0]["n_radios"], a.driver_s)     # the same for every trigger
+            tick = tick_p99_ms(n)
+            for r in per_n:
+                r["driver_leg_ms"] = leg
+                r["tick_p99_ms"], r["tick_p50_ms"] = tick
+            print(f"  N={n}: driver leg p99 {leg['p99']:.2f} ms", flush=True)
+            results += per_n
     finally:
         master.close()
     table(results)

@@ -100,6 +100,9 @@ follow:
   # the drones follow within ~2 cm while the links (M, D, K) still answer every push as the paper's do.
   # paper: the paper's links alone (0.6 s of lag per link). The launch files' tracking arg overrides it.
   tracking: feedforward
+  # hand: a tick as soon as the hand's new sample is in (within 0.8-1.25 periods; a stale hand: on the clock);
+  # timer: a tick every period (the paper's loop; a sample waits up to a period). docs/control.md "The loop"
+  loop_trigger: hand
   predict_s: 0.0            # hand prediction (s) over the pipeline delay; measured no gain (docs/control.md)
 
 graphs: {}                  # more topologies: name: [[H, D1], [D1, D2], ...]

@@ -11,6 +11,7 @@
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
+  <arg name="loop_trigger" default="hand" doc="hand (a control tick as soon as the hand's sample is in) | timer (a tick every period, the paper's loop)"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
   <arg name="mocap" default="vicon_bridge" doc="vicon_bridge (external, run it yourself) | vicon | optitrack | qualisys | vrpn | mock: the mocap node on libmotioncapture"/>
   <arg name="mocap_host" default="localhost" doc="host (or host:port) of the motion-capture server, for mocap:=vicon etc."/>
@@ -65,6 +66,7 @@
     <arg name="topology" value="$(arg topology)"/>
     <arg name="setpoint_mode" value="$(arg setpoint_mode)"/>
     <arg name="tracking" value="$(arg tracking)"/>
+    <arg name="loop_trigger" value="$(arg loop_trigger)"/>
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
     <!-- the default hand's file means the same as none: only another one is passed -->

@@ -13,6 +13,7 @@
   <arg name="topology" default="star" doc="follow controller: star | ring | tree | apf | rigid | a graph in swarm.yaml"/>
   <arg name="setpoint_mode" default="full_state" doc="position | full_state"/>
   <arg name="tracking" default="feedforward" doc="feedforward (the links' response to the hand added back: centimetre following) | paper (the paper's links alone) | steady"/>
+  <arg name="loop_trigger" default="hand" doc="hand (a control tick as soon as the hand's sample is in) | timer (a tick every period, the paper's loop)"/>
   <arg name="swarm_yaml" default="$(find dandelion)/config/swarm.yaml"/>
   <arg name="script" default="$(eval 'two_hands' if int(hands) == 2 else 'demo')"
        doc="session script: short | demo | patterns (all 12 contacts) | hand_dropout | square | circle | hold | two_hands (hands:=2: each hand alone, both at once, one leaves; the default then)"/>
@@ -56,6 +57,7 @@
     <arg name="topology" value="$(arg topology)"/>
     <arg name="setpoint_mode" value="$(arg setpoint_mode)"/>
     <arg name="tracking" value="$(arg tracking)"/>
+    <arg name="loop_trigger" value="$(arg loop_trigger)"/>
     <arg name="crazyflies_yaml" value="$(arg crazyflies_yaml)"/>
     <arg name="swarm_yaml" value="$(arg swarm_yaml)"/>
     <arg name="mocap_timeout_s" value="$(arg mocap_timeout_s)"/>

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, fields, replace
 
 from dandelion.config import ConfigError, number, unknown_keys, vector3
 from dandelion.core.setpoint import SetpointMode
+from dandelion.core.tick_schedule import parse_trigger
 
 SECTIONS = ("impedance", "apf", "safety", "formation", "graphs", "follow")
 
@@ -150,6 +151,13 @@ class FormationParams:
         return _section(cls, source, section, d)
 
 
+def _loop_trigger(source, key, v):
+    try:
+        return parse_trigger(v)
+    except ValueError as exc:
+        raise ConfigError(source, key, str(exc)) from None
+
+
 @dataclass(frozen=True)
 class FollowParams:
     """How the follow controllers run. setpoint_mode: position | full_state (full state goes beyond the paper).
@@ -159,13 +167,16 @@ class FollowParams:
     tracking: paper (the links alone: each lags K_v/K), steady (the links' steady lag added back to the
     reference) or feedforward (the links' whole response to the hand's motion added back; docs/control.md).
     predict_s: outside paper mode, the hand is predicted this far ahead (its estimated velocity and
-    acceleration) to make up for the pipeline's delay."""
+    acceleration) to make up for the pipeline's delay.
+    loop_trigger: timer (a tick every period, the paper's loop) or hand (a tick as soon as every live hand has
+    a new sample, within 0.8-1.25 periods; dandelion.core.tick_schedule)."""
     setpoint_mode: SetpointMode = _param(SetpointMode.POSITION, _setpoint_mode)
     velocity_window_s: float = _param(0.1, positive=True)
     hand_accel_tau_s: float = _param(0.1, positive=True)
     loop_rate_hz: float = _param(100.0, positive=True)
     tracking: str = _param("paper", _tracking)
     predict_s: float = _param(0.0, nonneg=True, hi=0.5)
+    loop_trigger: str = _param("timer", _loop_trigger)
 
     @classmethod
     def from_dict(cls, d, source="swarm.yaml", section="follow"):

@@ -21,7 +21,10 @@ swarm is landed first. Parameters: config/swarm.yaml loaded into ~ (validated on
 with the file and key named), plus ~crazyflies_yaml, ~n_drones and ~hands_yaml (config/hands.yaml; "" = one
 hand, the vicon subject swarm.yaml's hand_subject).
 
-The loop runs on rospy time (a Rate), so it follows /clock under use_sim_time.
+The loop (follow.loop_trigger): `timer` ticks every period on rospy time (a Rate, so it follows /clock under
+use_sim_time); `hand` (the default in config/swarm.yaml) ticks as soon as every live hand has a new sample,
+within 0.8-1.25 periods (dandelion.core.tick_schedule), so a hand sample does not wait up to a period for the
+next tick. Under use_sim_time the node runs `timer`, and says so.
 """
 import math
 import os
@@ -41,6 +44,7 @@ from dandelion.core.setpoint import SetpointMode
 from dandelion.core.hands_supervisor import HandsSupervisor, parse_hand_sections
 from dandelion.core.state_machine import FLYING, Event, EventKind, SwarmState
 from dandelion.core.supervisor import DriverKind, SwarmParams
+from dandelion.core.tick_schedule import TickSchedule
 from dandelion.drivers.base import LINK_DOWN
 from dandelion.hands import DEFAULT_HAND, Hands, HandSpec, check_drones, load_hands
 from dandelion.msg import Contact, DroneCommand, DroneHealth, DroneState, HandState, \
@@ -97,6 +101,13 @@ class SwarmNode:
         self.last_out = None
         self._driver_q = queue.Queue()
         self._closing = False
+        trigger = self.params.control.follow.loop_trigger
+        if trigger == "hand" and rospy.get_param("/use_sim_time", False):
+            rospy.logwarn("swarm: follow.loop_trigger hand needs the wall clock; under use_sim_time the loop "
+                          "ticks on the timer")
+            trigger = "timer"
+        self.schedule = TickSchedule(self.params.rate_hz, trigger)
+        self._tick_cv = threading.Condition()
 
         self.cmd_pubs = [rospy.Publisher(contract.drone_cmd_topic(c.id), DroneCommand, queue_size=1, tcp_nodelay=True)
                          for c in self.drones]
@@ -135,9 +146,10 @@ class SwarmNode:
         self._driver_thread.start()
         rospy.on_shutdown(self.shutdown)
         follow = self.params.control.follow
-        rospy.loginfo("swarm: %d drones (%s), topology %s, %.0f Hz, setpoints %s, tracking %s; state %s", n,
-                      ", ".join(f"{c.name}:{c.finger}" for c in self.drones), self.sup.topology,
-                      self.params.rate_hz, follow.setpoint_mode.value, follow.tracking, self.sup.machine.state.value)
+        rospy.loginfo("swarm: %d drones (%s), topology %s, %.0f Hz on the %s, setpoints %s, tracking %s; state %s",
+                      n, ", ".join(f"{c.name}:{c.finger}" for c in self.drones), self.sup.topology,
+                      self.params.rate_hz, "hand's samples" if trigger == "hand" else "timer",
+                      follow.setpoint_mode.value, follow.tracking, self.sup.machine.state.value)
         if self.multi:
             for h in self.hands.names:
                 sup = self.sup.sessions.get(h)
@@ -188,8 +200,12 @@ class SwarmNode:
     def on_hand(self, msg, hand):
         p = self._pose(msg, self.hand_topics[hand][0])
         if p is not None:
+            now = rospy.get_time()
             with self.lock:
-                self.sup.set_hand(hand, p, rospy.get_time())
+                self.sup.set_hand(hand, p, now)
+            with self._tick_cv:
+                self.schedule.sample(hand, now)
+                self._tick_cv.notify()
 
     def on_drone(self, msg, i):
         p = self._pose(msg, contract.vicon_topic(self.names[i]))
@@ -375,11 +391,16 @@ class SwarmNode:
 
     # ---- the loop --------------------------------------------------------------------------------------
     def spin(self):
-        rate = rospy.Rate(self.params.rate_hz)
+        timer = self.schedule.trigger == "timer"
+        rate = rospy.Rate(self.params.rate_hz) if timer else None
         marker_every = max(1, int(round(self.params.rate_hz / self.params.markers["rate_hz"])))
         k = 0
+        last = -math.inf
         while not rospy.is_shutdown():
             now = rospy.get_time()
+            with self._tick_cv:
+                self.schedule.started(last, now)
+            last = now
             try:
                 self.watch_proximity_source()
                 with self.lock:
@@ -403,9 +424,22 @@ class SwarmNode:
                     self.sup.post(Event(EventKind.LAND_REQUEST, detail="tick failed"), now)
             k += 1
             try:
-                rate.sleep()
+                if timer:
+                    rate.sleep()
+                else:
+                    self._wait_for_tick(last)
             except rospy.ROSInterruptException:
                 break
+
+    def _wait_for_tick(self, last):
+        """Until the schedule says the next tick is due: woken by each hand sample, else at the due time."""
+        with self._tick_cv:
+            while not rospy.is_shutdown():
+                now = rospy.get_time()
+                due = self.schedule.due(last, now)
+                if now >= due:
+                    return
+                self._tick_cv.wait(min(due - now, 0.05))
 
     def _publish_setpoints(self, out):
         sp = out.setpoints
