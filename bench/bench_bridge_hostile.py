@@ -2,7 +2,9 @@
 
   1. flood: one client publishes as fast as it can; meanwhile a bystander's 100 Hz subscription (gaps
      between arrivals: max, p99; messages lost) and a third client's ping-pong round trip (p50, p99) are
-     measured, and the same without the flood
+     measured, and the same without the flood; the flooder as a process of its own (dandelion.testing.
+     hostile_client, as a second lab client would be) and, side by side, as a coroutine on the measuring
+     process's own event loop (its round trips then also wait for the flooding coroutine)
   2. stalled reader: a client subscribed to a 100 Hz stream of --stall-kb KB messages never reads; the time
      until the bridge drops it (stalled_client_timeout_s) and its outbox counters from the bridge's log
   3. vanished client: a client with a publisher, a subscription and a service is SIGSTOPped; the time until
@@ -48,9 +50,6 @@ def ros_node(big_kb):
     big = rospy.Publisher("/hb/big", String, queue_size=100)
     pong = rospy.Publisher("/hb/pong", String, queue_size=100, tcp_nodelay=True)
     rospy.Subscriber("/hb/ping", String, pong.publish, queue_size=100, tcp_nodelay=True)
-    flood_n = [0]
-    rospy.Subscriber("/hb/flood", String, lambda m: flood_n.__setitem__(0, flood_n[0] + 1), queue_size=10000)
-    rospy.Service("/hb/flood_count", Trigger, lambda r: TriggerResponse(True, str(flood_n[0])))
     pad = "b" * (big_kb * 1000)
 
     def stream():
@@ -62,6 +61,21 @@ def ros_node(big_kb):
             time.sleep(max(0.0, t0 + k * 0.01 - time.monotonic()))   # 100 Hz on a fixed grid
     threading.Thread(target=stream, daemon=True).start()
     print("node ready", flush=True)
+    rospy.spin()
+
+
+def flood_sink():
+    """What the floods publish is received here, in a process of its own: the echo node above, whose pong is
+    the round trip measured, must not spend its core deserializing the flood."""
+    import rospy
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger, TriggerResponse
+    rospy.init_node("bench_hostile_sink")
+    flood_n = [0]
+    for topic in ("/hb/flood", "/hostile/flood/out"):     # the in-loop flood's topic, the flood process's
+        rospy.Subscriber(topic, String, lambda m: flood_n.__setitem__(0, flood_n[0] + 1), queue_size=10000)
+    rospy.Service("/hb/flood_count", Trigger, lambda r: TriggerResponse(True, str(flood_n[0])))
+    print("sink ready", flush=True)
     rospy.spin()
 
 
@@ -204,9 +218,23 @@ async def serve_phase(url, seconds, pings, during=None):
 
 
 # ---------------------------------------------------------------------------- the phases
-def phase_flood(bridge, args):
+def phase_flood(bridge, procs, args):
+    """Idle, then two floods side by side: from a client process of its own (a real second client: the
+    measuring process's loop is not the flooder's), and from a coroutine on this process's own loop (the
+    measuring client then shares its loop with the flood, so its round trips carry that too)."""
+    def flooded():
+        return int(call_trigger("/hb/flood_count").message)
+
     async def main():
         base = await serve_phase(bridge.url, args.phase_s, 200)
+        p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(bridge.port), "--mode",
+                            "flood", "--tag", "flood", "--count", str(10 ** 9)], "ready")
+        try:
+            n0, t0 = flooded(), time.monotonic()
+            apart = await serve_phase(bridge.url, args.phase_s, 200)
+            apart["flood_delivered_hz"] = (flooded() - n0) / (time.monotonic() - t0)
+        finally:
+            procs.stop(p)
         sent = [0]
 
         async def flood():
@@ -226,8 +254,15 @@ def phase_flood(bridge, args):
         load = await serve_phase(bridge.url, args.phase_s, 200, flood)
         load["flood_sent"] = sent[0]
         load["flood_sent_hz"] = sent[0] / (time.monotonic() - t0)
-        return {"idle": base, "flood": load}
+        return {"idle": base, "flood from its own process": apart, "flood on the measuring loop": load}
     return asyncio.run(main())
+
+
+def call_trigger(name):
+    import rospy
+    from std_srvs.srv import Trigger
+    rospy.wait_for_service(name, 10)
+    return rospy.ServiceProxy(name, Trigger)()
 
 
 def phase_stall(bridge, procs, args):
@@ -343,9 +378,13 @@ def main():
     ap.add_argument("--stall-kb", type=int, default=10, help="size of the 100 Hz stream the stalled client gets")
     ap.add_argument("--only", default="flood,stall,vanish,cpu,soak")
     ap.add_argument("--ros-node", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--flood-sink", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.ros_node is not None:
         ros_node(args.ros_node)
+        return 0
+    if args.flood_sink:
+        flood_sink()
         return 0
     phases = args.only.split(",")
     from dandelion.testing.roscore import private_roscore
@@ -353,13 +392,15 @@ def main():
     with private_roscore():
         try:
             procs.start([sys.executable, os.path.abspath(__file__), "--ros-node", str(args.stall_kb)], "node ready")
+            if "flood" in phases or "cpu" in phases:
+                procs.start([sys.executable, os.path.abspath(__file__), "--flood-sink"], "sink ready")
             common = ["--ping-interval-s", str(args.ping_interval_s),
                       "--stalled-client-timeout-s", str(args.stalled_client_timeout_s)]
             b = Bridge(procs, "bridge_auto", *common)
             print(f"bridge (cpu_affinity auto) on CPUs {sorted(os.sched_getaffinity(b.proc.pid))}; machine "
                   f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}", flush=True)
             if "flood" in phases:
-                show("flood (cpu_affinity auto)", phase_flood(b, args))
+                show("flood (cpu_affinity auto)", phase_flood(b, procs, args))
             if "stall" in phases:
                 show("stalled reader", phase_stall(b, procs, args))
             if "vanish" in phases:
@@ -368,7 +409,7 @@ def main():
                 show("CPU contention, cpu_affinity auto", phase_cpu(b, args))
                 free = Bridge(procs, "bridge_off", *common, "--cpu-affinity", "off")
                 show("CPU contention, cpu_affinity off", phase_cpu(free, args))
-                show("flood (cpu_affinity off)", phase_flood(free, args))
+                show("flood (cpu_affinity off)", phase_flood(free, procs, args))
                 procs.stop(free.proc)
             if "soak" in phases:
                 show(f"churn soak {args.soak_s:.0f} s", phase_soak(b, args))
