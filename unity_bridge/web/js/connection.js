@@ -2,12 +2,12 @@
 // The websocket URL is this page's host and port; a ?token= in the page's URL is passed on, so the bridge's
 // token and allow-lists apply to the page exactly as to any other client.
 import * as ROSLIB from 'roslib';
+import { PAGE_OPTIONS } from './page_options.js';
 
 export const RECONNECT_S = 1.0;
 
-export function bridgeUrl(loc = window.location) {
+export function bridgeUrl(loc = window.location, token = PAGE_OPTIONS.token) {
   const scheme = loc.protocol === 'https:' ? 'wss' : 'ws';
-  const token = new URLSearchParams(loc.search).get('token');
   return `${scheme}://${loc.host}/` + (token ? `?token=${encodeURIComponent(token)}` : '');
 }
 

@@ -1,9 +1,10 @@
 // The browser lab: wires the connection, the 3-D view, the panels, the controls and the virtual environment.
 import * as THREE from 'three';
 import { Connection, bridgeUrl } from './connection.js';
+import { PAGE_OPTIONS } from './page_options.js';
 import { View3D } from './view3d.js';
 import { Panels } from './panels.js';
-import { OBJECTS, PREDICT_AHEAD_S } from './virtual_env.js';
+import { OBJECTS } from './virtual_env.js';
 import { StudyPanel } from './study.js';
 
 const $ = (id) => document.getElementById(id);
@@ -84,12 +85,7 @@ hand.onmessage = (e) => {
   }
 };
 // ?predict_s=S: predicted contacts this far ahead (virtual_env.js; 0: none, as a scene without prediction).
-const predictS = new URLSearchParams(window.location.search).get('predict_s');
-if (predictS !== null && Number.isFinite(Number(predictS)) && Number(predictS) >= 0) {
-  hand.postMessage({ kind: 'predict', aheadS: Number(predictS) });
-} else if (predictS !== null) {
-  console.warn(`?predict_s=${predictS}: not a number >= 0; predicted contacts stay ${PREDICT_AHEAD_S} s ahead`);
-}
+if (PAGE_OPTIONS.predictS !== undefined) hand.postMessage({ kind: 'predict', aheadS: PAGE_OPTIONS.predictS });
 hand.postMessage({ kind: 'connect', url: bridgeUrl() });
 lab.conn = new Connection(bridgeUrl(), onUp, onStatus);
 
@@ -110,8 +106,7 @@ $('reset').onclick = () => call('/dandelion/reset');
 $('emergency').onclick = emergency;
 $('topology').onchange = (e) => call('/dandelion/set_topology', 'dandelion/SetTopology', { topology: e.target.value });
 // ?demo_objects=N: the demo visits only the first N objects (demo.js).
-const demoObjects = Number(new URLSearchParams(window.location.search).get('demo_objects')) || undefined;
-$('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning, objects: demoObjects });
+$('run-demo').onclick = () => hand.postMessage({ kind: 'demo', run: !lab.demoRunning, objects: PAGE_OPTIONS.demoObjects });
 $('publish-hand').onchange = (e) => hand.postMessage({ kind: 'publishHand', on: e.target.checked });
 $('hand-select').onchange = (e) => e.target.blur();   // the keys move the chosen hand at once
 

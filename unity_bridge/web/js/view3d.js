@@ -3,6 +3,7 @@
 // topology's links and the geofence (from /dandelion/markers), and the virtual objects.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import { PAGE_OPTIONS } from './page_options.js';
 
 const TEXTURE_COLOURS = { soft: 0x66aaff, elastic: 0x55dd88, rigid: 0xcc9955 };
 
@@ -81,8 +82,7 @@ export class View3D {
     // otherwise, so that the page never starves the links' watchdogs or the hand stream it publishes itself.
     this.glRenderer = rendererName(this.renderer);
     this.software = /swiftshader|llvmpipe|softpipe|software/i.test(this.glRenderer);
-    const asked = Number(new URLSearchParams(window.location.search).get('max_fps'));
-    this.maxFps = asked > 0 ? asked : (this.software ? SOFTWARE_MAX_FPS : GPU_MAX_FPS);
+    this.maxFps = PAGE_OPTIONS.maxFps ?? (this.software ? SOFTWARE_MAX_FPS : GPU_MAX_FPS);
     // Rendering also takes at most a third of the main thread: a software frame can need 100+ ms on a
     // loaded machine, and the topics and controls must stay responsive meanwhile.
     this.nextRenderMs = 0;
