@@ -34,7 +34,8 @@ def main():
           + json.dumps({k: v for k, v in s["violations_per_invariant"].items() if v}))
     print(f"  faults per kind: {json.dumps(s['faults_per_kind'])}")
     print(f"  simulated {tot['sim_s']:.0f} s in {tot['ticks']} ticks; {tot['contacts']} contacts, "
-          f"{tot['services']} service calls, {tot['stalls']} clock stalls, {tot['lost_setpoints']} setpoints lost")
+          f"{tot['services']} service calls, {tot['stalls']} clock stalls, {tot['lost_setpoints']} setpoints lost, "
+          f"{tot['held_back_setpoints']} held back (too soon after a land to take the drone back)")
     print(f"  min drone-drone {s['min_drone_separation_m']:.3f} m, drone-hand {s['min_hand_separation_m']:.3f} m; "
           f"lost drones: to the hand {s['min_lost_drone_hand_m']} m, to a landing drone {s['min_lost_drone_drone_m']} m; "
           f"left hovering without a link {tot['unreachable_hover']}")

@@ -199,3 +199,15 @@ def test_sessions_the_campaign_found_violating_now_hold(seed, index):
     docs/safety.md has the mechanisms."""
     r = run_session(Scenario.generate(session_seed(seed, index)))
     assert r["violations"] == []
+
+
+def test_a_stream_takes_a_landing_drone_back_only_after_the_drivers_margin():
+    p = plant(1)
+    p.takeoff(0.0)
+    t = run(p, 0.0, 3.0)
+    p.land(t)
+    up = np.array([0.2, 0.0, 0.5])
+    assert p.stream(t + 0.05, 0, up, np.zeros(3), np.zeros(3))     # acknowledged, but the driver holds it back
+    assert p.mode[0] == HL and p.held_back == 1
+    assert p.stream(t + 0.15, 0, up, np.zeros(3), np.zeros(3))
+    assert p.mode[0] == STREAM and np.allclose(p.ref[0], up)

@@ -390,7 +390,7 @@ def run_session(sc: Scenario, trace: Optional[list] = None) -> dict:
         s.log(f"VIOLATION {v['invariant']} at {v['t_s']} s: {v['detail']}")
     return {"seed": sc.seed, "n_drones": sc.n_drones, "link_loss": sc.link_loss,
             "faults": [f.kind for f in sc.faults], "violations": s.chk.violations,
-            "sim_s": round(s.t, 3), "counts": s.counts, "unreachable_hover": s.unreachable_hover,
+            "sim_s": round(s.t, 3), "counts": dict(s.counts, held_back_setpoints=s.plant.held_back), "unreachable_hover": s.unreachable_hover,
             "min_drone_separation_m": s.chk.min_drone_m, "min_hand_separation_m": s.chk.min_hand_m,
             "min_lost_drone_hand_m": s.chk.min_lost_hand_m, "min_lost_drone_drone_m": s.chk.min_lost_drone_m,
             "bounds": s.bounds.as_dict()}
@@ -415,8 +415,8 @@ class _Tally:
         self.faults_violating = {k: 0 for k in FAULT_KINDS}
         self.policies = {}
         self.replays = []
-        self.totals = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0, "sim_s": 0.0,
-                       "unreachable_hover": 0}
+        self.totals = {"ticks": 0, "contacts": 0, "services": 0, "stalls": 0, "lost_setpoints": 0,
+                       "held_back_setpoints": 0, "sim_s": 0.0, "unreachable_hover": 0}
         self.mins = {k: math.inf for k in ("min_drone_separation_m", "min_hand_separation_m",
                                            "min_lost_drone_hand_m", "min_lost_drone_drone_m")}
 
@@ -426,7 +426,7 @@ class _Tally:
         for f in r["faults"]:
             self.faults[f] += 1
         self.policies[r["link_loss"]] = self.policies.get(r["link_loss"], 0) + 1
-        for c in ("ticks", "contacts", "services", "stalls", "lost_setpoints"):
+        for c in ("ticks", "contacts", "services", "stalls", "lost_setpoints", "held_back_setpoints"):
             self.totals[c] += r["counts"][c]
         self.totals["sim_s"] += r["sim_s"]
         self.totals["unreachable_hover"] += r["unreachable_hover"]

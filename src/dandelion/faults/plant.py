@@ -9,6 +9,9 @@ Per drone, what the crazyflie node and the firmware would do with the swarm core
 - an emergency stop turns the motors off and locks the drone until reboot; a locked drone does not take off;
 - a link that died or hangs carries nothing; one that loses packets drops each streamed setpoint with its
   loss fraction (takeoff, land and emergency stop are acknowledged commands: the radio resends them);
+- a streamed setpoint takes a drone back from a land only when it comes more than the driver's
+  ``land_take_back_margin_s`` (0.1 s) after that land (the crazyflie node's rule: a setpoint computed before
+  or with its land never cancels it); until then the drone keeps landing;
 - a critical battery cuts the motors (locked) ``battery_shutdown_s`` after the warning if still flying;
 - a drone's mocap marker swap reaches its onboard estimator too (the crazyflie node forwards mocap as
   extpos): the drone tracks its setpoint with its estimate off by the swap's offset (``estimate_offset``).
@@ -20,6 +23,7 @@ from typing import List, Optional
 import numpy as np
 
 from dandelion.core.dynamics import DroneDynamics, DroneModelParams
+from dandelion.drivers.config import DriverSettings
 from dandelion.sim.watchdog import LEVEL_OUT_DRAG_1_S, StreamWatch, stream_watch
 
 OFF, HL, STREAM = "off", "hl", "stream"
@@ -36,7 +40,8 @@ def poly7(tau: float) -> float:
 
 
 class Plant:
-    def __init__(self, start, rng: np.random.Generator, substep_s: float = 0.01):
+    def __init__(self, start, rng: np.random.Generator, substep_s: float = 0.01,
+                 take_back_margin_s: float = DriverSettings().land_take_back_margin_s):
         self.dyn = DroneDynamics(start, DroneModelParams(max_substep_s=substep_s),
                                  seed=int(rng.integers(2 ** 31)))
         self.rng = rng
@@ -54,6 +59,9 @@ class Plant:
         self.shutdown_at = [None] * n           # battery: motors off at this time
         self.events: List[tuple] = []           # (t, drone, what) for the report
         self.estimate_offset = np.zeros((n, 3))  # the onboard estimate's error (a mocap marker swap: extpos lies)
+        self.take_back_margin_s = take_back_margin_s
+        self.land_t = np.full(n, -math.inf)     # when each drone's last land arrived
+        self.held_back = 0                      # setpoints that came too soon after a land to take the drone back
 
     # -- what reaches a drone ----------------------------------------------------------------------------
     def reachable(self, i: int) -> bool:
@@ -90,6 +98,7 @@ class Plant:
             p = self.ref[i].copy()
             self.plan[i] = (now, p, np.array([p[0], p[1], 0.0]), LAND_DURATION_S, True)
             self.mode[i] = HL
+            self.land_t[i] = now
 
     def emergency_stop(self, now: float):
         for i in range(self.n):
@@ -104,6 +113,9 @@ class Plant:
             return True
         if self.mode[i] == OFF and not self.dyn.motors_on[i]:
             return True                          # a setpoint to a drone on the floor: the firmware ignores it
+        if self.mode[i] == HL and self.plan[i][4] and now <= self.land_t[i] + self.take_back_margin_s:
+            self.held_back += 1                  # the driver keeps it landing: too soon after its land
+            return True
         self.mode[i], self.plan[i] = STREAM, None
         self.ref[i], self.vref[i], self.aff[i] = p, v, a
         self.stream_t[i] = now
