@@ -182,7 +182,8 @@ def test_a_critical_battery_in_the_proximity_tick_keeps_its_drone_down(index):
     assert r["violations"] == []
 
 
-@pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826)]
+@pytest.mark.parametrize("seed,index", [(1, i) for i in (22, 52, 95, 117, 118, 303, 349, 404, 434, 552, 733, 779, 826,
+                                                          7454)]
                          + [(2, i) for i in (116, 202, 246, 258, 318, 385, 487)])
 def test_sessions_the_campaign_found_violating_now_hold(seed, index):
     """Seed 1 of the campaign: 303 cleared the drones of a swapped hand's pose and landed one straight down by
@@ -196,6 +197,7 @@ def test_sessions_the_campaign_found_violating_now_hold(seed, index):
     seed 1: 826 and seed 2: 487 (no fault) approached the hand's keep-out at ~0.4 m/s and overshot into it
     on momentum (0.149, 0.150 m); seed 1: 779 and seed 2: 246, 385 followed a hand pose a marker swap moved
     0.3–0.45 m in one sample (or back), through the real hand or into a swapped pose among the drones.
+    Seed 1: 7454 was the plant's: a drone's marker swap bent its onboard estimate although its link was hung.
     docs/safety.md has the mechanisms."""
     r = run_session(Scenario.generate(session_seed(seed, index)))
     assert r["violations"] == []
@@ -211,3 +213,16 @@ def test_a_stream_takes_a_landing_drone_back_only_after_the_drivers_margin():
     assert p.mode[0] == HL and p.held_back == 1
     assert p.stream(t + 0.15, 0, up, np.zeros(3), np.zeros(3))
     assert p.mode[0] == STREAM and np.allclose(p.ref[0], up)
+
+
+def test_a_marker_swap_reaches_the_onboard_estimate_only_over_a_live_link():
+    p = plant(1)
+    p.takeoff(0.0)
+    t = run(p, 0.0, 3.0)
+    p.link[0] = "hung"
+    p.extpos_offset[0] = [0.3, 0.0, 0.0]
+    t = run(p, t, t + 0.5)
+    assert np.allclose(p.estimate_offset[0], 0.0)         # no extpos over a hung link: the estimate is unbent
+    p.link[0] = "ok"
+    run(p, t, t + 0.1)
+    assert np.allclose(p.estimate_offset[0], [0.3, 0.0, 0.0])

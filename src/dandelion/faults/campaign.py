@@ -120,7 +120,7 @@ class _Session:
             if k == "mocap_jump":
                 self.swaps[f.subject] = (f.value, self.t, None)
                 if f.subject != "hand":
-                    plant.estimate_offset[f.subject] = f.value
+                    plant.extpos_offset[f.subject] = f.value
         elif k == "contact_storm":
             for ev in contact_storm(self.rng, f.value):
                 self.storm.append((self.t + self.rng.uniform(0, f.duration_s), ev))
@@ -145,7 +145,7 @@ class _Session:
         if f.kind == "mocap_jump":
             self.swaps[f.subject] = (f.value, self.swaps.get(f.subject, (0, self.t))[1], self.t)
             if f.subject != "hand":
-                self.plant.estimate_offset[f.subject] = 0.0
+                self.plant.extpos_offset[f.subject] = 0.0
         if f.kind == "link_loss":
             self.plant.loss[f.subject] = 0.0
         elif f.kind == "proximity_flap":
@@ -309,7 +309,7 @@ class _Session:
         # (held against the real hand), at the end it shows up where they were kept off the reported one
         # (held against that); a swapped drone's own estimate moves it at both (its pairs are not held).
         known_hand = hand
-        known = plant.dyn.position + plant.estimate_offset      # where the drones are as far as anyone knows
+        known = plant.dyn.position + plant.extpos_offset        # where the drones are as far as the mocap says
         airborne = plant.airborne()
         for subject, (off, t0, t1) in list(self.swaps.items()):
             if t1 is not None and t - t1 > SWAP_SETTLE_S:

@@ -13,8 +13,10 @@ Per drone, what the crazyflie node and the firmware would do with the swarm core
   ``land_take_back_margin_s`` (0.1 s) after that land (the crazyflie node's rule: a setpoint computed before
   or with its land never cancels it); until then the drone keeps landing;
 - a critical battery cuts the motors (locked) ``battery_shutdown_s`` after the warning if still flying;
-- a drone's mocap marker swap reaches its onboard estimator too (the crazyflie node forwards mocap as
-  extpos): the drone tracks its setpoint with its estimate off by the swap's offset (``estimate_offset``).
+- a drone's mocap marker swap (``extpos_offset``: the reported pose minus the true one) reaches its onboard
+  estimator too, over its link (the crazyflie node forwards mocap as extpos): the drone tracks its setpoint
+  with its estimate off by the offset its link last carried (``estimate_offset``); a dead or hung link carries
+  no extpos, so a swap that begins or ends meanwhile reaches the estimate only when the link is back.
 Everything takes the campaign's clock; randomness comes from the caller's generator.
 """
 import math
@@ -58,7 +60,8 @@ class Plant:
         self.loss = np.zeros(n)                 # fraction of streamed setpoints lost
         self.shutdown_at = [None] * n           # battery: motors off at this time
         self.events: List[tuple] = []           # (t, drone, what) for the report
-        self.estimate_offset = np.zeros((n, 3))  # the onboard estimate's error (a mocap marker swap: extpos lies)
+        self.extpos_offset = np.zeros((n, 3))    # the mocap's report minus the truth (a marker swap)
+        self.estimate_offset = np.zeros((n, 3))  # the onboard estimate's error: the extpos_offset its link last carried
         self.take_back_margin_s = take_back_margin_s
         self.land_t = np.full(n, -math.inf)     # when each drone's last land arrived
         self.held_back = 0                      # setpoints that came too soon after a land to take the drone back
@@ -132,6 +135,8 @@ class Plant:
     def step(self, now: float, dt: float):
         ref, vref, aff = self.ref.copy(), self.vref.copy(), self.aff.copy()
         dyn = self.dyn
+        carried = np.array([self.reachable(i) for i in range(self.n)])
+        self.estimate_offset[carried] = self.extpos_offset[carried]
         for i in range(self.n):
             if self.shutdown_at[i] is not None and now >= self.shutdown_at[i] and dyn.motors_on[i]:
                 self._lock(i, now, "battery shutdown")
