@@ -226,3 +226,14 @@ def test_a_marker_swap_reaches_the_onboard_estimate_only_over_a_live_link():
     p.link[0] = "ok"
     run(p, t, t + 0.1)
     assert np.allclose(p.estimate_offset[0], [0.3, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("index", [7496, 2241])
+def test_hand_swaps_the_drones_could_not_follow_are_held_against_the_hand_they_kept_off(index):
+    """The checker's bookkeeping, seed 1: 7496's hand swap lasted 0.15 s, which the hand gate rightly never
+    took, and 1 s after it began the checker held the drones against the swapped pose (a violation of 0.13 m
+    against a pose nobody followed); 2241's two hand swaps overlapped and the second replaced the first in the
+    checker, so the pose it held against jumped by the first's offset. Every change of the reported offset now
+    counts, and a pose is held only once it has lasted SWAP_SETTLE_S."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []

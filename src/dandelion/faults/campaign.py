@@ -100,7 +100,8 @@ class _Session:
         self.link_reported_down: Dict[str, float] = {}
         self.storm: List[tuple] = []
         self.unreachable_hover = 0
-        self.swaps = {}                         # "hand" or drone -> (offset, start, end or None): marker swaps
+        self.swaps = {}                         # drone -> (offset, start, end or None): marker swaps
+        self.hand_offsets = [(-math.inf, np.zeros(3))]   # (since, the hand's reported minus true pose): swaps
 
     def log(self, what: str):
         if self.trace is not None:
@@ -118,8 +119,10 @@ class _Session:
             if k == "proximity_flap":
                 self.flap_next = self.t
             if k == "mocap_jump":
-                self.swaps[f.subject] = (f.value, self.t, None)
-                if f.subject != "hand":
+                if f.subject == "hand":
+                    self._hand_swaps_changed()
+                else:
+                    self.swaps[f.subject] = (f.value, self.t, None)
                     plant.extpos_offset[f.subject] = f.value
         elif k == "contact_storm":
             for ev in contact_storm(self.rng, f.value):
@@ -143,8 +146,10 @@ class _Session:
 
     def _end(self, f):
         if f.kind == "mocap_jump":
-            self.swaps[f.subject] = (f.value, self.swaps.get(f.subject, (0, self.t))[1], self.t)
-            if f.subject != "hand":
+            if f.subject == "hand":
+                self._hand_swaps_changed()
+            else:
+                self.swaps[f.subject] = (f.value, self.swaps.get(f.subject, (0, self.t))[1], self.t)
                 self.plant.extpos_offset[f.subject] = 0.0
         if f.kind == "link_loss":
             self.plant.loss[f.subject] = 0.0
@@ -184,6 +189,26 @@ class _Session:
                     self.sup.post(Event(EventKind.LINK_UP, drone=i, detail=f"{self.names[i]}: {detail}"), self.t)
                     self.haptics.set_link(self.names[i], True)
                     del self.link_reported_down[self.names[i]]
+
+    def _hand_swaps_changed(self):
+        """A hand swap began or ended: the reported hand is now off by the sum of the swaps still active."""
+        off = sum((f.value for f, _ in self.active if f.kind == "mocap_jump" and f.subject == "hand"),
+                  np.zeros(3))
+        self.hand_offsets.append((self.t, np.asarray(off, float)))
+
+    def _held_hand_offset(self, t) -> np.ndarray:
+        """The hand pose the drones can be held off at t, as an offset from the true hand: the latest reported
+        offset that has held for SWAP_SETTLE_S (the drones need that long to move off a pose that jumped),
+        skipping any that changed again sooner (a swap shorter than that, or swaps overlapping)."""
+        h = self.hand_offsets
+        for k in range(len(h) - 1, -1, -1):
+            until = h[k + 1][0] if k + 1 < len(h) else t
+            if until - h[k][0] >= SWAP_SETTLE_S:
+                off = h[k][1]
+                if 0 < k == len(h) - 1 and not off.any():
+                    del h[:k]                       # settled back on the true hand: the history is done
+                return off
+        return np.zeros(3)
 
     # -- mocap -----------------------------------------------------------------------------------------
     def _pose(self, subject, true_p):
@@ -307,8 +332,10 @@ class _Session:
         # the limits are held against the reported pose (its offset comes off the real margin). Its first and
         # last SWAP_SETTLE_S are transitions: at the start the hand is still where the drones were kept off
         # (held against the real hand), at the end it shows up where they were kept off the reported one
-        # (held against that); a swapped drone's own estimate moves it at both (its pairs are not held).
-        known_hand = hand
+        # (held against that); a swapped drone's own estimate moves it at both (its pairs are not held). For the
+        # hand that is one rule over every change of its reported offset (_held_hand_offset): a swap shorter
+        # than SWAP_SETTLE_S, or swaps that overlap, never move the pose the drones are held off before it settled.
+        known_hand = hand + self._held_hand_offset(t)
         known = plant.dyn.position + plant.extpos_offset        # where the drones are as far as the mocap says
         airborne = plant.airborne()
         for subject, (off, t0, t1) in list(self.swaps.items()):
@@ -316,10 +343,7 @@ class _Session:
                 del self.swaps[subject]
                 continue
             transition = t - t0 < SWAP_SETTLE_S or t1 is not None
-            if subject == "hand":
-                if not (t - t0 < SWAP_SETTLE_S):
-                    known_hand = hand + off
-            elif transition:
+            if transition:
                 airborne = airborne.copy()
                 airborne[subject] = False
             if t1 is not None and subject != "hand":
