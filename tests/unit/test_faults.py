@@ -237,3 +237,12 @@ def test_hand_swaps_the_drones_could_not_follow_are_held_against_the_hand_they_k
     counts, and a pose is held only once it has lasted SWAP_SETTLE_S."""
     r = run_session(Scenario.generate(session_seed(1, index)))
     assert r["violations"] == []
+
+
+def test_a_drone_the_watchdog_stopped_counts_as_lost_though_its_link_is_back():
+    """Seed 1: 5578. A 2.00 s link hang: the firmware's watchdog stopped the drone's motors as the link came
+    back, and it fell past the hand (0.071 m). Nothing can steer a drone the watchdog locked, so the checker
+    records its distance as a lost drone's (min_lost_drone_hand_m), not as a separation the core broke."""
+    r = run_session(Scenario.generate(session_seed(1, 5578)))
+    assert r["violations"] == []
+    assert r["min_lost_drone_hand_m"] < 0.15

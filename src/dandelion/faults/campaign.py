@@ -348,7 +348,12 @@ class _Session:
                 airborne[subject] = False
             if t1 is not None and subject != "hand":
                 known[subject] += off
-        reach = np.array([plant.reachable(i) for i in range(self.n)])
+        # A drone the firmware's setpoint watchdog stopped is out of reach until a reboot, link or not: it falls
+        # where it was (a link lost that long is what stops it; the watchdog invariant below catches a host
+        # that stopped streaming over a live link).
+        reach = np.array([plant.reachable(i) and not (plant.locked[i] and
+                                                      plant.lock_reason[i].startswith("setpoint watchdog"))
+                          for i in range(self.n)])
         steered = np.array([m == STREAM for m in plant.mode])
         chk.poses(t, known, airborne, known_hand,
                   state is SwarmState.EMERGENCY or recent_stop, reach, steered)
