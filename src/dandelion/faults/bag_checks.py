@@ -1,0 +1,174 @@
+"""The campaign's invariants checked after the fact on one session recorded through the whole ROS stack.
+
+Pure (numpy only): the input is a ``SessionRecord`` of arrays that ``dandelion.ros.fault_bag`` reads out of a
+session's rosbag; ``check_session`` returns the violations, named and bounded as in ``invariants.py``
+(its ``Checker`` does the separation, geofence and non-finite checks, tick by tick on a common time grid).
+
+What differs from the headless campaign, because the truth comes from a bag instead of a model:
+- true positions are the software Crazyflies' own poses (the sim node's mocap, 1 mm noise), resampled onto
+  a grid of ``GRID_HZ``; a drone counts as airborne above ``AIRBORNE_Z_M`` (its pad is at 0);
+- the hand is the bench's true hand; while a hand marker swap lasts (and ``SWAP_SETTLE_S`` after it ends) the
+  limits are held against the pose mocap reported (nothing can tell them apart), as in the campaign; a
+  drone's mocap corrupted by extra poses (``drone_masked``) is not held during the fault and for
+  ``SWAP_SETTLE_S`` after;
+- a drone's link state is its crazyflie node's health (``link_up``); "steered" is a drone the swarm node
+  sent a setpoint within ``STEERED_S``;
+- setpoint_watchdog: the crazyflie node's health says the drone flies on streamed setpoints (flight mode
+  ``streaming``, not its own hold, not the high-level commander's takeoff, hover or land), its link is up,
+  it is airborne, and its last setpoint is older than the firmware's level-out timeout;
+- landing_bound: the emergency stop and the land go through ROS services, the crazyflie node and the radio,
+  and a drone whose motors stop falls: every drone with a working link is on the floor ``EMERGENCY_S`` after
+  the swarm entered EMERGENCY, and ``machine.land_timeout_s`` + ``LAND_MARGIN_S`` after the session's land
+  request. A drone whose link is down then is reported apart (``unreachable_airborne``), as in the campaign.
+"""
+from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
+from typing import Dict, List, Sequence, Tuple
+
+import numpy as np
+
+from dandelion.faults.campaign import SWAP_SETTLE_S
+from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
+
+GRID_HZ = 50.0
+AIRBORNE_Z_M = 0.05          # above the pad: mocap noise (1 mm) and a drone resting on it stay far below
+STEERED_S = 0.2              # a setpoint this recent: the swarm node is steering that drone
+EMERGENCY_S = 1.5            # service + radio (< 0.5 s on a loaded host) + a fall from ≤ 1 m (0.45 s), rounded up
+LAND_MARGIN_S = 2.0          # the land request's way through ROS, and the fall when the land timeout cuts motors
+STREAMING = "streaming"      # DroneHealth.flight_mode of a drone flying on streamed setpoints
+EMERGENCY = "EMERGENCY"
+
+
+@dataclass
+class SessionRecord:
+    """One session out of its bag; times in seconds on one clock (ROS time)."""
+    names: List[str]
+    truth: Dict[str, Tuple[np.ndarray, np.ndarray]]          # name -> (t (T,), true position (T, 3))
+    hand: Tuple[np.ndarray, np.ndarray]                       # (t (H,), true hand (H, 3))
+    setpoints: Dict[str, Tuple[np.ndarray, np.ndarray]]       # name -> (stamp (K,), rows (K, 10): p, v, a, yaw)
+    states: Tuple[np.ndarray, List[str]]                      # (t (S,), swarm state names)
+    health: Dict[str, Tuple[np.ndarray, np.ndarray, List[str], np.ndarray]]  # (t, link_up, flight_mode, setpoint_age_s)
+    t0: float                                                  # the session's start
+    t_land: float                                              # the session's land request
+    t1: float                                                  # the end of the record
+    hand_swaps: List[Tuple[float, float, np.ndarray]] = field(default_factory=list)   # (t0, t1, offset m)
+    drone_masked: List[Tuple[float, float, str]] = field(default_factory=list)         # (t0, t1, name)
+
+
+def ros_bounds(params) -> Bounds:
+    """invariants.Bounds for the ROS stack: the same separations, margin and watchdog; the emergency and
+    land bounds with the ROS path's latency (module docstring)."""
+    b = Bounds.from_params(params, 1.0 / params.control.follow.loop_rate_hz)
+    return replace(b, emergency_s=EMERGENCY_S, land_s=params.machine.land_timeout_s + LAND_MARGIN_S)
+
+
+def _step(t_query, t, values, default):
+    """The latest value at or before each query time (a step function); default before the first."""
+    t = np.asarray(t, float)
+    k = np.searchsorted(t, t_query, side="right") - 1
+    vals = np.asarray(values)
+    out = np.where(k >= 0, vals[np.clip(k, 0, max(len(vals) - 1, 0))] if len(vals) else default, default)
+    return out
+
+
+def _interp(t_query, t, p):
+    t, p = np.asarray(t, float), np.asarray(p, float).reshape(-1, 3)
+    if len(t) == 0:
+        return np.full((len(t_query), 3), np.nan)
+    order = np.argsort(t, kind="stable")
+    t, p = t[order], p[order]
+    return np.column_stack([np.interp(t_query, t, p[:, k]) for k in range(3)])
+
+
+def _emergency_flags(rec: SessionRecord, grid):
+    """(in EMERGENCY or within 1.5 s of entering it, as the campaign) per grid time; and the entry times."""
+    ts, names = np.asarray(rec.states[0], float), list(rec.states[1])
+    em = np.array([s == EMERGENCY for s in names], bool)
+    entries = [float(ts[k]) for k in range(len(ts)) if em[k] and (k == 0 or not em[k - 1])]
+    flag = _step(grid, ts, em, False).astype(bool)
+    for te in entries:
+        flag |= (grid >= te) & (grid < te + 1.5)
+    return flag, entries
+
+
+def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
+    """The violations of one session: {"violations": [...], "counts": {invariant: n}, min separations,
+    "unreachable_airborne": [...] }."""
+    chk = Checker(bounds, lo, hi)
+    n = len(rec.names)
+    # Setpoints: every row the swarm node commanded.
+    for i, name in enumerate(rec.names):
+        st, rows = rec.setpoints.get(name, (np.zeros(0), np.zeros((0, 10))))
+        rows = np.asarray(rows, float).reshape(-1, 10)
+        for k in range(len(st)):
+            sp = SimpleNamespace(position=np.zeros((n, 3)), velocity=np.zeros((n, 3)),
+                                 acceleration=np.zeros((n, 3)), yaw_deg=np.zeros(n))
+            sp.position[i], sp.velocity[i], sp.acceleration[i] = rows[k, :3], rows[k, 3:6], rows[k, 6:9]
+            sp.yaw_deg[i] = rows[k, 9]
+            commanded = np.zeros(n, bool)
+            commanded[i] = True
+            chk.setpoints(float(st[k]), sp, commanded)
+    grid = np.arange(rec.t0, rec.t1, 1.0 / GRID_HZ)
+    if not len(grid):
+        return _result(chk, [])
+    pos = np.stack([_interp(grid, *rec.truth.get(nm, (np.zeros(0), np.zeros((0, 3))))) for nm in rec.names], axis=1)
+    known = np.isfinite(pos).all(axis=2)
+    airborne = (pos[:, :, 2] > AIRBORNE_Z_M) & known
+    hand = _interp(grid, *rec.hand)
+    known_hand = hand.copy()
+    for s0, s1, off in rec.hand_swaps:
+        during = (grid >= s0 + SWAP_SETTLE_S) & (grid < s1 + SWAP_SETTLE_S)
+        known_hand[during] += np.asarray(off, float)
+    held = airborne.copy()
+    for m0, m1, name in rec.drone_masked:
+        if name in rec.names:
+            held[(grid >= m0) & (grid < m1 + SWAP_SETTLE_S), rec.names.index(name)] = False
+    link = np.ones((len(grid), n), bool)
+    mode = np.full((len(grid), n), "", object)
+    sp_age = np.full((len(grid), n), np.inf)
+    for i, name in enumerate(rec.names):
+        if name in rec.health:
+            ht, up, modes, _ = rec.health[name]
+            link[:, i] = _step(grid, ht, np.asarray(up, bool), True).astype(bool)
+            mode[:, i] = _step(grid, ht, np.asarray(modes, object), "")
+        st = np.sort(np.asarray(rec.setpoints.get(name, (np.zeros(0), None))[0], float))
+        k = np.searchsorted(st, grid, side="right") - 1
+        sp_age[:, i] = np.where(k >= 0, grid - st[np.clip(k, 0, max(len(st) - 1, 0))] if len(st) else np.inf, np.inf)
+    emergency, entries = _emergency_flags(rec, grid)
+    hand_ok = np.isfinite(known_hand).all(axis=1)
+    for k, t in enumerate(grid):
+        if hand_ok[k] and known[k].all():
+            chk.poses(float(t), pos[k], held[k], known_hand[k], bool(emergency[k]), link[k], sp_age[k] < STEERED_S)
+        chk.episodes("setpoint_watchdog", float(t), {
+            i: f"{rec.names[i]}: streaming, no setpoint for {sp_age[k, i]:.2f} s"
+            for i in range(n) if airborne[k, i] and link[k, i] and mode[k, i] == STREAMING
+            and sp_age[k, i] > bounds.watchdog_s and not emergency[k]})
+    unreachable = []
+    deadlines = [(te + bounds.emergency_s, f"{bounds.emergency_s:g} s after the emergency stop at {te - rec.t0:.2f} s")
+                 for te in entries]
+    deadlines.append((rec.t_land + bounds.land_s, f"{bounds.land_s:g} s after the land request at "
+                                                  f"{rec.t_land - rec.t0:.2f} s"))
+    for t_dead, why in deadlines:
+        # At the bound, or at the record's end if that is sooner (a drone still up then cannot be shown down).
+        k = min(int(np.searchsorted(grid, t_dead)), len(grid) - 1)
+        short = "" if grid[k] >= t_dead - 1.0 / GRID_HZ else f" (the record ends {grid[k] - rec.t0:.2f} s in)"
+        for i in np.flatnonzero(airborne[k]):
+            if link[k, i]:
+                chk.flag("landing_bound", (why, int(i)), float(grid[k]),
+                         f"{rec.names[i]} still airborne (z {pos[k, i, 2]:.2f} m) {why}{short}")
+            else:
+                unreachable.append(f"{rec.names[i]} airborne with its link down {why}")
+    return _result(chk, unreachable)
+
+
+def _result(chk: Checker, unreachable: List[str]) -> dict:
+    def fin(x):
+        return None if not np.isfinite(x) else round(float(x), 4)
+    return {"violations": chk.violations, "counts": chk.summary_counts(),
+            "min_drone_m": fin(chk.min_drone_m), "min_hand_m": fin(chk.min_hand_m),
+            "min_lost_drone_hand_m": fin(chk.min_lost_hand_m), "min_lost_drone_drone_m": fin(chk.min_lost_drone_m),
+            "unreachable_airborne": unreachable}
+
+
+ROS_INVARIANTS: Sequence[str] = tuple(k for k in INVARIANTS if k in (
+    "nonfinite_setpoint", "drone_separation", "hand_separation", "geofence", "setpoint_watchdog", "landing_bound"))
