@@ -65,6 +65,8 @@ SIM_FELT = "/sim/felt"                    # dandelion/VibrationEdge: motor speed
 SIM_VIBROMOTOR = "/sim/vibromotor"        # dandelion/VibromotorSpeed: every motor's speed, every physics tick
 SIM_EVENTS = "/sim/events"                # std_msgs/String "<drone> <sim time s> <what the firmware did itself>"
 SIM_FAULT = "/sim/fault"                  # std_msgs/String, in: "<drone> <action> [value]" (docs/sim.md)
+SIM_HAND_TRUTH = "/sim/hand_truth"        # geometry_msgs/PointStamped: where a bench's scripted hand really is
+                                          # (its mocap topic carries the faults it injects: bench/bench_faults_ros.py)
 
 
 # Haptics node -> crazyflie node, per drone (dandelion/VibrationCommand).
