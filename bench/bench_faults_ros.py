@@ -1,23 +1,26 @@
 """The fault campaign through the whole ROS stack: randomized sessions against the simulated system, the
 campaign's invariants checked afterwards from each session's rosbag (docs/safety.md, "Through the ROS stack").
 
-The stack is `launch/sim.launch hand:=false bridge:=false bag:=false` (3 software Crazyflies flown by the
+The stack is `launch/sim.launch hand:=false bridge:=false bag:=false` (software Crazyflies flown by the
 crazyflie node over cflib/UDP, their mocap, the swarm node, the haptics node, hand_relay) on a private roscore,
-with a swarm.yaml that differs from config/swarm.yaml only in `mocap.repeated_hand_pose_is_stale: true` (the
-bench's hand is a live tracker: 1 mm noise on every pose, as the campaign's). This process is the lab around
-it: Vicon for the hand (/vicon/hand/hand, 100 Hz), Unity (proximity and contacts on their topics), the
+with a swarm.yaml that differs from config/swarm.yaml in `mocap.repeated_hand_pose_is_stale: true` (the
+bench's hand is a live tracker: 1 mm noise on every pose, as the campaign's) and the session's
+`machine.link_loss`. The Unity bridge is left out: this process publishes Unity's topics itself. This process
+is the lab around it: Vicon for the hand (/vicon/hand/hand, 100 Hz), Unity (proximity and contacts on their topics), the
 operator (the swarm's services) and the fault injector (/sim/fault, extra poses on the mocap topics). Each
 session gets its own `rosbag record` of the topics the checks need (dandelion.ros.fault_bag.bag_topics).
-One launch serves many sessions: a session ends with the land requested, every drone on the floor, the sim's
-faults cleared and its killed or drained drones rebooted, EMERGENCY reset; a launch that is then not back in
-IDLE with every link up and every drone on its pad within --settle-s is replaced by a fresh one.
 
-Each session is dandelion.faults.scenario.Scenario.generate(campaign.session_seed(seed, index)): its object,
-its hand's script (approach, proximity, wait for FOLLOW, touches, proximity off, leave), its topology (set by
-/dandelion/set_topology before the session) and its faults at their script times. The launch's 3 drones fly
-every session: the scenario's drone count, setpoint mode, link-loss policy and loop rate are not used (they
-would need a launch per session; the launch's defaults hold: full_state, machine.link_loss land_swarm,
-100 Hz), and a fault on drone i goes to cf<(i mod 3) + 1>. The fault kinds, as the ROS stack takes them:
+Each session gets its own launch: a session cannot be ended into a clean start for the next one. The drones
+land where the land's clearing put them (off their pads, and possibly under the next session's hand, which
+then holds the takeoff), the sim has no command that puts a drone back on its pad, an emergency stop locks
+the drones until a power cycle, and a drained or killed drone sits the sessions out until its link comes
+back. A fresh launch starts every session from the pads, full batteries and no fault left over.
+
+Each session is dandelion.faults.scenario.Scenario.generate(campaign.session_seed(seed, index)), as the
+headless campaign's session of that index: its 2–4 drones (sim.launch n_drones:=), topology, setpoint mode,
+link-loss policy (machine.link_loss), object, its hand's script (approach, proximity, wait for FOLLOW,
+touches, proximity off, leave) and its faults at their script times. Not used: its loop rate (the swarm node
+runs swarm.yaml's 100 Hz). The fault kinds, as the ROS stack takes them:
 
   mocap_dropout     hand: its poses stop.               a drone: NOT mapped (the sim node publishes its truth
   mocap_frozen      hand: its last pose, bit for bit.     and has no command to hide or freeze a subject)
@@ -36,8 +39,8 @@ would need a launch per session; the launch's defaults hold: full_state, machine
   clock_jitter      NOT mapped: the ROS stack runs on the host's clock; the shared host's load is its jitter
 
 After each session: seed, faults, min separations, violations by invariant, the replay command; at the end
-a table, totals and DIR/summary.json (per session too, with its bag under DIR/session_<k>/). Exit 1 if an
-invariant broke. Never judged on wall-clock time. Run it niced, alone:
+a table, totals and DIR/summary.json (per session too: DIR/session_<k>/ with its bag, swarm.yaml and
+roslaunch log). Exit 1 if an invariant broke. Never judged on wall-clock time. Run it niced, alone:
 
     nice -n 5 .venv/bin/python bench/bench_faults_ros.py --sessions 30 --seed 1 --out out/faults_ros
     nice -n 5 .venv/bin/python bench/bench_faults_ros.py --quick --out out/faults_ros_quick
@@ -46,6 +49,7 @@ invariant broke. Never judged on wall-clock time. Run it niced, alone:
 import argparse
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -64,14 +68,14 @@ from dandelion.testing.processes import stop_process_group
 from dandelion.testing.roscore import private_roscore
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-NAMES = ["cf1", "cf2", "cf3"]
+ALL_NAMES = [contract.drone_name(i) for i in range(1, 5)]     # a scenario flies 2 to 4 drones
 HAND_HZ = 100.0
 NOISE_M = 0.001
 UNMAPPED = {"mocap_dropout": "drone", "mocap_frozen": "drone", "clock_jitter": "all"}
 
 
 def drone_of(i):
-    return NAMES[int(i) % len(NAMES)]
+    return contract.drone_name(int(i) + 1)
 
 
 def mapped(f):
@@ -93,17 +97,21 @@ class Lab:
         rospy.init_node("bench_faults_ros", anonymous=True, disable_signals=True)
         self.hand_pub = rospy.Publisher(contract.vicon_topic(contract.HAND_SUBJECT), TransformStamped, queue_size=20)
         self.truth_pub = rospy.Publisher(contract.SIM_HAND_TRUTH, PointStamped, queue_size=20)
-        self.drone_pubs = {n: rospy.Publisher(contract.vicon_topic(n), TransformStamped, queue_size=20) for n in NAMES}
+        self.drone_pubs = {n: rospy.Publisher(contract.vicon_topic(n), TransformStamped, queue_size=20)
+                           for n in ALL_NAMES}
         self.prox_pub = rospy.Publisher(contract.PROXIMITY, Bool, queue_size=20)
         self.contact_pub = rospy.Publisher(contract.CONTACT, Contact, queue_size=400)
         self.fault_pub = rospy.Publisher(contract.SIM_FAULT, String, queue_size=50)
-        self.state = None
-        self.health = {}
-        self.truth = {}
+        self.names = []
+        self.forget()
         rospy.Subscriber(contract.STATE, SwarmState, self._on_state, queue_size=5)
-        for n in NAMES:
+        for n in ALL_NAMES:
             rospy.Subscriber(contract.drone_health_topic(n), DroneHealth, self._on_health, queue_size=5)
             rospy.Subscriber(contract.vicon_topic(n), TransformStamped, self._on_pose, n, queue_size=5)
+
+    def forget(self):
+        """Before a new launch: nothing known of the last one."""
+        self.state, self.health, self.truth = None, {}, {}
 
     def _on_state(self, m):
         self.state = m
@@ -123,11 +131,12 @@ class Lab:
         return self.state.state if self.state is not None else ""
 
     def all_down(self):
-        return all(n in self.truth and self.truth[n][2] < AIRBORNE_Z_M for n in NAMES)
+        return all(n in self.truth and self.truth[n][2] < AIRBORNE_Z_M for n in self.names)
 
     def ready(self):
         return (self.state_name() == "IDLE" and self.all_down()
-                and all(n in self.health and self.health[n].link_up for n in NAMES))
+                and len(self.state.drones) == len(self.names)
+                and all(n in self.health and self.health[n].link_up for n in self.names))
 
     def pose(self, pub, child, p):
         m = self.TS()
@@ -157,19 +166,24 @@ class Lab:
 
 
 class Stack:
-    """sim.launch on the private roscore; start() waits until the swarm is IDLE with every link up."""
+    """sim.launch on the private roscore, one per session."""
 
-    def __init__(self, out, swarm_yaml):
-        self.out, self.swarm_yaml, self.proc, self.log, self.launches = out, swarm_yaml, None, None, 0
-        with open(swarm_yaml) as fh:
-            self.params = SwarmParams.from_dict(yaml.safe_load(fh), swarm_yaml)
+    def __init__(self, lab):
+        self.lab, self.proc, self.log, self.launches, self.params = lab, None, None, 0, None
 
-    def start(self):
+    def start(self, sc, sdir):
+        """A launch for scenario sc: its drones, topology, setpoint mode and link-loss policy."""
         self.stop()
         self.launches += 1
-        self.log = open(os.path.join(self.out, f"roslaunch_{self.launches}.log"), "w")
+        swarm_yaml = write_swarm_yaml(sdir, sc)
+        with open(swarm_yaml) as fh:
+            self.params = SwarmParams.from_dict(yaml.safe_load(fh), swarm_yaml)
+        self.lab.forget()
+        self.lab.names = [contract.drone_name(i) for i in range(1, sc.n_drones + 1)]
+        self.log = open(os.path.join(sdir, f"roslaunch_{self.launches}.log"), "w")
         cmd = ["roslaunch", "dandelion", "sim.launch", "headless:=true", "hand:=false", "bridge:=false",
-               "bag:=false", "base_port:=0", f"swarm_yaml:={self.swarm_yaml}"]
+               "bag:=false", "base_port:=0", f"n_drones:={sc.n_drones}", f"topology:={sc.topology}",
+               f"setpoint_mode:={sc.setpoint_mode}", f"swarm_yaml:={swarm_yaml}"]
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
 
     def stop(self):
@@ -379,18 +393,17 @@ def one_session(lab, stack, args, index, out):
     sdir = os.path.join(out, f"session_{index:03d}")
     os.makedirs(sdir, exist_ok=True)
     for attempt in range(2):
-        if wait(lab.ready, args.settle_s):
+        stack.start(sc, sdir)
+        if wait(lab.ready, args.ready_s):
             break
-        print(f"  session {index}: the stack is not IDLE with every drone linked and down "
-              f"(state {lab.state_name()!r}); relaunching", file=sys.stderr, flush=True)
-        stack.start()
-        if not wait(lab.ready, 180.0):
-            if attempt:
-                raise RuntimeError("the stack did not come up IDLE with every drone linked within 180 s")
+        print(f"  session {index}: the stack was not IDLE with every drone linked and on its pad within "
+              f"{args.ready_s:g} s (state {lab.state_name()!r}); relaunching", file=sys.stderr, flush=True)
+    else:
+        raise RuntimeError(f"the stack did not come up IDLE with every drone linked within {args.ready_s:g} s")
     lab.prox_pub.publish(lab.Bool(False))
-    topo = lab.call("set_topology", sc.topology)
+    names = list(lab.names)
     bag_path = os.path.join(sdir, "session.bag")
-    bag = start_bag(bag_path, NAMES)
+    bag = start_bag(bag_path, names)
     wait(bag_subscribed, 30.0)
     time.sleep(0.5)
     ses = Session(lab, sc)
@@ -409,23 +422,14 @@ def one_session(lab, stack, args, index, out):
         raise RuntimeError(f"rosbag left no {bag_path}")
     for th in ses.threads:
         th.join(timeout=10.0)
-    # Clean up for the next session: faults off, killed or drained drones power-cycled, EMERGENCY left.
-    for n in NAMES:
-        lab.fault(f"{n} clear")
-    rebooted = sorted({drone_of(f.subject) for f in sc.faults
-                       if f.kind in ("link_die", "battery_low", "battery_critical")})
-    if lab.state_name() == "EMERGENCY":
-        ses.note(ses.clock.t_s, lab.call("reset"))
-    if wait(lab.all_down, 10.0):
-        for n in rebooted:
-            lab.fault(f"{n} reboot")
-    lab.prox_pub.publish(lab.Bool(False))
-    rec = read_session(bag_path, NAMES, t0, t_land, t1,
+    stack.stop()
+    rec = read_session(bag_path, names, t0, t_land, t1,
                        hand_swaps=[(a, b if b is not None else t_land, o) for a, b, o in ses.hand_swaps],
                        drone_masked=[(a, b if b is not None else t_land, n) for a, b, n in ses.drone_masked])
     s = params.control.safety
     res = check_session(rec, bound, s.geofence_min_m, s.geofence_max_m)
-    row = {"index": index, "scenario_seed": sc.seed, "topology": sc.topology, "set_topology": topo,
+    row = {"index": index, "scenario_seed": sc.seed, "n_drones": sc.n_drones, "topology": sc.topology,
+           "setpoint_mode": sc.setpoint_mode, "link_loss": sc.link_loss,
            "faults": [f.describe() for f in sc.faults], "faults_mapped": [f.kind for f in sc.faults if mapped(f)],
            "faults_not_mapped": [f.describe() for f in sc.faults if not mapped(f)],
            "timed_out_barriers": timed_out, "session_s": round(t1 - t0, 1), "script_log": ses.log,
@@ -450,10 +454,12 @@ def fmt(x):
     return "   -  " if x is None else f"{x:6.3f}"
 
 
-def write_swarm_yaml(out):
+def write_swarm_yaml(out, sc):
+    """config/swarm.yaml with the scenario's link-loss policy and a live tracker's hand (module docstring)."""
     with open(os.path.join(ROOT, "config", "swarm.yaml")) as fh:
         cfg = yaml.safe_load(fh)
     cfg.setdefault("mocap", {})["repeated_hand_pose_is_stale"] = True
+    cfg.setdefault("machine", {})["link_loss"] = sc.link_loss
     path = os.path.join(out, "swarm.yaml")
     with open(path, "w") as fh:
         yaml.safe_dump(cfg, fh, sort_keys=False)
@@ -494,15 +500,20 @@ def print_row(r, total):
     print(f"      replay: {r['replay']}", flush=True)
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")     # the finally blocks stop the launch, the bag and roscore
+
+
 def main(argv=None):
+    signal.signal(signal.SIGTERM, _terminate)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--sessions", type=int, default=30)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="out/faults_ros")
     ap.add_argument("--quick", action="store_true", help="3 sessions")
     ap.add_argument("--index", type=int, default=None, help="only this session of the seed's campaign")
-    ap.add_argument("--settle-s", type=float, default=30.0,
-                    help="how long a session waits for the stack to be IDLE, linked and down before relaunching it")
+    ap.add_argument("--ready-s", type=float, default=120.0,
+                    help="how long a launch may take to be IDLE with every drone linked (then one more try)")
     args = ap.parse_args(argv)
     if args.quick:
         args.sessions = min(args.sessions, 3)
@@ -513,8 +524,7 @@ def main(argv=None):
     t_start = time.monotonic()
     with private_roscore(log_dir=out):
         lab = Lab()
-        stack = Stack(out, write_swarm_yaml(out))
-        stack.start()
+        stack = Stack(lab)
         try:
             for k in indices:
                 row = one_session(lab, stack, args, k, out)

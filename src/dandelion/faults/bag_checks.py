@@ -93,7 +93,7 @@ def _emergency_flags(rec: SessionRecord, grid):
 
 def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
     """The violations of one session: {"violations": [...], "counts": {invariant: n}, min separations,
-    "unreachable_airborne": [...] }."""
+    "unreachable_airborne": [...] }; violation times t_s from rec.t0."""
     chk = Checker(bounds, lo, hi)
     n = len(rec.names)
     # Setpoints: every row the swarm node commanded.
@@ -110,7 +110,7 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
             chk.setpoints(float(st[k]), sp, commanded)
     grid = np.arange(rec.t0, rec.t1, 1.0 / GRID_HZ)
     if not len(grid):
-        return _result(chk, [])
+        return _result(chk, [], rec.t0)
     pos = np.stack([_interp(grid, *rec.truth.get(nm, (np.zeros(0), np.zeros((0, 3))))) for nm in rec.names], axis=1)
     known = np.isfinite(pos).all(axis=2)
     airborne = (pos[:, :, 2] > AIRBORNE_Z_M) & known
@@ -158,13 +158,15 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
                          f"{rec.names[i]} still airborne (z {pos[k, i, 2]:.2f} m) {why}{short}")
             else:
                 unreachable.append(f"{rec.names[i]} airborne with its link down {why}")
-    return _result(chk, unreachable)
+    return _result(chk, unreachable, rec.t0)
 
 
-def _result(chk: Checker, unreachable: List[str]) -> dict:
+def _result(chk: Checker, unreachable: List[str], t0: float) -> dict:
+    """Violation times from the session's start."""
     def fin(x):
         return None if not np.isfinite(x) else round(float(x), 4)
-    return {"violations": chk.violations, "counts": chk.summary_counts(),
+    violations = [dict(v, t_s=round(v["t_s"] - t0, 3)) for v in chk.violations]
+    return {"violations": violations, "counts": chk.summary_counts(),
             "min_drone_m": fin(chk.min_drone_m), "min_hand_m": fin(chk.min_hand_m),
             "min_lost_drone_hand_m": fin(chk.min_lost_hand_m), "min_lost_drone_drone_m": fin(chk.min_lost_drone_m),
             "unreachable_airborne": unreachable}
