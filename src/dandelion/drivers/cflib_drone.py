@@ -163,7 +163,15 @@ class CflibDrone(DroneLink):
             # Not from this (cflib) thread: land from the scheduler thread.
             self.sched.call_later(0.0, self._battery_land)
 
-    def _battery_land(self):
+    def _battery_land(self, deferred=False):
+        defer_s = self.settings.battery_land_defer_s
+        if self.mode is FlightMode.STREAMING and defer_s > 0 and not deferred:
+            # Whoever streams (the swarm node) flies it out of the hand's column before its land; the driver's
+            # straight-down land is the fallback if no land has come by then.
+            log.warning("%s: battery critical: streamed, so its streamer has %.1f s to land it, then the driver "
+                        "does", self.name, defer_s)
+            self.sched.call_later(defer_s, self._battery_land, True)
+            return
         if self.mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.STREAMING, FlightMode.HOLD):
             self._emit(HealthEventKind.AUTO_LAND, "battery critical: landing")
             self._land(self.settings.land_duration_s, final="the driver lands it: battery critical")

@@ -276,6 +276,9 @@ class DriverSettings:
     battery_low_v: float = _param(3.4, positive=True)
     battery_critical_v: float = _param(3.1, positive=True)
     land_on_battery_critical: bool = _param(True, _boolean)
+    # A drone on a stream when its battery goes critical: its streamer (the swarm node moves it out of the
+    # hand's column, then lands it) has this long to land it before the driver's own land; 0: land at once.
+    battery_land_defer_s: float = _param(4.0, nonneg=True)
     # lowest frequency the buzzer deck renders itself (docs/crtp.md)
     vibration_min_firmware_hz: float = _param(5.0, positive=True)
     # sound.freq while a gated pulse is on (firmware default)
