@@ -404,20 +404,22 @@ def one_session(lab, stack, args, index, out):
     names = list(lab.names)
     bag_path = os.path.join(sdir, "session.bag")
     bag = start_bag(bag_path, names)
-    wait(bag_subscribed, 30.0)
-    time.sleep(0.5)
-    ses = Session(lab, sc)
-    t0 = lab.now()
-    timed_out = ses.run()
-    t_land = lab.now()
-    if lab.state_name() not in ("IDLE", "EMERGENCY"):
-        ses.note(ses.clock.t_s, lab.call("land"))
     params = stack.params
     bound = ros_bounds(params)
-    ses.rest_hand(bound.land_s + 1.0)
-    t1 = lab.now()
-    time.sleep(0.5)
-    stop_process_group(bag, timeout_s=20.0)
+    try:
+        wait(bag_subscribed, 30.0)
+        time.sleep(0.5)
+        ses = Session(lab, sc)
+        t0 = lab.now()
+        timed_out = ses.run()
+        t_land = lab.now()
+        if lab.state_name() not in ("IDLE", "EMERGENCY"):
+            ses.note(ses.clock.t_s, lab.call("land"))
+        ses.rest_hand(bound.land_s + 1.0)
+        t1 = lab.now()
+        time.sleep(0.5)
+    finally:
+        stop_process_group(bag, timeout_s=20.0)
     if not wait(lambda: os.path.exists(bag_path), 30.0):     # rosbag's recorder renames the .active file last
         raise RuntimeError(f"rosbag left no {bag_path}")
     for th in ses.threads:
