@@ -4,7 +4,7 @@ Usage: python bench/run_all.py [substring ...]   (only the benchmarks whose file
 Benchmarks never pass or fail on time; a non-zero exit means a benchmark crashed.
 A benchmark listed in ARGS runs with those arguments: bench_scale.py in its short --quick mode (a few
 minutes) unless BENCH_SCALE_ARGS says otherwise (e.g. BENCH_SCALE_ARGS="--plot docs/scaling.png" for the
-600 s state figure, about 45 minutes for 4 sizes).
+600 s state figure, about 45 minutes for 4 sizes); bench_faults_ros.py in its --quick mode (3 sessions).
 """
 import glob
 import os
@@ -13,7 +13,8 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-ARGS = {"bench_scale.py": os.environ.get("BENCH_SCALE_ARGS", "--quick").split()}
+ARGS = {"bench_scale.py": os.environ.get("BENCH_SCALE_ARGS", "--quick").split(),
+        "bench_faults_ros.py": ["--quick"]}     # 3 sessions; the 30 of docs/safety.md take ~25 minutes
 
 
 def main(argv):

@@ -474,48 +474,42 @@ def test_battery_critical_lands_from_the_scheduler_not_from_cflibs_thread():
 
 
 
-def critical(r):
+def streamed_critical(defer_s, stream_s):
+    """A drone on a stream whose battery goes critical, streamed on for stream_s (as a swarm node moving it)."""
+    r = Rig(land_duration_s=1.5, battery_land_defer_s=defer_s)
+    r.take_off()
+    r.drone.send_setpoint((0.4, -0.2, 0.6))
     for _ in range(3):   # three consecutive samples below battery_critical_v
         r.cf.log.deliver("dandelion_status", {"pm.vbat": 3.0, "pm.state": 0, "supervisor.info": 0})
+    for k in range(int(round(stream_s / 0.1))):
+        assert r.drone.send_setpoint((0.4 + 0.01 * k, -0.2, 0.6)) is not False
+        r.step(0.1)
+    return r
 
 
 def test_a_streamed_drone_s_critical_battery_leaves_its_land_to_the_streamer_for_a_while():
     # The swarm node moves a battery-critical drone out of the hand's column before landing it; a land of
     # the driver's own at once would refuse that stream and bring it straight down past the fingers.
-    r = Rig(land_duration_s=1.5, battery_land_defer_s=2.0)
-    r.take_off()
-    r.drone.send_setpoint((0.4, -0.2, 0.6))
-    critical(r)
-    for k in range(10):                                                    # the move clear goes through
-        assert r.drone.send_setpoint((0.4 + 0.01 * k, -0.2, 0.6)) is not False
-        r.step(0.1)
+    r = streamed_critical(2.0, 1.0)                # the move clear goes through
     assert r.drone.mode is FlightMode.STREAMING and HealthEventKind.AUTO_LAND not in r.kinds()
-    r.drone.land(3.0, retakable=True)                                      # the streamer's land, in time
+    r.drone.land(3.0, retakable=True)              # the streamer's land, in time
     r.step(1.5)
     assert HealthEventKind.AUTO_LAND not in r.kinds() and r.drone.mode is FlightMode.LANDING
     assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 3.0, 0, None)
 
 
 def test_a_streamed_drone_with_a_critical_battery_that_nobody_lands_is_landed_by_the_driver():
-    r = Rig(land_duration_s=1.5, battery_land_defer_s=2.0)
-    r.take_off()
-    r.drone.send_setpoint((0.4, -0.2, 0.6))
-    critical(r)
-    for _ in range(20):
-        r.drone.send_setpoint((0.4, -0.2, 0.6))
-        r.step(0.1)
+    r = streamed_critical(2.0, 2.0)
     r.step(0.1)
     assert r.kinds()[-1] is HealthEventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
     assert r.cf.calls("high_level_commander.land")[-1][1] == (0.0, 1.5, 0, None)
 
 
 def test_with_no_defer_a_streamed_drone_s_critical_battery_lands_it_at_once():
-    r = Rig(land_duration_s=1.5, battery_land_defer_s=0.0)
-    r.take_off()
-    r.drone.send_setpoint((0.4, -0.2, 0.6))
-    critical(r)
+    r = streamed_critical(0.0, 0.0)
     r.step(TICK_S)
     assert r.kinds()[-1] is HealthEventKind.AUTO_LAND and r.drone.mode is FlightMode.LANDING
+
 
 # ------------------------------------------------------------------ the link watchdog
 def test_watchdog_declares_a_silent_link_dead_restores_it_and_a_lost_link_forgets_the_stream():
