@@ -69,11 +69,15 @@ def event_delay(f, drone, kinds, t0, timeout_s):
     return None if ev is None else ev.t_s - t0
 
 
+BAT_DEFER_S = 1.0
+
+
 @pytest.fixture
 def flight4():
     # Thresholds 3.5 / 3.2 V (configurable): a battery at 8 % sags to ~3.1 V at hover, critical here, and stays
-    # well clear of the sim's own shutdown (< 3.0 V for 1 s), which would lock the motors before we land.
-    f = Flight(4, land_duration_s=1.0, battery_low_v=3.5, battery_critical_v=3.2)
+    # well clear of the sim's own shutdown (< 3.0 V for 1 s), which would lock the motors before we land. The
+    # drones are streamed to, so a critical battery's land waits battery_land_defer_s for the streamer's own.
+    f = Flight(4, land_duration_s=1.0, battery_low_v=3.5, battery_critical_v=3.2, battery_land_defer_s=BAT_DEFER_S)
     yield f
     f.close()
 
@@ -108,7 +112,7 @@ def test_die_hang_and_battery_critical_the_others_keep_flying(flight4):
         f.sim.set_battery("cf4", 0.08)
         d = event_delay(f, "cf4", (HealthEventKind.BATTERY_CRITICAL,), t_bat, 10.0)
         assert d is not None and d < 8.0, (d, why(f, ["cf4"]))
-        assert event_delay(f, "cf4", (HealthEventKind.AUTO_LAND,), t_bat, 2.0) is not None
+        assert event_delay(f, "cf4", (HealthEventKind.AUTO_LAND,), t_bat, BAT_DEFER_S + 2.0) is not None
         assert wait_until(lambda: not f.sim.truth().motors_on[3], 4.0), "cf4 must have landed"
         assert f.swarm.drones["cf4"].send_setpoint((1.8, 0, HOVER_M)) is False  # landing: streams ignored
 
