@@ -17,7 +17,8 @@ Session 2: a well-formed client after the burst (roslibpy) starts a session and 
   through the crazyflie node (a stream stamped after the land), moves it clear and lands it alone, and no
   drone comes within the hand separation bound.
 Session 3: the hand's mocap disappears mid-follow: FOLLOW -> HOLD (hover in place) -> LAND -> IDLE.
-Session 4: cf1's battery goes critical (sim fault): it lands alone, the others go on; then cf3's link goes
+Session 4: cf1's battery goes critical (sim fault): the crazyflie node leaves its land to the swarm, which
+lands it alone, the others go on; then cf3's link goes
 silent (sim fault "hang": cflib never notices over UDP, the driver's watchdog does): the swarm lands.
 The test methods run in name order; each session starts from IDLE with every drone landed."""
 import json
@@ -343,6 +344,9 @@ class SafetyTest(unittest.TestCase):
         # its motors before that: SoC 0 shuts down within a second).
         w.wait(lambda: w.logged("swarm", "land_drone"), 10, "cf1's own land requested")
         self.follow_for(1.0)       # the other two go on following
+        # The crazyflie node left that land to the swarm (cf1 was streamed): no land of its own (straight down,
+        # refusing the move clear of the hand).
+        self.assertFalse(w.logged("crazyflie", "auto_land: battery critical"))
         self.assertGreater(w.state.drones[1].position.z, 0.5)
         self.assertGreater(w.state.drones[2].position.z, 0.5)
 
