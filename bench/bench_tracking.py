@@ -1,14 +1,19 @@
 """The tracking options side by side, headless, in one run (docs/control.md "Tracking that keeps up").
 
-python bench/bench_tracking.py [--runs 3] [--controllers star,ring,tree] [--json FILE]
+python bench/bench_tracking.py [--runs 3] [--controllers star,ring,tree] [--options 5,0] [--trims] [--json FILE]
 
 Each option is a setpoint mode, a follow.tracking mode, K_v, a prediction horizon and a pipeline; for each
 controller it prints the square's mean/max error (per axis and 3-D), lag, peak speed, the smallest
 drone–hand distance and the safety filter's interventions (means over seeds 0..runs-1), then the jitter at
 rest and the response to a 2 N step force and to a 0.1 m step of the reference (experiment.response,
-seed 0). Figures, never pass/fail.
+seed 0). --trims also lists every intervention of the square's runs: the rule, the drone, the hand's
+estimated speed and acceleration (the controller's feed-forward estimate), the raw setpoint's distance to
+the hand and to its nearest neighbour, and what the filter took off (position mm, velocity and acceleration
+feed-forward); then a count per rule, split at a hand acceleration of STEADY_M_S2 (steady following below it,
+corners and the start above it). Figures, never pass/fail.
 """
 import argparse
+from collections import Counter
 from dataclasses import replace
 import json
 import os
@@ -16,6 +21,8 @@ import sys
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
+
+import re
 
 import numpy as np
 
@@ -37,6 +44,9 @@ OPTIONS = (
 )
 
 
+STEADY_M_S2 = 0.1   # hand acceleration estimate below which a tick counts as steady following (--trims)
+
+
 def config_for(mode, tracking, kv, predict_s, pipeline) -> SquareConfig:
     base = SquareConfig()
     p = base.params
@@ -47,10 +57,57 @@ def config_for(mode, tracking, kv, predict_s, pipeline) -> SquareConfig:
     return cfg.with_mode(mode).with_tracking(tracking)
 
 
-def measure(controller, cfg, runs) -> dict:
+class TrimLog:
+    """on_trim for HeadlessStack.fly: one row per intervention (see the module docstring)."""
+
+    def __init__(self):
+        self.rows = []
+        self.seed = 0
+
+    def __call__(self, t_s, ctrl, raw, out, notes, drone_m, hand_m, hand_vel):
+        hand = np.asarray(hand_m, float)
+        acc = getattr(ctrl, "_hand_acc", None)
+        a = float(np.linalg.norm(acc)) if acc is not None else float("nan")
+        v = float(np.linalg.norm(hand_vel)) if hand_vel is not None else float("nan")
+        for kind, msg in notes:
+            m = re.search(r"drones? (\d+)", msg)
+            i = int(m.group(1)) - 1 if m else None
+            row = {"seed": self.seed, "t_s": t_s, "rule": kind, "drone": None if i is None else i + 1,
+                   "hand_speed_m_s": v, "hand_accel_m_s2": a, "message": msg}
+            if i is not None and i < raw.n:
+                p = raw.position
+                others = np.delete(p, i, axis=0)
+                row.update(
+                    hand_dist_m=float(np.linalg.norm(p[i] - hand)),
+                    neighbour_dist_m=float(np.min(np.linalg.norm(others - p[i], axis=1))) if len(others) else None,
+                    trim_pos_mm=float(np.linalg.norm(out.position[i] - p[i]) * 1e3),
+                    trim_vel_m_s=float(np.linalg.norm(out.velocity[i] - raw.velocity[i])),
+                    trim_acc_m_s2=float(np.linalg.norm(out.acceleration[i] - raw.acceleration[i])))
+            self.rows.append(row)
+
+    def summary(self) -> dict:
+        steady = Counter(r["rule"] for r in self.rows if r["hand_accel_m_s2"] < STEADY_M_S2)
+        other = Counter(r["rule"] for r in self.rows if not r["hand_accel_m_s2"] < STEADY_M_S2)
+        return {"steady": dict(steady), "accelerating": dict(other)}
+
+    def print(self, label):
+        f = lambda v, nd=3: "–" if v is None else f"{v:.{nd}f}"
+        print(f"  trims of {label}: seed | t (s) | rule | drone | hand speed (m/s) | hand accel (m/s²) | "
+              f"to hand (m) | to neighbour (m) | trimmed pos (mm) / vel (m/s) / acc (m/s²)")
+        for r in self.rows:
+            print(f"  {r['seed']} | {r['t_s']:.2f} | {r['rule']} | {r['drone'] or '–'} | {r['hand_speed_m_s']:.3f} | "
+                  f"{r['hand_accel_m_s2']:.3f} | {f(r.get('hand_dist_m'))} | {f(r.get('neighbour_dist_m'))} | "
+                  f"{f(r.get('trim_pos_mm'), 2)} / {f(r.get('trim_vel_m_s'))} / {f(r.get('trim_acc_m_s2'))}")
+        s = self.summary()
+        print(f"  per rule, hand accel < {STEADY_M_S2} m/s²: {s['steady'] or 0}; above: {s['accelerating'] or 0}")
+
+
+def measure(controller, cfg, runs, trims=None) -> dict:
     per, safety = [], {}
     for seed in range(runs):
-        log = HeadlessStack().fly(controller, cfg, seed)
+        if trims is not None:
+            trims.seed = seed
+        log = HeadlessStack().fly(controller, cfg, seed, on_trim=trims)
         per.append(run_metrics(log))
         for k, v in log.safety_counts.items():
             safety[k] = safety.get(k, 0) + v
@@ -64,16 +121,23 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--controllers", default="star,ring,tree")
+    ap.add_argument("--options", default=None, help="comma list of option numbers (0-based, the table's "
+                    "order; default all)")
+    ap.add_argument("--trims", action="store_true", help="list every intervention (module docstring)")
     ap.add_argument("--json", default=None, help="also write the figures here")
     a = ap.parse_args(argv)
+    chosen = OPTIONS if a.options is None else [OPTIONS[int(i)] for i in a.options.split(",")]
     res = {}
     print("option | controller | mean err x/y (m) | max err x (m) | mean 3-D (m) | lag (s) | max speed (m/s) | "
           "min hand sep (m) | safety | jitter sp/drone (mm) | push peak (m)/settle (s) | others (m) | "
           "step peak (m)/settle (s)")
-    for label, mode, tracking, kv, pred, pipe in OPTIONS:
+    for label, mode, tracking, kv, pred, pipe in chosen:
         cfg = config_for(mode, tracking, kv, pred, pipe)
         for c in a.controllers.split(","):
-            m = measure(c, cfg, a.runs)
+            trims = TrimLog() if a.trims else None
+            m = measure(c, cfg, a.runs, trims)
+            if trims is not None:
+                m["trims"] = trims.summary()
             res[f"{label} | {c}"] = m
             fmt = lambda v, nd=3: "–" if v is None else f"{v:.{nd}f}"
             print(f"{label} | {c} | {m['mean_err_x']:.3f}/{m['mean_err_y']:.3f} | {m['max_err_x']:.3f} | "
@@ -82,6 +146,8 @@ def main(argv=None):
                   f"{fmt(m['force_peak_drone_m'], 4)}/{fmt(m['force_settle_drone_s'], 2)} | "
                   f"{fmt(m['force_peak_others_m'], 4)} | "
                   f"{fmt(m['position_peak_setpoint_m'], 4)}/{fmt(m['position_settle_setpoint_s'], 2)}", flush=True)
+            if trims is not None:
+                trims.print(f"{label} | {c}")
     if a.json:
         with open(a.json, "w") as f:
             json.dump(res, f, indent=1)

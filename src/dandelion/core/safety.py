@@ -4,9 +4,9 @@ In order: (1) reject non-finite input — a drone whose position setpoint is NaN
 setpoint, else its current position, else the geofence centre; non-finite velocity/acceleration feed-forward
 becomes zero; (2) speed and acceleration limits: the setpoint moves at most v_max·dt per call, the velocity
 feed-forward is capped at v_max and changes by at most a_max·dt per call, the acceleration feed-forward is
-capped at a_max; (3) separation: near a hand the setpoint's closing speed on it (its velocity feed-forward and
-its step since the last one, toward the hand, less the hand's own speed away from it) is held to
-sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's keep-out
+capped at a_max; (3) separation: near a hand the setpoint's closing speed on it (its velocity feed-forward
+toward the hand less the hand's own speed away from it; its step since the last one toward the hand less the
+hand's own step away, when the hand's velocity is known) is held to sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's keep-out
 sphere, so that the drone has room to stop before it rather than arrive at it at speed; setpoints closer than
 min_hand_separation_m to the hand are pushed radially out, pairs of drones closer than min_drone_separation_m
 are pushed apart symmetrically (a pushed row or pair keeps no feed-forward toward the hand or into each other);
@@ -58,7 +58,9 @@ class SafetyFilter:
         self.hi = np.asarray(self.params.geofence_max_m, float)
         self._last_pos = None
         self._last_vel = None
+        self._last_hands = None   # (H, 3) the hand positions of the last call, as given (NaN rows kept)
         self.counts = {}
+        self.notes = []           # (kind, message) of every intervention of the last call
         self._screen = None       # (n, dt_s, buffer (5, n, 3), limits (4, 1), hand limit, pair limit, no-self)
         self._small = None        # (dt_s, squared limits..., geofence lo xyz, hi xyz) for _all_clear_small
         # A drone tracking a setpoint that slows down at a (no acceleration feed-forward) runs a / ω² ahead of
@@ -66,7 +68,7 @@ class SafetyFilter:
         self.brake_lead_m = self.params.hand_brake_m_s2 / DroneModelParams().omega_xy ** 2
 
     def reset(self):
-        self._last_pos = self._last_vel = None
+        self._last_pos = self._last_vel = self._last_hands = None
 
     def last_output(self):
         """(position (N, 3), velocity (N, 3)) of the last output, copies; (None, None) after a reset."""
@@ -83,6 +85,7 @@ class SafetyFilter:
 
     def _note(self, out, kind, msg):
         self.counts[kind] = self.counts.get(kind, 0) + 1
+        self.notes.append((kind, msg))
         out.append(msg)
 
     def _all_clear(self, setpoints: Setpoints, hand_pos, dt_s, drone_pos=None) -> bool:
@@ -207,19 +210,30 @@ class SafetyFilter:
                 self._note(msgs, "separation", f"drone {j + 1}: {dn[j]:.3f} m from drone {i + 1} (out of the "
                            f"swarm), pushed to {r:.2f} m")
 
-    def _brake_toward_hands(self, pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed=None,
-                            hand_vels=None):
-        """In place: each row's closing speed on each hand (its velocity feed-forward, and its step from the
-        last setpoint, toward the hand, less the speed at which the hand moves away from the row: hand_vels
-        (H, 3) m/s, or None for hands taken as still; a hand moving toward the row counts as still) at most
-        sqrt(2 hand_brake_m_s2 d), d the distance to the keep-out sphere of the drone or of the setpoint,
-        whichever is nearer (a drone ahead of its setpoint has less room than the setpoint). A bounded row's
-        acceleration feed-forward loses its part toward the hand. Without such a bound a setpoint arrives at
-        the sphere at full approach speed and the drone overshoots into it on its own momentum."""
+    def _brake_toward_hands(self, pos, vel, acc, last, drone_pos, hands, dt, names, msgs, fixed=None,
+                            hand_vels=None, hand_steps=None):
+        """In place: each row's closing speed on each hand at most sqrt(2 hand_brake_m_s2 d), d the distance
+        to the keep-out sphere of the drone or of the setpoint, whichever is nearer (a drone ahead of its
+        setpoint has less room than the setpoint). Two closing speeds are bounded:
+        - the velocity feed-forward toward the hand less the speed at which the hand moves away from the row
+          (hand_vels (H, 3) m/s; None or a NaN row: the hand taken as still; a hand moving toward the row
+          counts as still, so it never loosens the bound);
+        - the step from the last setpoint toward the hand, less the hand's own step away from the row
+          (hand_steps (H, 3) m since the last call; NaN, or an unknown velocity: as for the feed-forward),
+          plus the hand's speed toward the row (as above, an approaching hand does not loosen the bound).
+          A setpoint built on the measured hand carries that measurement's noise in every step; measured
+          against the hand's own step the noise cancels, where against its smoothed velocity it would show
+          as closing at a few tenths of a m/s. For a setpoint that does not move with the hand the hand's
+          step beyond its velocity adds no lasting room: over any number of calls it sums to the noise of
+          one measurement.
+        A bounded row's acceleration feed-forward loses its part toward the hand. Without such a bound a
+        setpoint arrives at the sphere at full approach speed and the drone overshoots into it on its own
+        momentum. names: how each hand is called in the messages."""
         p = self.params
         r, a_b = p.min_hand_separation_m, p.hand_brake_m_s2
         lead = self.brake_lead_m
         stepped = last is not None and dt is not None
+        n = len(pos)
         for k, hand in enumerate(hands):
             # From where the setpoint is (its last output; this one's step is what is bounded) and the drone.
             base = np.where(np.isfinite(last), last, pos) if stepped else pos
@@ -229,11 +243,21 @@ class SafetyFilter:
             d = np.maximum(0.0, np.fmin(d_sp, d_dr) - r - lead)
             allow = np.sqrt(2.0 * a_b * d)
             u = off / np.maximum(d_sp, 1e-9)[:, None]
-            # The hand moving away from a row (along −u) gives it that much more speed toward it.
-            recede = np.zeros(len(pos)) if hand_vels is None else np.maximum(0.0, -(u @ hand_vels[k]))
-            v_in = -(vel * u).sum(axis=1) - recede
-            s_in = -((pos - base) * u).sum(axis=1) / dt - recede if stepped else np.zeros(len(pos))
-            s_in = np.where(np.isfinite(s_in), s_in, 0.0)
+            hv = None if hand_vels is None else hand_vels[k]
+            known = hv is not None and bool(np.all(np.isfinite(hv)))
+            # The hand's speed away from each row (along −u); negative: toward it.
+            away = -(u @ hv) if known else np.zeros(n)
+            v_in = -(vel * u).sum(axis=1) - np.maximum(0.0, away)
+            if stepped:
+                s_in = -((pos - base) * u).sum(axis=1) / dt
+                hs = None if hand_steps is None else hand_steps[k]
+                if known and hs is not None and bool(np.all(np.isfinite(hs))):
+                    s_in = s_in + (u @ hs) / dt + np.minimum(0.0, away)
+                else:
+                    s_in = s_in - np.maximum(0.0, away)
+                s_in = np.where(np.isfinite(s_in), s_in, 0.0)
+            else:
+                s_in = np.zeros(n)
             over = ((v_in > allow * (1 + 1e-9)) | (s_in > allow * (1 + 1e-9))) & (d_sp > 1e-9)
             if fixed is not None:
                 over &= ~fixed
@@ -245,11 +269,10 @@ class SafetyFilter:
                         acc[i] -= inward * u[i]
                 if s_in[i] > allow[i]:
                     pos[i] += (s_in[i] - allow[i]) * dt * u[i]
-                what = f"hand {k + 1}" if several else "the hand"
-                self._note(msgs, "brake", f"drone {i + 1}: {max(v_in[i], s_in[i]):.2f} m/s toward {what} "
+                self._note(msgs, "brake", f"drone {i + 1}: {max(v_in[i], s_in[i]):.2f} m/s toward {names[k]} "
                            f"{d[i]:.3f} m from its keep-out, limited to {allow[i]:.2f} m/s")
 
-    def _keep_off_hands(self, pos, vel, acc, hands, several, msgs, fixed=None):
+    def _keep_off_hands(self, pos, vel, acc, hands, names, msgs, fixed=None):
         """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place. A
         pushed row's feed-forward loses its component toward the hand: a setpoint held on the keep-out sphere
         while its velocity still points in would have the drone fly on past it, into the sphere."""
@@ -265,26 +288,30 @@ class SafetyFilter:
                     inward = float(ff[i] @ u)
                     if inward < 0.0:
                         ff[i] -= inward * u
-                what = f"hand {k + 1}" if several else "the hand"
-                self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {what}, pushed out to {r:.2f} m")
+                self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {names[k]}, pushed out to {r:.2f} m")
 
     def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
         separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
         rows that are obstacles, not setpoints (drones out of the swarm, at their measured positions): the
         other rows are pushed out to OBSTACLE_FACTOR × min_drone_separation_m from them, the obstacles do not
-        move; their own rows are not meant to be sent. hand_vel (3,) m/s, the one hand's measured velocity
-        (None: taken as still): the braking bounds a drone's speed toward the hand less the speed at which
-        the hand moves away from it (a drone trailing a hand that recedes closes on it at the difference);
-        a hand moving toward a drone is not counted, so it never loosens the bound."""
+        move; their own rows are not meant to be sent. hand_vel m/s, the hands' measured velocities, (3,)
+        for one hand or (H, 3) in the rows of hand_pos (None, or a NaN row: that hand taken as still): the
+        braking bounds a drone's speed toward a hand less the speed at which that hand moves away from it (a
+        drone trailing a hand that recedes closes on it at the difference); a hand moving toward a drone is
+        not counted, so it never loosens the bound. The filter keeps the hand positions of each call: with a
+        hand's velocity known, a setpoint's step is measured against that hand's own step (so keep a hand in
+        the same row of hand_pos from call to call)."""
+        self.notes = []
         if fixed is not None and np.any(fixed):
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool), hand_vel)
         if hand_pos is not None and np.size(hand_pos) > 3:
-            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s)
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel)
         if self._all_clear(setpoints, hand_pos, dt_s, drone_pos):
             pos, vel = setpoints.position, setpoints.velocity
             self._last_pos = pos.copy()
             self._last_vel = vel.copy()
+            self._last_hands = np.array(hand_pos, float).reshape(-1, 3)
             return Setpoints._owned(pos.copy(), vel.copy(), setpoints.acceleration.copy(), setpoints.mode,
                                     setpoints.yaw_deg.copy()), []
         return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel)
@@ -349,17 +376,22 @@ class SafetyFilter:
                        f"{p.a_max_m_s2:.1f} m/s²")
 
         # (3) separation from the hand(s), then between drones
-        hands = np.empty((0, 3)) if hand_pos is None else np.asarray(hand_pos, float).reshape(-1, 3)
-        hands = hands[np.all(np.isfinite(hands), axis=1)]
+        all_hands = np.empty((0, 3)) if hand_pos is None else np.array(hand_pos, float).reshape(-1, 3)
+        last_hands, self._last_hands = self._last_hands, (None if hand_pos is None else all_hands.copy())
+        seen = np.all(np.isfinite(all_hands), axis=1)
+        hands = all_hands[seen]
         several = hand_pos is not None and np.size(hand_pos) > 3
+        names = [f"hand {k + 1}" if several else "the hand" for k in np.flatnonzero(seen)]
         if not len(hands):
             self._note(msgs, "hand", "hand position unknown: hand separation not enforced")
         else:
-            hv = None if several or hand_vel is None else np.asarray(hand_vel, float).reshape(1, 3)
-            if hv is not None and not np.all(np.isfinite(hv)):
-                hv = None
-            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, several, msgs, fixed, hv)
-            self._keep_off_hands(pos, vel, acc, hands, several, msgs)
+            hv = None if hand_vel is None else np.asarray(hand_vel, float).reshape(-1, 3)
+            hv = hv[seen] if hv is not None and len(hv) == len(all_hands) else None
+            # Each hand's step since the last call, where it was in the same row then (NaN: unknown).
+            steps = ((all_hands - last_hands)[seen] if last_hands is not None
+                     and last_hands.shape == all_hands.shape else None)
+            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, names, msgs, fixed, hv, steps)
+            self._keep_off_hands(pos, vel, acc, hands, names, msgs)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
             self._keep_off(pos, fixed, msgs)
@@ -406,7 +438,7 @@ class SafetyFilter:
             self._keep_off(pos, fixed, msgs)
         if several and len(hands):
             # With several hands a push away from one drone or hand can land in another hand: once more.
-            self._keep_off_hands(pos, vel, acc, hands, several, msgs, fixed)
+            self._keep_off_hands(pos, vel, acc, hands, names, msgs, fixed)
 
         # (4) geofence (last: the output is always inside the box)
         clipped = np.minimum(np.maximum(pos, self.lo), self.hi)

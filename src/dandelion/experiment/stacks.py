@@ -83,9 +83,11 @@ class HeadlessStack(Stack):
     """The pure-core loop with the simulated closed-loop drones; deterministic for a given seed."""
     name = "headless"
 
-    def fly(self, controller: str, config: SquareConfig, seed: int, on_tick=None) -> RunLog:
+    def fly(self, controller: str, config: SquareConfig, seed: int, on_tick=None, on_trim=None) -> RunLog:
         """on_tick(t_s, controller), if given, is called before each controller step (disturbances); the
-        log then also holds the safety-filtered setpoints (RunLog.setpoints)."""
+        log then also holds the safety-filtered setpoints (RunLog.setpoints). on_trim(t_s, controller,
+        raw, filtered, notes, drone_m, hand_m, hand_vel), if given, is called at every tick the safety
+        filter intervened (notes: its (kind, message) pairs; raw and filtered Setpoints)."""
         p = config.params
         dt = 1.0 / config.rate_hz
         offsets = formation_offsets(len(p.formation.offsets_m), p.formation)
@@ -126,7 +128,10 @@ class HeadlessStack(Stack):
             if on_tick is not None:
                 on_tick(t_list[k], ctrl)
             sp = ctrl.step(t_list[k], hand_m, hv, drone_m, dv)
+            raw = sp
             sp, _ = safety.apply(sp, drone_m, hand_m, dt, hand_vel=hv)     # as the swarm node passes it
+            if on_trim is not None and safety.notes:
+                on_trim(t_list[k], ctrl, raw, sp, list(safety.notes), drone_m, hand_m, hv)
             if log_sp is not None:
                 log_sp[k] = sp.position
             sp_queue.append(sp)
