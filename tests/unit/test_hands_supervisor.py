@@ -376,3 +376,60 @@ def test_a_hand_formation_of_the_wrong_size_names_the_key():
                                           "swarm.yaml")
     with pytest.raises(ConfigError, match=r"hands\.left\.formation.*5 drones"):
         HandsSupervisor(params, HANDS, DRONE_HANDS, names=NAMES, hand_params=per, formation_configured=configured)
+
+
+def test_the_shared_filter_brakes_each_drone_on_its_closing_speed_on_each_hand():
+    """Two hands in one filter, each with its own velocity: a drone trailing hand 1 at that hand's speed is
+    left alone, a drone flying as fast at hand 2, which stands still, is braked; with the velocities swapped
+    (hand 2 said to recede, hand 1 still) it is the other way round."""
+    dt = 0.01
+    hands = np.array([[0.0, 0.0, 1.0], [0.0, 1.5, 1.0]])
+    v = np.array([0.64, 0.0, 0.0])
+    behind = hands[0] + [-0.36, 0.0, 0.0]          # trails hand 1, which recedes along +x
+    at_two = hands[1] + [-0.36, 0.0, 0.0]          # flies at hand 2 along +x
+
+    def brakes(hand_vel):
+        f = SafetyFilter(SafetyParams())
+        moved = hands - hand_vel * dt
+        start = np.array([behind, at_two]) - v * dt
+        f.apply(Setpoints(start, np.array([v, v])), start, moved, dt, hand_vel=hand_vel)
+        now = np.array([behind, at_two])
+        out, msgs = f.apply(Setpoints(now, np.array([v, v])), now, hands, dt, hand_vel=hand_vel)
+        return sorted({int(m.split(":")[0].split()[1]) for m in msgs if "toward hand" in m})
+
+    assert brakes(np.array([v, [0.0, 0.0, 0.0]])) == [2]
+    assert brakes(np.array([[0.0, 0.0, 0.0], v])) == [1]         # drone 1 closes on a still hand 1,
+                                                                  # drone 2 trails a receding hand 2
+    assert brakes(np.array([[np.nan] * 3, [np.nan] * 3])) == [1, 2]   # unknown velocities: both still
+
+
+def test_drones_trailing_a_hand_that_moves_away_are_not_braked_with_two_hands():
+    """Both hands following (feed-forward tracking, the swarm.yaml default); the right hand then moves off
+    along −x at 0.8 m/s, away from its front-centre drone (offset (0.2, 0, 0.3): 0.36 m, a braking bound of
+    about 0.35 m/s, its speed toward the hand 0.44 m/s). The shared filter measures it against the right
+    hand's own velocity: following it is not closing on it, so nothing is braked."""
+    sup = make({"machine": {"approach_timeout_s": 1.0},
+                "follow": {"setpoint_mode": "full_state", "loop_rate_hz": 1.0 / DT, "tracking": "feedforward"}})
+    plant = Plant(PADS)
+    right, left = np.array([-0.5, -0.45, 0.7]), np.array([-0.5, 0.45, 0.7])
+    out, t = _fly(sup, plant, {"right": right, "left": left}, 6.0)
+    assert [r.state for _, r in out.hands] == [S.FOLLOW, S.FOLLOW]
+    braked, t0, x = [], t, right.copy()
+    while t < t0 + 1.5:
+        t = round(t + DT, 6)
+        s = t - t0
+        speed = 0.8 * min(1.0, s / 0.5)                # up to 0.8 m/s in 0.5 s, then steady
+        x = x - np.array([speed * DT, 0.0, 0.0])
+        sup.set_hand("right", x, t)
+        sup.set_hand("left", left, t)
+        for i in range(sup.n):
+            sup.set_drone(i, plant.dyn.position[i].copy(), t)
+        out = sup.tick(t)
+        carry_out(out.driver_actions, plant, t)
+        step_plant(plant, out, t, DT)
+        if s > 0.6:                                    # steady following
+            braked += [v for v in out.violations if "toward hand" in v]
+    assert [r.state for _, r in out.hands] == [S.FOLLOW, S.FOLLOW]
+    sp_v = out.setpoints.velocity[RIGHT[1]]
+    assert sp_v[0] < -0.7                              # the drone does follow at the hand's speed
+    assert braked == []

@@ -299,15 +299,21 @@ class HandsSupervisor:
         fixed = airborne & ~commanded
         rows = np.flatnonzero(commanded | fixed)
         # Every hand seen so far is kept off, a stale one at its last known position: its own drones hover,
-        # the others keep away from where it was.
-        hands = [hp for hp in self.hand_pos.values() if hp is not None]
-        hand_arr = np.array(hands, float).reshape(-1, 3) if hands else None
-        if hand_arr is not None and len(hand_arr) == 1:
-            hand_arr = np.vstack([hand_arr, hand_arr])    # the several-hands path of the filter
+        # the others keep away from where it was. One row per hand of hands.yaml, always the same (NaN: not
+        # seen yet), so the filter measures each hand's step from its own last position. Each hand brakes
+        # the drones closing on it with its own measured velocity; a stale hand, one whose stream jumped (its
+        # pose here is the raw one) or one without a session of its own (no estimate) is taken as still.
+        hand_arr = vel_arr = None
+        if any(hp is not None for hp in self.hand_pos.values()):
+            nan3 = np.full(3, np.nan)
+            hand_arr = np.array([nan3 if self.hand_pos[h] is None else self.hand_pos[h] for h in self.order])
+            vel_arr = np.array([per[h].hand_vel if h in per and per[h].hand_valid
+                                and not self.sessions[h].hand_suspect else nan3 for h in self.order], float)
         sub = Setpoints(sp_pos[rows], sp_vel[rows], sp_acc[rows], SetpointMode.FULL_STATE, yaw[rows])
         self.safety.set_last_output(self._last_pos[rows], self._last_vel[rows])
         fx = fixed[rows]
-        res, violations = self.safety.apply(sub, pos[rows], hand_arr, dt, fx if fx.any() else None)
+        res, violations = self.safety.apply(sub, pos[rows], hand_arr, dt, fx if fx.any() else None,
+                                            hand_vel=vel_arr)
         out.violations += list(violations)
         keep = rows[~fx]
         res_pos, res_vel = res.position[~fx], res.velocity[~fx]

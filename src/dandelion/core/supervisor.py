@@ -297,6 +297,12 @@ class Supervisor:
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
         self._under_hand: Dict[int, float] = {}  # resting drone -> how far (m, horizontally) the hand is from it
 
+    @property
+    def hand_suspect(self) -> bool:
+        """The hand's stream jumped and its poses are held back: the latest pose and the velocity estimate
+        are not of the same hand."""
+        return self._hand_suspect_since is not None
+
     # -- inputs ----------------------------------------------------------------------------------------
     def set_hand(self, position, t_s: float) -> bool:
         """A hand pose (m, world) received at t_s. Non-finite poses are refused (returns False). With
