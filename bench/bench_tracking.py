@@ -10,7 +10,7 @@ seed 0). --trims also lists every intervention of the square's runs: the rule, t
 estimated speed and acceleration (the controller's feed-forward estimate), the raw setpoint's distance to
 the hand and to its nearest neighbour, and what the filter took off (position mm, velocity and acceleration
 feed-forward); then a count per rule, split at a hand acceleration of STEADY_M_S2 (steady following below it,
-corners and the start above it). Figures, never pass/fail.
+corners and the start above it; the first TRIM_ROWS listed). Figures, never pass/fail.
 """
 import argparse
 from collections import Counter
@@ -45,6 +45,7 @@ OPTIONS = (
 
 
 STEADY_M_S2 = 0.1   # hand acceleration estimate below which a tick counts as steady following (--trims)
+TRIM_ROWS = 40      # --trims lists at most this many interventions per option and controller (all are counted)
 
 
 def config_for(mode, tracking, kv, predict_s, pipeline) -> SquareConfig:
@@ -94,10 +95,12 @@ class TrimLog:
         f = lambda v, nd=3: "–" if v is None else f"{v:.{nd}f}"
         print(f"  trims of {label}: seed | t (s) | rule | drone | hand speed (m/s) | hand accel (m/s²) | "
               f"to hand (m) | to neighbour (m) | trimmed pos (mm) / vel (m/s) / acc (m/s²)")
-        for r in self.rows:
+        for r in self.rows[:TRIM_ROWS]:
             print(f"  {r['seed']} | {r['t_s']:.2f} | {r['rule']} | {r['drone'] or '–'} | {r['hand_speed_m_s']:.3f} | "
                   f"{r['hand_accel_m_s2']:.3f} | {f(r.get('hand_dist_m'))} | {f(r.get('neighbour_dist_m'))} | "
                   f"{f(r.get('trim_pos_mm'), 2)} / {f(r.get('trim_vel_m_s'))} / {f(r.get('trim_acc_m_s2'))}")
+        if len(self.rows) > TRIM_ROWS:
+            print(f"  ... and {len(self.rows) - TRIM_ROWS} more")
         s = self.summary()
         print(f"  per rule, hand accel < {STEADY_M_S2} m/s²: {s['steady'] or 0}; above: {s['accelerating'] or 0}")
 

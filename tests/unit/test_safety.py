@@ -187,8 +187,8 @@ def test_a_drone_trailing_a_receding_hand_is_braked_on_its_closing_speed_only():
                                                       # the hand's speed plus the bound
 
 
-def _trail_a_noisy_hand(hand_path, noise_m, seed=0, dt=0.01, hand_vel_known=True):
-    """A drone's raw setpoint built as the swarm's feed-forward builds it: the measured hand (true path plus
+def _trail_a_noisy_hand(hand_path, noise_m, seed=0, dt=0.01, hand_vel_known=True, built=True):
+    """A drone's raw setpoint built as the follow controllers build it: the measured hand (true path plus
     mocap noise) plus its offset, with the hand's estimated velocity as feed-forward; 0.36 m behind the hand
     (0.12 m from the braking's keep-out, bound about 0.35 m/s). Returns the filter's braking interventions."""
     from dandelion.core.estimation import VelocityEstimator
@@ -200,7 +200,7 @@ def _trail_a_noisy_hand(hand_path, noise_m, seed=0, dt=0.01, hand_vel_known=True
         hand = true + rng.normal(0.0, noise_m, 3)
         hv = est.update(k * dt, hand)
         out, msgs = f.apply(sp([hand + offset], vel=[hv]), [true + offset], hand, dt,
-                            hand_vel=hv if hand_vel_known else None)
+                            hand_vel=hv if hand_vel_known else None, hand_rows=[0 if built else -1])
         trims += [m for m in msgs if "toward" in m]
     return trims
 
@@ -210,37 +210,16 @@ def test_a_trailing_drone_at_a_hand_that_stops_at_a_corner_is_not_clipped():
     setpoint is the measured hand plus the offset, so every step carries the hand's 1 mm mocap noise (about
     0.14 m/s in one 10 ms step): against the hand's smoothed velocity that read as closing on it at up to
     0.4 m/s and the braking clipped the step; measured against the hand's own step it is what it is, no
-    closing at all. Without the hand's velocity (taken as still) the same stream is still braked."""
+    closing at all. A row not said to be built on the hand, or without the hand's velocity (taken as
+    still), is braked on the same stream as before."""
     dt, v0, a = 0.01, 0.64, 0.6
     t = np.arange(0.0, 4.0, dt)
     x = np.where(t < v0 / a, v0 * t - 0.5 * a * t ** 2, v0 ** 2 / (2 * a))        # brake to a stop
     y = np.where(t > 2.5, 0.5 * a * np.maximum(t - 2.5, 0.0) ** 2, 0.0)           # then off sideways
     path = HAND + np.stack([x, y, np.zeros_like(t)], axis=1)
     assert _trail_a_noisy_hand(path, 0.001) == []
-    assert _trail_a_noisy_hand(path, 0.001, hand_vel_known=False)     # the rule itself still brakes
-
-
-def test_the_hands_own_step_gives_a_setpoint_that_does_not_follow_it_no_lasting_room():
-    """A setpoint that does not move with the hand (an approach toward a still hand) is braked as before on
-    average: the hand's noisy steps beyond its velocity cancel over time, so the setpoint gets no closer than
-    the bound lets it."""
-    rng = np.random.default_rng(3)
-    dt = 0.04
-    start = HAND + [0.6, 0.0, 0.0]
-
-    def approach(noise_m):
-        f = SafetyFilter(P)
-        x = start.copy()
-        for k in range(100):
-            hand = HAND + rng.normal(0.0, noise_m, 3)
-            raw = sp([x - [0.4 * dt, 0.0, 0.0]], vel=[[-0.4, 0.0, 0.0]])      # 0.4 m/s into the hand
-            out, _ = f.apply(raw, [x], hand, dt, hand_vel=np.zeros(3))
-            x = out.position[0]
-        return float(np.linalg.norm(x - HAND))
-
-    clean, noisy = approach(0.0), approach(0.001)
-    assert abs(noisy - clean) < 0.005, (clean, noisy)
-    assert clean > P.min_hand_separation_m
+    assert _trail_a_noisy_hand(path, 0.001, built=False)             # the rule itself still brakes
+    assert _trail_a_noisy_hand(path, 0.001, hand_vel_known=False)
 
 
 def test_a_drone_approaching_the_hand_is_braked_to_stop_outside_its_keep_out():

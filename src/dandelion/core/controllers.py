@@ -49,6 +49,11 @@ class FollowController(abc.ABC):
     #: Whether step() reads drone_vel. None of the built-in controllers does (the cascade and the rigid
     #: formation work from the hand alone, the APF from poses), so a caller may skip estimating it.
     uses_drone_velocity: bool = False
+    #: Whether every setpoint is the measured hand plus terms that do not move with its noise (an offset, the
+    #: links' state, the prediction): the setpoints then carry the hand's mocap noise step by step, which the
+    #: safety filter's braking cancels against the hand's own step (SafetyFilter.apply's hand_rows). The APF
+    #: integrates a velocity instead.
+    builds_on_hand: bool = True
 
     def __init__(self, params: ControlParams, offsets):
         self.params = params
@@ -343,6 +348,7 @@ class ApfFollow(FollowController):
     """The potential field as a follow controller: goal = hand + offset, obstacles = the other
     drones' setpoints and the hand, the velocity integrated into the setpoint."""
     name = "apf"
+    builds_on_hand = False
 
     def _reset(self, drone_pos):
         ok = np.all(np.isfinite(drone_pos), axis=1)

@@ -42,7 +42,7 @@ class _Unfiltered:
     def reset(self):
         self.reset_pending = True
 
-    def apply(self, setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None):
+    def apply(self, setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None, hand_rows=None):
         return setpoints, []
 
 
@@ -273,6 +273,7 @@ class HandsSupervisor:
         pos = out.drone_pos
         sp_pos, sp_vel, sp_acc, yaw = pos.copy(), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
         commanded = np.zeros(n, bool)
+        on_hand = np.full(n, -1)          # the row of hand_arr each row's setpoint is built on (−1: none)
         for h, r in per.items():
             idx = self.index[h]
             safety = self.sessions[h].safety
@@ -287,6 +288,8 @@ class HandsSupervisor:
             c = r.commanded
             sp_pos[rows], sp_vel[rows], sp_acc[rows], yaw[rows] = p[c], v[c], a[c], r.setpoints.yaw_deg[c]
             commanded[rows] = True
+            if r.on_hand is not None:
+                on_hand[idx[r.commanded & r.on_hand]] = self.order.index(h)
             for i in rows:
                 out.modes[i] = r.setpoints.mode
         fresh = commanded & ~self._was_commanded
@@ -313,7 +316,7 @@ class HandsSupervisor:
         self.safety.set_last_output(self._last_pos[rows], self._last_vel[rows])
         fx = fixed[rows]
         res, violations = self.safety.apply(sub, pos[rows], hand_arr, dt, fx if fx.any() else None,
-                                            hand_vel=vel_arr)
+                                            hand_vel=vel_arr, hand_rows=np.where(fixed, -1, on_hand)[rows])
         out.violations += list(violations)
         keep = rows[~fx]
         res_pos, res_vel = res.position[~fx], res.velocity[~fx]

@@ -5,8 +5,9 @@ setpoint, else its current position, else the geofence centre; non-finite veloci
 becomes zero; (2) speed and acceleration limits: the setpoint moves at most v_max·dt per call, the velocity
 feed-forward is capped at v_max and changes by at most a_max·dt per call, the acceleration feed-forward is
 capped at a_max; (3) separation: near a hand the setpoint's closing speed on it (its velocity feed-forward
-toward the hand less the hand's own speed away from it; its step since the last one toward the hand less the
-hand's own step away, when the hand's velocity is known) is held to sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's keep-out
+toward the hand less the hand's own speed away from it; its step since the last one toward the hand likewise,
+or, for a setpoint built on that hand's measurement, less the hand's own step away) is held to
+sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's keep-out
 sphere, so that the drone has room to stop before it rather than arrive at it at speed; setpoints closer than
 min_hand_separation_m to the hand are pushed radially out, pairs of drones closer than min_drone_separation_m
 are pushed apart symmetrically (a pushed row or pair keeps no feed-forward toward the hand or into each other);
@@ -211,21 +212,21 @@ class SafetyFilter:
                            f"swarm), pushed to {r:.2f} m")
 
     def _brake_toward_hands(self, pos, vel, acc, last, drone_pos, hands, dt, names, msgs, fixed=None,
-                            hand_vels=None, hand_steps=None):
+                            hand_vels=None, hand_steps=None, built=None):
         """In place: each row's closing speed on each hand at most sqrt(2 hand_brake_m_s2 d), d the distance
         to the keep-out sphere of the drone or of the setpoint, whichever is nearer (a drone ahead of its
         setpoint has less room than the setpoint). Two closing speeds are bounded:
         - the velocity feed-forward toward the hand less the speed at which the hand moves away from the row
           (hand_vels (H, 3) m/s; None or a NaN row: the hand taken as still; a hand moving toward the row
           counts as still, so it never loosens the bound);
-        - the step from the last setpoint toward the hand, less the hand's own step away from the row
-          (hand_steps (H, 3) m since the last call; NaN, or an unknown velocity: as for the feed-forward),
-          plus the hand's speed toward the row (as above, an approaching hand does not loosen the bound).
-          A setpoint built on the measured hand carries that measurement's noise in every step; measured
-          against the hand's own step the noise cancels, where against its smoothed velocity it would show
-          as closing at a few tenths of a m/s. For a setpoint that does not move with the hand the hand's
-          step beyond its velocity adds no lasting room: over any number of calls it sums to the noise of
-          one measurement.
+        - the step from the last setpoint toward the hand, less the speed at which the hand moves away
+          (as above); for a row built on that hand (built (H, N) bool: the row is the measured hand plus an
+          offset, as the follow controllers make it) less the hand's own step away from the row instead
+          (hand_steps (H, 3) m since the last call; NaN, or an unknown velocity: as for other rows), plus
+          the hand's speed toward the row (an approaching hand still does not loosen the bound). Such a
+          setpoint carries the hand measurement's noise in every step; measured against the hand's own step
+          the noise cancels, where against its smoothed velocity it shows as closing at a few tenths of a
+          m/s. A row not built on the hand does not carry that noise and is measured as before.
         A bounded row's acceleration feed-forward loses its part toward the hand. Without such a bound a
         setpoint arrives at the sphere at full approach speed and the drone overshoots into it on its own
         momentum. names: how each hand is called in the messages."""
@@ -249,12 +250,12 @@ class SafetyFilter:
             away = -(u @ hv) if known else np.zeros(n)
             v_in = -(vel * u).sum(axis=1) - np.maximum(0.0, away)
             if stepped:
-                s_in = -((pos - base) * u).sum(axis=1) / dt
+                s_in = -((pos - base) * u).sum(axis=1) / dt - np.maximum(0.0, away)
                 hs = None if hand_steps is None else hand_steps[k]
-                if known and hs is not None and bool(np.all(np.isfinite(hs))):
-                    s_in = s_in + (u @ hs) / dt + np.minimum(0.0, away)
-                else:
-                    s_in = s_in - np.maximum(0.0, away)
+                if (built is not None and built[k].any() and known and hs is not None
+                        and bool(np.all(np.isfinite(hs)))):
+                    # Less the hand's own step away instead of max(0, away); plus min(0, away): together +away.
+                    s_in = np.where(built[k], s_in + (u @ hs) / dt + away, s_in)
                 s_in = np.where(np.isfinite(s_in), s_in, 0.0)
             else:
                 s_in = np.zeros(n)
@@ -290,7 +291,8 @@ class SafetyFilter:
                         ff[i] -= inward * u
                 self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {names[k]}, pushed out to {r:.2f} m")
 
-    def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None) -> tuple:
+    def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None,
+              hand_rows=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
         separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
         rows that are obstacles, not setpoints (drones out of the swarm, at their measured positions): the
@@ -299,14 +301,17 @@ class SafetyFilter:
         for one hand or (H, 3) in the rows of hand_pos (None, or a NaN row: that hand taken as still): the
         braking bounds a drone's speed toward a hand less the speed at which that hand moves away from it (a
         drone trailing a hand that recedes closes on it at the difference); a hand moving toward a drone is
-        not counted, so it never loosens the bound. The filter keeps the hand positions of each call: with a
-        hand's velocity known, a setpoint's step is measured against that hand's own step (so keep a hand in
-        the same row of hand_pos from call to call)."""
+        not counted, so it never loosens the bound. hand_rows (N,) int: for each setpoint row, the row of
+        hand_pos (0 for one hand) it is built on — the measured hand plus an offset, as the follow
+        controllers make it — or −1 (None: no row is). The step of such a row is measured against that
+        hand's own step while the hand's velocity is known (the filter keeps each call's hand positions, so
+        keep a hand in the same row of hand_pos from call to call)."""
         self.notes = []
         if fixed is not None and np.any(fixed):
-            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool), hand_vel)
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool), hand_vel,
+                                    hand_rows)
         if hand_pos is not None and np.size(hand_pos) > 3:
-            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel)
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel, hand_rows)
         if self._all_clear(setpoints, hand_pos, dt_s, drone_pos):
             pos, vel = setpoints.position, setpoints.velocity
             self._last_pos = pos.copy()
@@ -314,9 +319,10 @@ class SafetyFilter:
             self._last_hands = np.array(hand_pos, float).reshape(-1, 3)
             return Setpoints._owned(pos.copy(), vel.copy(), setpoints.acceleration.copy(), setpoints.mode,
                                     setpoints.yaw_deg.copy()), []
-        return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel)
+        return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel, hand_rows)
 
-    def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None) -> tuple:
+    def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None,
+                    hand_rows=None) -> tuple:
         """apply() without the all-clear screen: every step of the filter, in order."""
         p = self.params
         msgs = []
@@ -390,7 +396,12 @@ class SafetyFilter:
             # Each hand's step since the last call, where it was in the same row then (NaN: unknown).
             steps = ((all_hands - last_hands)[seen] if last_hands is not None
                      and last_hands.shape == all_hands.shape else None)
-            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, names, msgs, fixed, hv, steps)
+            built = None
+            if hand_rows is not None and steps is not None and np.size(hand_rows) == n:
+                rows_on = np.asarray(hand_rows).reshape(n)
+                built = np.array([rows_on == k for k in np.flatnonzero(seen)]).reshape(len(hands), n)
+            self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, names, msgs, fixed, hv, steps,
+                                     built)
             self._keep_off_hands(pos, vel, acc, hands, names, msgs)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are

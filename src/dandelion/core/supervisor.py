@@ -249,6 +249,7 @@ class TickResult:
     driver_actions: List[DriverAction]
     log: List[str]
     violations: List[str]
+    on_hand: Optional[np.ndarray] = None   # (N,) bool: the row is the follow controller's (measured hand + offset)
 
 
 class Supervisor:
@@ -823,10 +824,12 @@ class Supervisor:
         # Setpoints for this state.
         s = self.machine.state
         sp = None
+        on_hand = np.zeros(n, bool)      # rows built on the measured hand (the follow controller's)
         if s is SwarmState.APPROACH and self.mocap_ok:
             sp = self.approach.step(now_s, pos, goals, hand_pos, dt)
         elif s is SwarmState.FOLLOW and self.mocap_ok:
             sp = self.follow.step(now_s, hand_pos, self._hand_v, pos, self._drone_v)
+            on_hand = np.full(n, bool(getattr(self.follow, "builds_on_hand", False)))
         elif s is SwarmState.HOLD or (s in (SwarmState.APPROACH, SwarmState.FOLLOW) and not self.mocap_ok):
             hover = self._hover if self._hover is not None else pos
             hover = np.where(np.isfinite(hover), hover, pos)
@@ -842,6 +845,7 @@ class Supervisor:
         if sp is None and self._drone_clearing and s is SwarmState.LAND:
             sp = Setpoints(pos.copy(), mode=SetpointMode.POSITION)
         sp, clearing = self._drone_clear_step(now_s, dt, sp, pos, out)
+        on_hand[list(clearing)] = False
         active = np.array(sorted(set(streamed.tolist()) | set(clearing)), dtype=int)
         if sp is not None and not len(active):
             sp = None
@@ -854,7 +858,9 @@ class Supervisor:
             sp, fixed = self._with_obstacles(sp, pos, active)
             one_hand = obstacle_hand is not None and np.size(obstacle_hand) == 3
             sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed,
-                                               hand_vel=self._hand_v if one_hand else None)
+                                               hand_vel=self._hand_v if one_hand else None,
+                                               hand_rows=np.where(on_hand, 0, -1) if one_hand else None)
+            out.on_hand = on_hand & np.isin(np.arange(n), active)
             out.violations = list(violations)
             commanded = np.zeros(n, bool)
             commanded[active] = True

@@ -114,6 +114,7 @@ class HeadlessStack(Stack):
         drone_noise = rng.normal(0.0, noise, (steps, n, 3))
         log_drones = np.empty((steps, n, 3))
         sp_queue = deque()
+        on_hand = np.full(n, 0 if ctrl.builds_on_hand else -1)
         log_sp = np.empty((steps, n, 3)) if on_tick is not None else None
         ctrl.reset(0.0, log_hand[0], plant.position)
         t_list = t_all.tolist()
@@ -129,7 +130,8 @@ class HeadlessStack(Stack):
                 on_tick(t_list[k], ctrl)
             sp = ctrl.step(t_list[k], hand_m, hv, drone_m, dv)
             raw = sp
-            sp, _ = safety.apply(sp, drone_m, hand_m, dt, hand_vel=hv)     # as the swarm node passes it
+            # as the swarm node passes it
+            sp, _ = safety.apply(sp, drone_m, hand_m, dt, hand_vel=hv, hand_rows=on_hand)
             if on_trim is not None and safety.notes:
                 on_trim(t_list[k], ctrl, raw, sp, list(safety.notes), drone_m, hand_m, hv)
             if log_sp is not None:
