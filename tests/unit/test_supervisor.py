@@ -801,3 +801,34 @@ def test_a_hand_pose_that_jumps_is_held_back_and_the_drones_keep_off_both_poses(
         assert min(np.linalg.norm(d - hand, axis=1).min(), np.linalg.norm(d - jumped, axis=1).min()) > r - 1e-6
     assert any("jumped" in line for line in lines) and any("taken as the hand" in line for line in lines)
     assert log[-1][2].hand_valid and np.linalg.norm(log[-1][2].hand_pos - jumped) < 0.01   # then taken
+
+
+def test_following_a_still_noisy_hand_is_never_braked():
+    """The swarm's follow rows are the measured hand plus an offset, so each step carries the hand's mocap
+    noise; the Supervisor tells the safety filter so (hand_rows), and a drone following a still hand with
+    1 mm of noise is never braked toward it (measured against the hand's smoothed velocity, about one step
+    in 200 of the nearest drone read as closing faster than its bound)."""
+    params = SwarmParams.from_dict({"follow": {"setpoint_mode": "full_state", "tracking": "feedforward"},
+                                    "machine": {"approach_timeout_s": 1.0}}, "test")
+    sup = Supervisor(params, 3, now_s=0.0)
+    plant = Plant(START)
+    rng = np.random.default_rng(5)
+    hand = np.array([0.0, 0.0, 0.8])
+    sup.post(Event(EventKind.PROXIMITY_ENTER), 0.0)
+    t, braked, following = 0.0, [], 0
+    while t < 20.0:
+        t = round(t + DT, 6)
+        sup.set_hand(hand + rng.normal(0.0, 0.001, 3), t)
+        for i in range(3):
+            sup.set_drone(i, plant.dyn.position[i].copy(), t)
+        out = sup.tick(t)
+        carry_out(out.driver_actions, plant, t)
+        if out.setpoints is not None:
+            for i in np.flatnonzero(out.commanded):
+                plant.stream(i, out.setpoints, i)
+        plant.step(t)
+        if out.state is SwarmState.FOLLOW and out.state_age_s > 1.0:
+            following += 1
+            braked += [v for v in out.violations if "toward the hand" in v]
+    assert following > 500
+    assert braked == []
