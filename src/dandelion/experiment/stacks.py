@@ -83,9 +83,11 @@ class HeadlessStack(Stack):
     """The pure-core loop with the simulated closed-loop drones; deterministic for a given seed."""
     name = "headless"
 
-    def fly(self, controller: str, config: SquareConfig, seed: int, on_tick=None) -> RunLog:
+    def fly(self, controller: str, config: SquareConfig, seed: int, on_tick=None, on_trim=None) -> RunLog:
         """on_tick(t_s, controller), if given, is called before each controller step (disturbances); the
-        log then also holds the safety-filtered setpoints (RunLog.setpoints)."""
+        log then also holds the safety-filtered setpoints (RunLog.setpoints). on_trim(t_s, controller,
+        raw, filtered, notes, drone_m, hand_m, hand_vel), if given, is called at every tick the safety
+        filter intervened (notes: its (kind, message) pairs; raw and filtered Setpoints)."""
         p = config.params
         dt = 1.0 / config.rate_hz
         offsets = formation_offsets(len(p.formation.offsets_m), p.formation)
@@ -112,6 +114,7 @@ class HeadlessStack(Stack):
         drone_noise = rng.normal(0.0, noise, (steps, n, 3))
         log_drones = np.empty((steps, n, 3))
         sp_queue = deque()
+        on_hand = np.full(n, 0 if ctrl.builds_on_hand else -1)
         log_sp = np.empty((steps, n, 3)) if on_tick is not None else None
         ctrl.reset(0.0, log_hand[0], plant.position)
         t_list = t_all.tolist()
@@ -126,7 +129,11 @@ class HeadlessStack(Stack):
             if on_tick is not None:
                 on_tick(t_list[k], ctrl)
             sp = ctrl.step(t_list[k], hand_m, hv, drone_m, dv)
-            sp, _ = safety.apply(sp, drone_m, hand_m, dt, hand_vel=hv)     # as the swarm node passes it
+            raw = sp
+            # as the swarm node passes it
+            sp, _ = safety.apply(sp, drone_m, hand_m, dt, hand_vel=hv, hand_rows=on_hand)
+            if on_trim is not None and safety.notes:
+                on_trim(t_list[k], ctrl, raw, sp, list(safety.notes), drone_m, hand_m, hv)
             if log_sp is not None:
                 log_sp[k] = sp.position
             sp_queue.append(sp)
