@@ -7,8 +7,9 @@ session's rosbag; ``check_session`` returns the violations, named and bounded as
 What differs from the headless campaign, because the truth comes from a bag instead of a model:
 - true positions are the software Crazyflies' own poses (the sim node's mocap, 1 mm noise), resampled onto
   a grid of ``GRID_HZ``; a drone counts as airborne above ``AIRBORNE_Z_M`` (its pad is at 0);
-- the hand is the bench's true hand; while a hand marker swap lasts (and ``SWAP_SETTLE_S`` after it ends) the
-  limits are held against the pose mocap reported (nothing can tell them apart), as in the campaign; a
+- the hand is the bench's true hand; from ``SWAP_SETTLE_S`` into a hand marker swap until that long after it
+  ends the limits are held against the pose mocap reported (nothing can tell them apart), by the campaign's
+  own rule (``held_offset``: a shorter swap is held against the true hand, overlapping swaps add up); a
   drone's mocap corrupted by extra poses (``drone_masked``) is not held during the fault and for
   ``SWAP_SETTLE_S`` after;
 - a drone's link state is its crazyflie node's health (``link_up``); "steered" is a drone the swarm node
@@ -27,7 +28,7 @@ from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from dandelion.faults.campaign import SWAP_SETTLE_S
+from dandelion.faults.campaign import SWAP_SETTLE_S, held_offset, swap_changes
 from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
 
 GRID_HZ = 50.0
@@ -115,10 +116,9 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
     known = np.isfinite(pos).all(axis=2)
     airborne = (pos[:, :, 2] > AIRBORNE_Z_M) & known
     hand = _interp(grid, *rec.hand)
-    known_hand = hand.copy()
-    for s0, s1, off in rec.hand_swaps:
-        during = (grid >= s0 + SWAP_SETTLE_S) & (grid < s1 + SWAP_SETTLE_S)
-        known_hand[during] += np.asarray(off, float)
+    changes = swap_changes(rec.hand_swaps)
+    known_hand = hand + np.array([held_offset(changes, t) for t in grid]).reshape(len(grid), 3) \
+        if rec.hand_swaps else hand.copy()
     held = airborne.copy()
     for m0, m1, name in rec.drone_masked:
         if name in rec.names:

@@ -32,6 +32,30 @@ SWAP_SETTLE_S = 1.0          # a marker swap's start and end: time for the drone
 RUN_OUT_S = 20.0             # after the script: time for the session to end and the drones to come down
 SERVICE_EVENTS = {"takeoff": EventKind.TAKEOFF_REQUEST, "land": EventKind.LAND_REQUEST,
                   "emergency": EventKind.EMERGENCY_REQUEST, "reset": EventKind.RESET_REQUEST}
+
+
+def held_offset(changes, t: float) -> np.ndarray:
+    """The pose a subject's neighbours can be held off at t, as an offset from its true pose. changes: the
+    subject's reported offset over time, [(since, offset (3,)), ...] in time order, the first since -inf.
+    The drones need SWAP_SETTLE_S to move off a pose that jumped, so it is the latest offset that held that
+    long, skipping any that changed again sooner (a swap shorter than that, or swaps that overlap)."""
+    for k in range(len(changes) - 1, -1, -1):
+        until = changes[k + 1][0] if k + 1 < len(changes) else t
+        if until - changes[k][0] >= SWAP_SETTLE_S:
+            return changes[k][1]
+    return np.zeros(3)
+
+
+def swap_changes(swaps) -> list:
+    """held_offset's changes from marker swaps [(start, end, offset (3,)), ...] that may overlap: the offsets
+    of the swaps active at each moment add up."""
+    events = sorted([(t0, 1, np.asarray(off, float)) for t0, _, off in swaps] +
+                    [(t1, -1, np.asarray(off, float)) for _, t1, off in swaps])
+    changes, cur = [(-math.inf, np.zeros(3))], np.zeros(3)
+    for t, sign, off in events:
+        cur = cur + sign * off
+        changes.append((t, cur))
+    return changes
 _HAPTICS = None
 
 
@@ -197,18 +221,10 @@ class _Session:
         self.hand_offsets.append((self.t, np.asarray(off, float)))
 
     def _held_hand_offset(self, t) -> np.ndarray:
-        """The hand pose the drones can be held off at t, as an offset from the true hand: the latest reported
-        offset that has held for SWAP_SETTLE_S (the drones need that long to move off a pose that jumped),
-        skipping any that changed again sooner (a swap shorter than that, or swaps overlapping)."""
-        h = self.hand_offsets
-        for k in range(len(h) - 1, -1, -1):
-            until = h[k + 1][0] if k + 1 < len(h) else t
-            if until - h[k][0] >= SWAP_SETTLE_S:
-                off = h[k][1]
-                if 0 < k == len(h) - 1 and not off.any():
-                    del h[:k]                       # settled back on the true hand: the history is done
-                return off
-        return np.zeros(3)
+        off = held_offset(self.hand_offsets, t)
+        if len(self.hand_offsets) > 1 and not self.hand_offsets[-1][1].any() and off is self.hand_offsets[-1][1]:
+            del self.hand_offsets[:-1]              # settled back on the true hand: the history is done
+        return off
 
     # -- mocap -----------------------------------------------------------------------------------------
     def _pose(self, subject, true_p):
