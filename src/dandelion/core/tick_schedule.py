@@ -62,10 +62,11 @@ class TickSchedule:
         return bool(live) and all(t > last_tick_s for t in live)
 
     def due(self, last_tick_s: float, now_s: float) -> float:
-        if self.trigger == "timer" or not self._live(now_s):
+        live = [] if self.trigger == "timer" else self._live(now_s)
+        if not live:
             return last_tick_s + self.period_s
-        if self.fresh(last_tick_s, now_s):
-            return last_tick_s + self.min_gap_s if now_s < last_tick_s + self.min_gap_s else now_s
+        if all(t > last_tick_s for t in live):           # fresh
+            return max(last_tick_s + self.min_gap_s, now_s)
         return last_tick_s + self.max_gap_s
 
     def started(self, last_tick_s: float, now_s: float):

@@ -221,10 +221,10 @@ class _Session:
         self.hand_offsets.append((self.t, np.asarray(off, float)))
 
     def _held_hand_offset(self, t) -> np.ndarray:
-        off = held_offset(self.hand_offsets, t)
-        if len(self.hand_offsets) > 1 and not self.hand_offsets[-1][1].any() and off is self.hand_offsets[-1][1]:
-            del self.hand_offsets[:-1]              # settled back on the true hand: the history is done
-        return off
+        h = self.hand_offsets
+        if len(h) > 1 and t - h[-1][0] >= SWAP_SETTLE_S and not h[-1][1].any():
+            del h[:-1]                              # settled back on the true hand: the history is done
+        return held_offset(h, t)
 
     # -- mocap -----------------------------------------------------------------------------------------
     def _pose(self, subject, true_p):

@@ -135,7 +135,7 @@ class Plant:
     def step(self, now: float, dt: float):
         ref, vref, aff = self.ref.copy(), self.vref.copy(), self.aff.copy()
         dyn = self.dyn
-        carried = np.array([self.reachable(i) for i in range(self.n)])
+        carried = np.array(self.link) == "ok"               # the links that carry extpos (reachable)
         self.estimate_offset[carried] = self.extpos_offset[carried]
         for i in range(self.n):
             if self.shutdown_at[i] is not None and now >= self.shutdown_at[i] and dyn.motors_on[i]:

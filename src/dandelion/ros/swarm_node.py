@@ -203,9 +203,10 @@ class SwarmNode:
             now = rospy.get_time()
             with self.lock:
                 self.sup.set_hand(hand, p, now)
-            with self._tick_cv:
-                self.schedule.sample(hand, now)
-                self._tick_cv.notify()
+            if self.schedule.trigger == "hand":
+                with self._tick_cv:
+                    self.schedule.sample(hand, now)
+                    self._tick_cv.notify()
 
     def on_drone(self, msg, i):
         p = self._pose(msg, contract.vicon_topic(self.names[i]))
