@@ -47,7 +47,11 @@ $(VENV)/.installed: $(ROOT)/requirements.txt $(ROOT)/constraints.txt $(ROOT)/too
 	@# --ignore-installed: the venv sees Debian's dist-packages, and pip would otherwise take a Debian package
 	@# of the pinned version (python3-hyperlink, python3-sortedcontainers, ...) as installed, leaving the venv
 	@# without its own copy.
-	@$(PY) -m pip install -q --disable-pip-version-check --ignore-installed -r $(ROOT)/requirements.txt -c $(ROOT)/constraints.txt
+	@# A machine's pip configuration may list index locations that do not exist; pip warns once per package
+	@# and location (dozens of lines). They are counted here and said once; every other line is shown.
+	@set -o pipefail; $(PY) -m pip install -q --disable-pip-version-check --ignore-installed -r $(ROOT)/requirements.txt \
+	  -c $(ROOT)/constraints.txt 2>&1 | awk '/is ignored: it is neither a file nor a directory/ {n++; next} {print} \
+	  END {if (n) print "venv: pip skipped " n " lookups in index locations of the machine pip configuration that do not exist (pip config list)"}'
 	@if $(PY) -m pip list --local 2>/dev/null | grep -qi '^empy '; then \
 	  echo "venv: empy was pip-installed into the venv; removing it (catkin needs Debian's empy 3)"; \
 	  $(PY) -m pip uninstall -y -q empy; fi

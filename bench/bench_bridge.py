@@ -295,8 +295,10 @@ class Bench:
         self.start([sys.executable, os.path.abspath(__file__), "--echo-node"], "echo ready", env)
         import tempfile
         bridge_log = self.stack.enter_context(tempfile.TemporaryFile("w+"))
+        # The throughput ladder and its unpaced flood measure what the bridge can carry, not its per-client
+        # inbound bound (max_inbound_rate_hz, 2000 by default): that one is off here unless --bridge-args sets it.
         bridge, line = self.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--log-level", "info",
-                                   *shlex.split(self.args.bridge_args)],
+                                   "--max-inbound-rate-hz", "0", *shlex.split(self.args.bridge_args)],
                                   "listening on ws://", env, stderr=bridge_log)
         ws_port = int(line.strip().rsplit(":", 1)[1].split()[0])
         proc = psutil.Process(bridge.pid)

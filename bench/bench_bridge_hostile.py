@@ -5,6 +5,8 @@
      measured, and the same without the flood; the flooder as a process of its own (dandelion.testing.
      hostile_client, as a second lab client would be) and, side by side, as a coroutine on the measuring
      process's own event loop (its round trips then also wait for the flooding coroutine)
+  1b. rates: the flood from a process of its own against one bridge per max_inbound_rate_hz (--inbound-rates,
+     0 = no bound), in turn: ping-pong, the bystander's stream and the rate the flood reaches ROS at
   2. stalled reader: a client subscribed to a 100 Hz stream of --stall-kb KB messages never reads; the time
      until the bridge drops it (stalled_client_timeout_s) and its outbox counters from the bridge's log
   3. vanished client: a client with a publisher, a subscription and a service is SIGSTOPped; the time until
@@ -16,7 +18,8 @@
      is still registered with the master at the end
 
 Usage: python bench/bench_bridge_hostile.py [--soak-s 3600] [--phase-s 10] [--ping-interval-s 20]
-       [--stalled-client-timeout-s 10] [--stall-kb 10] [--only flood,stall,vanish,cpu,soak]
+       [--stalled-client-timeout-s 10] [--stall-kb 10] [--only flood,rates,stall,vanish,cpu,soak]
+       [--inbound-rates 0,500,1000,2000,5000]
 (its own roscore, ROS node and bridges on free ports; all stopped afterwards)
 """
 import argparse
@@ -218,6 +221,45 @@ async def serve_phase(url, seconds, pings, during=None):
 
 
 # ---------------------------------------------------------------------------- the phases
+def phase_flood_rates(procs, common, args):
+    """The flood from a process of its own, against one bridge per ``max_inbound_rate_hz`` (0 = no bound),
+    started in turn in this one run: what the bound buys the other clients, and what it costs the flooder."""
+    def flooded():
+        return int(call_trigger("/hb/flood_count").message)
+
+    rows = {}
+    for rate in args.inbound_rates:
+        br = Bridge(procs, f"bridge_rate_{int(rate)}", *common, "--max-inbound-rate-hz", str(rate))
+
+        async def main():
+            base = await serve_phase(br.url, args.phase_s / 2, 200)
+            p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(br.port), "--mode",
+                                "flood", "--tag", "flood", "--count", str(10 ** 9)], "ready")
+            try:
+                n0, t0 = flooded(), time.monotonic()
+                load = await serve_phase(br.url, args.phase_s, 200)
+                load["flood_delivered_hz"] = (flooded() - n0) / (time.monotonic() - t0)
+            finally:
+                procs.stop(p)
+            return base, load
+        try:
+            base, load = asyncio.run(main())
+        finally:
+            procs.stop(br.proc)
+        held = re.findall(r"reading paused (\d+) times", br.output())
+        rows[rate] = {"idle": base, "flood": load, "holds_logged": int(held[-1]) if held else 0}
+    print("\nflood from its own process, per max_inbound_rate_hz (one bridge each, in turn, this run):")
+    print(f"{'rate':>7} | {'idle p50/p99 ms':>16} | {'flood p50/p99/max ms':>22} | {'p99 ratio to 5 ms':>17} | "
+          f"{'stream max gap ms, lost':>23} | {'delivered msg/s':>15}")
+    for rate, r in rows.items():
+        i, f = r["idle"]["ping"], r["flood"]["ping"]
+        st = r["flood"]["stream"]
+        print(f"{'off' if not rate else int(rate):>7} | {i['p50_ms']:7.2f} / {i['p99_ms']:6.2f} | "
+              f"{f['p50_ms']:6.2f} / {f['p99_ms']:6.2f} / {f['max_ms']:6.1f} | {f['p99_ms'] / 5.0:17.2f} | "
+              f"{st['max_gap_ms']:15.1f}, {st['lost']:5d} | {r['flood']['flood_delivered_hz']:15.0f}")
+    return rows
+
+
 def phase_flood(bridge, procs, args):
     """Idle, then two floods side by side: from a client process of its own (a real second client: the
     measuring process's loop is not the flooder's), and from a coroutine on this process's own loop (the
@@ -376,7 +418,10 @@ def main():
     ap.add_argument("--ping-interval-s", type=float, default=20.0, help="the bridge's ping_interval_s")
     ap.add_argument("--stalled-client-timeout-s", type=float, default=10.0)
     ap.add_argument("--stall-kb", type=int, default=10, help="size of the 100 Hz stream the stalled client gets")
-    ap.add_argument("--only", default="flood,stall,vanish,cpu,soak")
+    ap.add_argument("--only", default="flood,rates,stall,vanish,cpu,soak")
+    ap.add_argument("--inbound-rates", default="0,500,1000,2000,5000",
+                    type=lambda t: [float(x) for x in t.split(",")],
+                    help="max_inbound_rate_hz values the rates phase compares (0 = no bound)")
     ap.add_argument("--ros-node", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--flood-sink", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -392,7 +437,7 @@ def main():
     with private_roscore():
         try:
             procs.start([sys.executable, os.path.abspath(__file__), "--ros-node", str(args.stall_kb)], "node ready")
-            if "flood" in phases or "cpu" in phases:
+            if "flood" in phases or "cpu" in phases or "rates" in phases:
                 procs.start([sys.executable, os.path.abspath(__file__), "--flood-sink"], "sink ready")
             common = ["--ping-interval-s", str(args.ping_interval_s),
                       "--stalled-client-timeout-s", str(args.stalled_client_timeout_s)]
@@ -401,6 +446,8 @@ def main():
                   f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}", flush=True)
             if "flood" in phases:
                 show("flood (cpu_affinity auto)", phase_flood(b, procs, args))
+            if "rates" in phases:
+                phase_flood_rates(procs, common, args)
             if "stall" in phases:
                 show("stalled reader", phase_stall(b, procs, args))
             if "vanish" in phases:

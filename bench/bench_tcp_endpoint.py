@@ -230,6 +230,7 @@ def _measure(bench, args):
     log = stack.enter_context(tempfile.TemporaryFile("w+"))
     bridge, line = bench.start([sys.executable, "-m", "unity_bridge", "--port", "0", "--tcp-endpoint-port",
                                 str(tcp_port), "--default-queue-length", str(QUEUE),
+                                "--max-inbound-rate-hz", "0",   # the ceiling, not the per-client bound
                                 *shlex.split(args.bridge_args)], "listening on ws://", env, stderr=log)
     ws_port = int(line.strip().rsplit(":", 1)[1])
     load_before = os.getloadavg()

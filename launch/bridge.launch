@@ -16,6 +16,10 @@
   <arg name="tcp_quickack" default="true"/>       <!-- ACK at once: clients with Nagle on (ROS#, roslibpy) -->
   <arg name="direct_write" default="true"/>       <!-- an idle client's frame goes out from rospy's thread -->
   <arg name="direct_read" default="true"/>        <!-- a client's message is handled as it is read -->
+  <!-- per client: at most this many messages a second on average (burst: back to back); faster, its socket is
+       read less often and TCP slows it down, nothing is dropped; 0 = no bound -->
+  <arg name="max_inbound_rate_hz" default="2000"/>
+  <arg name="inbound_burst" default="200"/>
   <!-- a new topic's messages of its first seconds are replayed to each ROS subscriber that connects
        within them (what a client publishes at once after advertising arrives); 0 = off -->
   <arg name="replay_window_s" default="1.0"/>
@@ -48,6 +52,8 @@
     <param name="tcp_quickack" value="$(arg tcp_quickack)"/>
     <param name="direct_write" value="$(arg direct_write)"/>
     <param name="direct_read" value="$(arg direct_read)"/>
+    <param name="max_inbound_rate_hz" value="$(arg max_inbound_rate_hz)" type="double"/>
+    <param name="inbound_burst" value="$(arg inbound_burst)" type="int"/>
     <param name="replay_window_s" value="$(arg replay_window_s)"/>
     <param name="cpu_affinity" value="$(arg cpu_affinity)" type="str"/>
     <param name="tcp_endpoint_port" value="$(arg tcp_endpoint_port)" type="int"/>

@@ -25,6 +25,7 @@
   <arg name="bridge_impl" default="unity_bridge" doc="unity_bridge | rosbridge (rosbridge_suite, if installed)"/>
   <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bridge_tcp_endpoint_port" default="0" doc="also serve Unity's ROS-TCP-Connector on this port (e.g. 10000); 0 = off"/>
+  <arg name="bridge_max_inbound_rate_hz" default="2000" doc="per client: most messages a second the bridge reads on average (TCP slows a faster one, nothing dropped); 0 = no bound"/>
   <arg name="bag" default="true" doc="record the contract topics with rosbag"/>
   <arg name="bag_dir" default="$(env HOME)/.ros" doc="directory of the bags (must exist)"/>
   <arg name="headless" default="true" doc="false: RViz with config/dandelion.rviz"/>
@@ -95,6 +96,7 @@
     <arg name="port" value="$(arg bridge_port)"/>
     <arg name="cpu_affinity" value="$(arg bridge_cpu_affinity)"/>
     <arg name="tcp_endpoint_port" value="$(arg bridge_tcp_endpoint_port)"/>
+    <arg name="max_inbound_rate_hz" value="$(arg bridge_max_inbound_rate_hz)"/>
   </include>
 
   <node if="$(arg bag)" pkg="rosbag" type="record" name="session_bag" output="log"

@@ -30,6 +30,7 @@
   <arg name="bridge_cpu_affinity" default="auto" doc="CPUs the bridge runs on: auto (one, the last), e.g. 3 or 2,3, or off (any)"/>
   <arg name="bridge_address" default="127.0.0.1" doc="address the bridge listens on (0.0.0.0: all)"/>
   <arg name="bridge_tcp_endpoint_port" default="0" doc="also serve Unity's ROS-TCP-Connector on this port (e.g. 10000); 0 = off"/>
+  <arg name="bridge_max_inbound_rate_hz" default="2000" doc="per client: most messages a second the bridge reads on average (TCP slows a faster one, nothing dropped); 0 = no bound"/>
   <arg name="base_port" default="19850"
        doc="UDP port of the first software Crazyflie (cflib's scan range); 0: any free ports (two sims side by side)"/>
   <arg name="firmware" default="dandelion"
@@ -102,6 +103,7 @@
     <arg name="port" value="$(arg bridge_port)"/>
     <arg name="cpu_affinity" value="$(arg bridge_cpu_affinity)"/>
     <arg name="tcp_endpoint_port" value="$(arg bridge_tcp_endpoint_port)"/>
+    <arg name="max_inbound_rate_hz" value="$(arg bridge_max_inbound_rate_hz)"/>
   </include>
 
   <node if="$(arg bag)" pkg="rosbag" type="record" name="session_bag" output="log"

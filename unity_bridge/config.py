@@ -20,6 +20,8 @@ class BridgeConfig:
     control_queue_length: int = 1000  # per-client bound on status/service frames
     max_pending_calls: int = 64       # per client, call_service in flight
     max_inbound_backlog: int = 1000   # per client, frames waiting for a slow (registration) op
+    max_inbound_rate_hz: float = 2000.0  # per client, messages a second on average; 0 = no bound (inbound_rate.py)
+    inbound_burst: int = 200          # per client, messages that may come back to back within that rate
     client_count_topic: str = "/client_count"  # std_msgs/Int32, latched, as rosbridge; "" = off
     ping_interval_s: float = 20.0     # websocket keep-alive; 0 = off
     stalled_client_timeout_s: float = 10.0  # drop a client whose socket has not drained this long; 0 = off
@@ -44,10 +46,14 @@ class BridgeConfig:
         if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
             bad("port", f"must be an integer 0..65535 (0 = any free port), got {self.port!r}")
         for key in ("max_frame_bytes", "max_clients", "default_queue_length", "control_queue_length",
-                    "max_pending_calls", "max_inbound_backlog"):
+                    "max_pending_calls", "max_inbound_backlog", "inbound_burst"):
             v = getattr(self, key)
             if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
                 bad(key, f"must be a positive integer, got {v!r}")
+        if isinstance(self.max_inbound_rate_hz, bool) or not isinstance(self.max_inbound_rate_hz, (int, float)) \
+                or not self.max_inbound_rate_hz >= 0 or self.max_inbound_rate_hz == float("inf"):
+            bad("max_inbound_rate_hz", f"must be a number of messages a second >= 0 (0 = no bound), got "
+                                       f"{self.max_inbound_rate_hz!r}")
         for key in ("client_service_timeout_s", "service_call_timeout_s"):
             v = getattr(self, key)
             if not isinstance(v, (int, float)) or not v > 0:

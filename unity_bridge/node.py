@@ -40,6 +40,9 @@ OPTIONS = [  # (name, type, help)
     ("client_service_timeout_s", float, "how long a ROS caller waits for a client-advertised service"),
     ("service_call_timeout_s", float, "how long a client's call_service waits for a ROS service"),
     ("default_queue_length", int, "per-subscription bound when the client asks for queue_length 0"),
+    ("max_inbound_rate_hz", float, "most messages a second one client may send on average; faster, its socket "
+                                   "is read less often and TCP slows it down, nothing is dropped (0 = no bound)"),
+    ("inbound_burst", int, "messages one client may send back to back within that rate"),
     ("client_count_topic", str, "std_msgs/Int32 topic with the number of clients ('' = off)"),
     ("ping_interval_s", float, "websocket keep-alive ping period (0 = off)"),
     ("stalled_client_timeout_s", float, "drop a client whose socket has not drained for this long (it stopped "

@@ -7,6 +7,7 @@ blocks its own writer (its Outbox drops oldest and counts), never the ROS callba
 websockets reassembles continuation frames (ROS# sends 1024-byte ones) and enforces ``max_size``.
 """
 import asyncio
+import collections
 import http
 import logging
 import os
@@ -20,6 +21,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.frames import Frame, Opcode
 from websockets.protocol import State
 
+from .inbound_rate import HeldLog, InboundRate
 from .protocol.outbox import Outbox
 from .stall import StallClock, watch
 from .static_files import StaticFiles
@@ -30,6 +32,7 @@ log = logging.getLogger("unity_bridge")
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux only
 _DIRECT_BURST = 16  # messages taken directly per read; then the handler's turn (fairness, as its sleep(0))
 _DATA_OPCODES = frozenset((Opcode.TEXT, Opcode.BINARY, Opcode.CONT))
+_PACED_BATCH = 16  # messages handed on per turn once a client is held to its inbound rate
 
 
 class BridgeConnection(ServerConnection):
@@ -59,7 +62,13 @@ class BridgeConnection(ServerConnection):
     - the bridge never sends a websocket message in fragments (protocol-level fragments are whole
       messages), so a direct frame cannot land inside one.
 
-    Direct reads (``direct_read``): see ``read_directly`` and ``process_event``."""
+    Direct reads (``direct_read``): see ``read_directly`` and ``process_event``.
+
+    Inbound rate (``max_inbound_rate_hz``, ``inbound_burst``): every complete message takes a token of the
+    connection's bucket (inbound_rate.py); when it runs dry, reading stops for as long as the debt takes to
+    pay off. Reading is paused for two reasons, the bucket and websockets' own assembler (its queue of
+    messages the handler has not taken); ``_hold``/``_release`` keep both, so one cannot resume what the
+    other paused."""
 
     quickack = True
     direct_write = True
@@ -72,10 +81,23 @@ class BridgeConnection(ServerConnection):
     _fragmented = False  # a message in continuation frames is arriving: all of it goes to the assembler
     _burst = 0           # messages taken directly in this read
     stall = None         # StallClock: since when writing is paused (stall.py)
+    inbound_rate_hz = 0.0  # 0 = no bound
+    inbound_burst = 1
+    rate = None          # InboundRate, when bounded
+    rate_holds = 0       # times reading was paused for the rate
+    rate_held_s = 0.0    # and for how long in all
+    _paced = ()          # frames read that wait for the rate (a deque once bounded)
+    on_rate_hold = None  # called (seconds) when a pause for the rate starts: the handler's log
 
     def connection_made(self, transport):
         super().connection_made(transport)
         self._wlock = threading.Lock()
+        self._holding = set()
+        self.recv_messages.pause = lambda: self._hold("queue")
+        self.recv_messages.resume = lambda: self._release("queue")
+        if self.inbound_rate_hz > 0:
+            self.rate = InboundRate(self.inbound_rate_hz, self.inbound_burst)
+            self._paced = collections.deque()
         sock = transport.get_extra_info("socket")
         if sock is None or sock.family not in (socket.AF_INET, socket.AF_INET6):
             return
@@ -110,6 +132,14 @@ class BridgeConnection(ServerConnection):
     def process_event(self, event):
         if not isinstance(event, Frame) or event.opcode not in _DATA_OPCODES:
             return super().process_event(event)  # the handshake request, pings, pongs, close
+        if self.rate is not None and (self._paced or (event.fin and self._rate_wait())):
+            self._paced.append(event)  # it and all after it wait their turn, in order; reading stops
+            return
+        if self.rate is not None and event.fin:
+            self.rate.take()
+        self._hand_on(event)
+
+    def _hand_on(self, event):
         if (self._reader is not None and event.fin and event.opcode is not Opcode.CONT
                 and not self._fragmented and self._queued == 0 and self._burst < _DIRECT_BURST):
             take, ready = self._reader
@@ -129,6 +159,53 @@ class BridgeConnection(ServerConnection):
         if event.fin:
             self._queued += 1
         super().process_event(event)
+
+    # ------------------------------------------------------------ the inbound rate (inbound_rate.py)
+    def _rate_wait(self):
+        """True (and the drain scheduled, reading paused) when the next message must wait for a token."""
+        wait_s = self.rate.wait_s(time.monotonic())
+        if not wait_s:
+            return False
+        self._hold("rate")
+        self.rate_holds += 1
+        if self.on_rate_hold is not None:
+            self.on_rate_hold(wait_s)
+        self._schedule_drain(wait_s)
+        return True
+
+    def _schedule_drain(self, wait_s):
+        self.rate_held_s += wait_s
+        self.loop.call_later(wait_s, self._drain)
+
+    def _drain(self):
+        """Hand on what waits, as the bucket allows; again when the next batch's tokens are there; reading
+        resumes once nothing waits."""
+        paced, rate = self._paced, self.rate
+        self._burst = 0
+        while paced:
+            event = paced[0]
+            if event.fin:
+                if self.transport.is_closing():
+                    pass  # the rest goes on now: the connection ends, its messages still count
+                elif rate.wait_s(time.monotonic()):
+                    self._schedule_drain(rate.wait_s(time.monotonic(), min(len(paced), _PACED_BATCH)))
+                    return
+                rate.take()
+            paced.popleft()
+            self._hand_on(event)
+        self._release("rate")
+
+    # ------------------------------------------------------------ read pauses (rate, assembler)
+    def _hold(self, why):
+        if not self._holding:
+            self.transport.pause_reading()
+        self._holding.add(why)
+
+    def _release(self, why):
+        if why in self._holding:
+            self._holding.discard(why)
+            if not self._holding and not self.transport.is_closing():
+                self.transport.resume_reading()
 
     def _quickack(self):
         try:
@@ -182,6 +259,8 @@ class BridgeConnection(ServerConnection):
         super().resume_writing()
 
     def connection_lost(self, exc):
+        if self._paced:
+            self._drain()  # read before the end: handed on, not lost (transport closing: no waiting)
         with self._wlock:
             if self._direct_sock is not None:
                 self._direct_sock.close()
@@ -209,7 +288,9 @@ class WebsocketServer:
             close_timeout=2.0,  # bounded shutdown even when a client never answers the close
             create_connection=type("BridgeConnection", (BridgeConnection,),
                                    {"quickack": cfg.tcp_quickack, "direct_write": cfg.direct_write,
-                                    "direct_read": cfg.direct_read}),
+                                    "direct_read": cfg.direct_read,
+                                    "inbound_rate_hz": cfg.max_inbound_rate_hz,
+                                    "inbound_burst": cfg.inbound_burst}),
         )
         sock = next(iter(self.server.sockets))
         self.port = sock.getsockname()[1]
@@ -266,6 +347,9 @@ class WebsocketServer:
             ws.stall = StallClock(cfg.stalled_client_timeout_s)
             stall_watch = asyncio.create_task(watch(ws.stall, time.monotonic, ws.transport.abort,
                                                     f"client {session.id} ({peer})"))
+        if ws.rate is not None:
+            ws.on_rate_hold = HeldLog(log, f"client {session.id} ({peer})", cfg.max_inbound_rate_hz,
+                                      lambda: (ws.rate_holds, ws.rate_held_s))
         ws.read_directly(session.receive, lambda: (outbox.close_code is None and not session.closed and
                                                    session.backlog() <= cfg.max_inbound_backlog))
         try:
@@ -293,6 +377,10 @@ class WebsocketServer:
             writer.cancel()
             if stall_watch is not None:
                 stall_watch.cancel()
+            if ws.rate_holds:
+                log.info("client %d (%s): held to max_inbound_rate_hz %g: reading paused %d times, %.1f s in all, "
+                         "over %d messages", session.id, peer, cfg.max_inbound_rate_hz, ws.rate_holds,
+                         ws.rate_held_s, ws.rate.messages)
             if ws.protocol.close_rcvd is None:  # it never said goodbye: vanished, or dropped here
                 log.warning("client %d (%s) went without a close: %s", session.id, peer, ws.protocol.close_exc)
             await loop.run_in_executor(None, self.bridge.close_session, session)

@@ -28,8 +28,10 @@ STALL_S = 1.0
 
 @pytest.fixture(scope="module")
 def hbridge(roscore, peer):
+    # No inbound rate bound here: a flood the bridge does not slow is the harder case for the bystander (the
+    # bound has its own test below).
     b = start_bridge("--ping-interval-s", str(PING_S), "--stalled-client-timeout-s", str(STALL_S),
-                     "--name", "unity_bridge_hostile")
+                     "--max-inbound-rate-hz", "0", "--name", "unity_bridge_hostile")
     try:
         yield b
     finally:
@@ -217,3 +219,58 @@ def test_a_flooding_publisher_does_not_stall_another_clients_stream(hbridge):
         for r in (bystander, src):
             await r.ws.close()
     run(main())
+
+
+RATE_HZ, BURST = 400.0, 20
+
+
+@pytest.fixture(scope="module")
+def rbridge(roscore, peer):
+    b = start_bridge("--max-inbound-rate-hz", str(RATE_HZ), "--inbound-burst", str(BURST),
+                     "--name", "unity_bridge_rate")
+    try:
+        yield b
+    finally:
+        b.stop()
+
+
+def test_a_flood_is_held_to_the_inbound_rate_and_loses_nothing(rbridge):
+    """With max_inbound_rate_hz set, a client that publishes as fast as it can is slowed by TCP (the bridge
+    reads it less often), not cut off: every message reaches ROS, in order, at no more than the rate, and the
+    bridge says which client it held back. (The bound is a floor on the time the flood takes, which a loaded
+    machine can only lengthen: the limiter makes it, not the host's speed.)"""
+    n = 1200
+
+    async def main():
+        sink = Raw(await connect(f"ws://127.0.0.1:{rbridge.port}"))
+        src = Raw(await connect(f"ws://127.0.0.1:{rbridge.port}"))
+        await sink.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String",
+                         "queue_length": 100000})
+        await src.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
+        await echo_is_up(src, sink)
+        got, times = [], []
+
+        async def read():
+            while len(got) < n:
+                f = await sink.recv(30)
+                if f["op"] == "publish" and f["msg"]["data"].startswith("echo:r"):
+                    got.append(int(f["msg"]["data"][6:]))
+                    times.append(time.monotonic())
+        reader = asyncio.create_task(read())
+        for i in range(n):                          # as fast as the socket takes them
+            await src.send({"op": "publish", "topic": "/peer/echo_in", "msg": {"data": f"r{i}"}})
+        try:
+            await asyncio.wait_for(reader, 60)
+        except asyncio.TimeoutError:
+            pass
+        assert got == list(range(n)), (len(got), got[-5:], rbridge.output()[-1500:])                # every one, in order
+        spread_s = times[-1] - times[0]
+        assert spread_s >= (n - 2 * BURST) / RATE_HZ * 0.95, spread_s   # not faster than the rate allows
+        for r in (sink, src):
+            await r.ws.close()
+    run(main())
+    wait_until(lambda: re.search(r"client \d+ \(127\.0\.0\.1:\d+\) publishes faster than "
+                                 r"max_inbound_rate_hz \(400 messages/s\)", rbridge.output()), 10,
+               "the bridge's warning about the held client")
+    wait_until(lambda: re.search(r"held to max_inbound_rate_hz 400: reading paused \d+ times",
+                                 rbridge.output()), 10, "the summary when the client left")

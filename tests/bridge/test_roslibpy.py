@@ -176,8 +176,12 @@ def test_nan_goes_out_as_null_and_is_logged(bridge, ros):
 
 def test_client_count_and_cleanup_when_a_client_leaves(bridge, ros):
     _, cq = subscribe(ros, "/client_count", "std_msgs/Int32")
-    base = get(cq)["data"]
-    assert base >= 1
+    # This test's client is the only one meant to be connected now; a client an earlier test closed may still
+    # be leaving (roslibpy's close does not wait for the bridge), so wait for the count to come down to it.
+    base, deadline = get(cq)["data"], time.monotonic() + 10
+    while base != 1 and time.monotonic() < deadline:
+        base = get(cq)["data"]
+    assert base == 1
     other = connect(bridge)
     assert get(cq)["data"] == base + 1
     svc = roslibpy.Service(other, "/leaving/svc", "std_srvs/Trigger")

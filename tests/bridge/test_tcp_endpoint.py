@@ -382,3 +382,33 @@ def test_bind_address_and_max_clients(roscore):
 def test_token_with_the_tcp_endpoint_is_refused_at_start(roscore):
     with pytest.raises(RuntimeError, match="no way to present a token"):
         start_bridge("--token", "s3cret", "--tcp-endpoint-port", str(free_port()), "--name", "unity_bridge_tcp_tok")
+
+
+def test_a_flooding_unity_is_held_to_the_inbound_rate_and_loses_nothing(roscore, peer):
+    """max_inbound_rate_hz bounds a ROS-TCP-Connector client as it does a websocket client: 800 publishes sent
+    in one go reach ROS every one, in order, no faster than the rate (a floor on the time they take, which a
+    loaded machine can only lengthen), and the bridge names the connection it held back."""
+    port, rate, burst, n = free_port(), 400.0, 20, 800
+    b = start_bridge("--tcp-endpoint-port", str(port), "--max-inbound-rate-hz", str(rate), "--inbound-burst",
+                     str(burst), "--name", "unity_bridge_tcp_rate")
+    u = TcpUnity(port)
+    try:
+        assert u.recv()[0] == "__handshake"
+        u.command("__publish", {"topic": "/peer/echo_in", "message_name": "std_msgs/String", "queue_size": 10,
+                                "latch": False})
+        u.command("__subscribe", {"topic": "/peer/echo_out", "message_name": "std_msgs/String"})
+        pump(u, "/peer/echo_in", ser(String("warm")), lambda d, p: d == "/peer/echo_out")
+        u.send_raw(b"".join(frame("/peer/echo_in", ser(String(f"r{i}"))) for i in range(n)))
+        got, times = [], []
+        while len(got) < n:
+            dest, payload = u.recv(30)
+            text = String().deserialize(payload).data if dest == "/peer/echo_out" else ""
+            if text.startswith("echo:r"):
+                got.append(int(text[6:]))
+                times.append(time.monotonic())
+        assert got == list(range(n))
+        assert times[-1] - times[0] >= (n - 2 * burst) / rate * 0.95, times[-1] - times[0]
+        assert "Unity" in b.output() and "publishes faster than max_inbound_rate_hz (400 messages/s)" in b.output()
+    finally:
+        u.close()
+        b.stop()

@@ -3,10 +3,12 @@ needed)."""
 import asyncio
 import json
 import socket
+import time
 
 import pytest
 from websockets.asyncio.client import connect
 from websockets.asyncio.server import serve
+from websockets.exceptions import ConnectionClosed
 
 from unity_bridge.config import BridgeConfig, cpus_from_text
 from unity_bridge.node import build_config, flag, parse_args
@@ -237,7 +239,8 @@ def test_no_direct_write_once_the_connection_is_closed():
     ("address", "not-an-ip"), ("port", 70000), ("max_clients", 0), ("max_frame_bytes", -1),
     ("client_service_timeout_s", 0), ("ping_interval_s", -1), ("tcp_quickack", "yes"), ("direct_write", 1), ("direct_read", "on"),
     ("token", 5), ("replay_window_s", -0.5), ("replay_window_s", "1 s"),
-    ("topics_glob", [1, 2]),
+    ("topics_glob", [1, 2]), ("max_inbound_rate_hz", -1), ("max_inbound_rate_hz", float("nan")),
+    ("max_inbound_rate_hz", "fast"), ("inbound_burst", 0),
 ])
 def test_bad_options_are_named(key, value):
     with pytest.raises(ValueError, match=f"/bridge_under_test: {key}:"):
@@ -310,6 +313,58 @@ def test_direct_reads_keep_the_order_with_fragments_bursts_and_backpressure():
         assert "direct" in paths and "task" in paths
         if ready_after is not None:
             assert paths.count("direct") <= 5
+
+
+@pytest.mark.parametrize("dropped", [False, True])
+def test_the_inbound_rate_paces_messages_in_order_and_loses_none(dropped):
+    # The same burst against a connection held to 200 messages/s after 5 back to back: every message arrives,
+    # in order (whole, fragmented, direct or through the task), none sooner than the rate allows (a floor a
+    # busy host can only lengthen); and with the connection dropped (as the stall or ping watchdog does) while
+    # messages wait for the rate, what was read is still handed on.
+    whole = [("text", f"m{i}", True) for i in range(20)]
+    frag = [("text", "f-a", False), ("cont", "f-b", False), ("cont", "f-c", True)]
+    tail = [("text", f"t{i}", True) for i in range(5)]
+    expected = [f"m{i}" for i in range(20)] + ["f-af-bf-c"] + [f"t{i}" for i in range(5)]
+    conn = type("Paced", (BridgeConnection,), {"inbound_rate_hz": 200.0, "inbound_burst": 5})
+    got, times, held = [], [], {}
+
+    async def main():
+        done = asyncio.Event()
+
+        def note(path, m):
+            got.append((path, m))
+            times.append(time.monotonic())
+            if dropped and len(got) == 5:
+                def drop():  # after this read: the rest of the burst waits for the rate now
+                    held["waiting_at_drop"] = len(held["ws"]._paced)
+                    held["ws"].transport.abort()
+                asyncio.get_running_loop().call_soon(drop)
+            if len(got) >= len(expected):
+                done.set()
+
+        async def handler(ws):
+            held["ws"] = ws
+            ws.read_directly(lambda m: note("direct", m), lambda: True)
+            try:
+                async for m in ws:
+                    ws.taken()
+                    note("task", m)
+            except ConnectionClosed:
+                pass
+        async with serve(handler, "127.0.0.1", 0, create_connection=conn) as srv:
+            port = next(iter(srv.sockets)).getsockname()[1]
+            sock = await asyncio.get_running_loop().run_in_executor(
+                None, _raw_client_burst, port, whole + frag + tail)
+            await asyncio.wait_for(done.wait(), 10)
+            sock.close()
+    asyncio.run(main())
+    assert [m for _, m in got] == expected
+    ws = held["ws"]
+    assert ws.rate.messages == len(expected) and ws.rate_holds >= 1
+    if dropped:
+        assert held["waiting_at_drop"] > 0
+    else:
+        assert times[-1] - times[0] >= (len(expected) - 2 * 5) / 200.0 * 0.95, times[-1] - times[0]
 
 
 def test_direct_reads_off_every_message_goes_through_the_task():

@@ -78,6 +78,12 @@ def test_bridge_impl_choice():
         assert params["/unity_bridge/cpu_affinity"] == "2", launch
     assert "unity_bridge" not in names(load("sim.launch", bridge="false"))
     assert params["/unity_bridge/tcp_endpoint_port"] == 0  # the ROS-TCP-Connector endpoint: off by default
+    assert params["/unity_bridge/max_inbound_rate_hz"] == 2000.0 and params["/unity_bridge/inbound_burst"] == 200
+    from unity_bridge.config import BridgeConfig
+    assert BridgeConfig().max_inbound_rate_hz == 2000.0 and BridgeConfig().inbound_burst == 200  # one default
+    for launch in ("sim.launch", "lab.launch"):
+        params = {x.key: x.value for x in load(launch, bridge_max_inbound_rate_hz="0").params.values()}
+        assert params["/unity_bridge/max_inbound_rate_hz"] == 0.0, launch
     for launch, arg in (("bridge.launch", "tcp_endpoint_port"), ("sim.launch", "bridge_tcp_endpoint_port"),
                         ("lab.launch", "bridge_tcp_endpoint_port")):
         params = {x.key: x.value for x in load(launch, **{arg: "10000"}).params.values()}

@@ -4,7 +4,8 @@ Per connection: frames are cut from the stream by frames.Decoder and handed to t
 what the Connection queues in its Outbox is written by ``_flush`` on the event loop (woken from any
 thread), at most as fast as the socket takes it (asyncio's write flow control): a slow Unity only fills its
 own bounded queues. Reading stops while the connection's serial backlog is over ``max_inbound_backlog``
-(TCP pushes back). A frame whose lengths cannot be right gets an ``__error`` and the connection is closed:
+(TCP pushes back), and while frames wait for the connection's inbound rate (``max_inbound_rate_hz``,
+inbound_rate.py). A frame whose lengths cannot be right gets an ``__error`` and the connection is closed:
 the stream cannot be read on after it.
 """
 import asyncio
@@ -13,6 +14,7 @@ import logging
 import socket
 import time
 
+from ..inbound_rate import HeldLog, InboundRate
 from ..protocol.outbox import Outbox
 from . import frames
 
@@ -35,6 +37,10 @@ class _UnityProtocol(asyncio.Protocol):
         self._reading_paused = False  # for the serial backlog
         self._burst_paused = False    # while frames of one read are still being handled
         self._frames = collections.deque()  # frames read but not handled yet
+        self.rate = None                    # InboundRate when max_inbound_rate_hz bounds this connection
+        self.rate_holds = 0
+        self.rate_held_s = 0.0
+        self._rate_holding = False          # frames have been waiting for the rate since the last empty queue
 
     # ----------------------------------------------------------------- lifecycle
     def connection_made(self, transport):
@@ -59,8 +65,19 @@ class _UnityProtocol(asyncio.Protocol):
                         default_queue_length=cfg.default_queue_length)
         self.conn = endpoint.open(outbox, self.peer)
         self.server.protocols.add(self)
+        if cfg.max_inbound_rate_hz > 0:
+            self.rate = InboundRate(cfg.max_inbound_rate_hz, cfg.inbound_burst)
+            self._held_log = HeldLog(log, f"tcp endpoint: Unity {self.conn.id} ({self.peer})",
+                                     cfg.max_inbound_rate_hz, lambda: (self.rate_holds, self.rate_held_s))
 
     def connection_lost(self, exc):
+        if self.conn is not None and not self.closed:
+            while self._frames:  # read before the end (waiting for the rate or their turn): handled, not lost
+                self.conn.receive(*self._frames.popleft())
+            if self.rate_holds:
+                log.info("tcp endpoint: Unity %d (%s): held to max_inbound_rate_hz %g: reading paused %d times, "
+                         "%.1f s in all, over %d messages", self.conn.id, self.peer, self.cfg.max_inbound_rate_hz,
+                         self.rate_holds, self.rate_held_s, self.rate.messages)
         self.closed = True
         self.server.protocols.discard(self)
         if self.conn is not None:
@@ -88,8 +105,13 @@ class _UnityProtocol(asyncio.Protocol):
         (a subscriber's lane would overflow while its writer waits for the loop)."""
         if self.closed:
             return
-        conn, pending = self.conn, self._frames
+        conn, pending, rate = self.conn, self._frames, self.rate
         for _ in range(min(_READ_BURST, len(pending))):
+            if rate is not None:
+                if rate.wait_s(time.monotonic()):
+                    self._wait_for_rate(rate.wait_s(time.monotonic(), min(len(pending), _READ_BURST)))
+                    return
+                rate.take()
             conn.receive(*pending.popleft())
         if pending:
             if not self._burst_paused:
@@ -97,6 +119,7 @@ class _UnityProtocol(asyncio.Protocol):
                 self.transport.pause_reading()
             self.loop.call_soon(self._handle_frames)
             return
+        self._rate_holding = False
         if self.decoder.failed:
             self._fatal(self.decoder.failed)
             return
@@ -108,6 +131,19 @@ class _UnityProtocol(asyncio.Protocol):
             self._reading_paused = True
             self.transport.pause_reading()
             self.loop.call_later(0.002, self._check_backlog)
+
+    def _wait_for_rate(self, wait_s):
+        """Frames wait for tokens: reading paused (the socket's buffers fill, TCP slows the sender), the next
+        turn when the next batch may go. Nothing is dropped."""
+        if not self._burst_paused:
+            self._burst_paused = True
+            self.transport.pause_reading()
+        if not self._rate_holding:
+            self._rate_holding = True
+            self.rate_holds += 1
+            self._held_log()
+        self.rate_held_s += wait_s
+        self.loop.call_later(wait_s, self._handle_frames)
 
     def _check_backlog(self):
         if self.closed:
