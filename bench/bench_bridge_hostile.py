@@ -221,27 +221,30 @@ async def serve_phase(url, seconds, pings, during=None):
 
 
 # ---------------------------------------------------------------------------- the phases
+async def flood_apart(bridge, procs, args):
+    """A serve_phase while a client process of its own floods ``bridge``; with the rate ROS got the flood at."""
+    def flooded():
+        return int(call_trigger("/hb/flood_count").message)
+    p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(bridge.port), "--mode",
+                        "flood", "--tag", "flood", "--count", str(10 ** 9)], "ready")
+    try:
+        n0, t0 = flooded(), time.monotonic()
+        out = await serve_phase(bridge.url, args.phase_s, 200)
+        out["flood_delivered_hz"] = (flooded() - n0) / (time.monotonic() - t0)
+    finally:
+        procs.stop(p)
+    return out
+
+
 def phase_flood_rates(procs, common, args):
     """The flood from a process of its own, against one bridge per ``max_inbound_rate_hz`` (0 = no bound),
     started in turn in this one run: what the bound buys the other clients, and what it costs the flooder."""
-    def flooded():
-        return int(call_trigger("/hb/flood_count").message)
-
     rows = {}
     for rate in args.inbound_rates:
         br = Bridge(procs, f"bridge_rate_{int(rate)}", *common, "--max-inbound-rate-hz", str(rate))
 
         async def main():
-            base = await serve_phase(br.url, args.phase_s / 2, 200)
-            p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(br.port), "--mode",
-                                "flood", "--tag", "flood", "--count", str(10 ** 9)], "ready")
-            try:
-                n0, t0 = flooded(), time.monotonic()
-                load = await serve_phase(br.url, args.phase_s, 200)
-                load["flood_delivered_hz"] = (flooded() - n0) / (time.monotonic() - t0)
-            finally:
-                procs.stop(p)
-            return base, load
+            return await serve_phase(br.url, args.phase_s / 2, 200), await flood_apart(br, procs, args)
         try:
             base, load = asyncio.run(main())
         finally:
@@ -264,19 +267,9 @@ def phase_flood(bridge, procs, args):
     """Idle, then two floods side by side: from a client process of its own (a real second client: the
     measuring process's loop is not the flooder's), and from a coroutine on this process's own loop (the
     measuring client then shares its loop with the flood, so its round trips carry that too)."""
-    def flooded():
-        return int(call_trigger("/hb/flood_count").message)
-
     async def main():
         base = await serve_phase(bridge.url, args.phase_s, 200)
-        p, _ = procs.start([sys.executable, "-m", "dandelion.testing.hostile_client", str(bridge.port), "--mode",
-                            "flood", "--tag", "flood", "--count", str(10 ** 9)], "ready")
-        try:
-            n0, t0 = flooded(), time.monotonic()
-            apart = await serve_phase(bridge.url, args.phase_s, 200)
-            apart["flood_delivered_hz"] = (flooded() - n0) / (time.monotonic() - t0)
-        finally:
-            procs.stop(p)
+        apart = await flood_apart(bridge, procs, args)
         sent = [0]
 
         async def flood():

@@ -86,6 +86,16 @@ async def echo_is_up(pub, sub):
             pass
 
 
+async def echo_pair(port):
+    """A client subscribed to the peer's echo and one advertising its input, the echo already working."""
+    sub = Raw(await connect(f"ws://127.0.0.1:{port}"))
+    pub = Raw(await connect(f"ws://127.0.0.1:{port}"))
+    await sub.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String", "queue_length": 100000})
+    await pub.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
+    await echo_is_up(pub, sub)
+    return sub, pub
+
+
 def left_lines(bridge):
     return re.findall(r"client \d+ \(\S+\) left .*", bridge.output())
 
@@ -173,12 +183,7 @@ def test_a_flooding_publisher_does_not_stall_another_clients_stream(hbridge):
     """A client publishes 20,000 messages as fast as it can while a bystander gets a 100 Hz stream through the
     bridge: the bystander keeps receiving while the flood goes on, every message, in order."""
     async def main():
-        bystander = Raw(await connect(f"ws://127.0.0.1:{hbridge.port}"))
-        src = Raw(await connect(f"ws://127.0.0.1:{hbridge.port}"))
-        await bystander.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String",
-                              "queue_length": 100000})
-        await src.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
-        await echo_is_up(src, bystander)
+        bystander, src = await echo_pair(hbridge.port)
         got = []        # (sequence number, flood phase when it arrived)
         phase = ["before"]
         flooder = subprocess.Popen([sys.executable, "-m", "dandelion.testing.hostile_client", str(hbridge.port),
@@ -242,12 +247,7 @@ def test_a_flood_is_held_to_the_inbound_rate_and_loses_nothing(rbridge):
     n = 1200
 
     async def main():
-        sink = Raw(await connect(f"ws://127.0.0.1:{rbridge.port}"))
-        src = Raw(await connect(f"ws://127.0.0.1:{rbridge.port}"))
-        await sink.send({"op": "subscribe", "topic": "/peer/echo_out", "type": "std_msgs/String",
-                         "queue_length": 100000})
-        await src.send({"op": "advertise", "topic": "/peer/echo_in", "type": "std_msgs/String"})
-        await echo_is_up(src, sink)
+        sink, src = await echo_pair(rbridge.port)
         got, times = [], []
 
         async def read():

@@ -268,14 +268,27 @@ def _raw_client_burst(port, frames_after_handshake):
     return sock
 
 
+# One TCP write with 20 whole messages, one message in 3 continuation frames, and 5 more; what arrives.
+BURST = ([("text", f"m{i}", True) for i in range(20)] +
+         [("text", "f-a", False), ("cont", "f-b", False), ("cont", "f-c", True)] +
+         [("text", f"t{i}", True) for i in range(5)])
+BURST_MESSAGES = [f"m{i}" for i in range(20)] + ["f-af-bf-c"] + [f"t{i}" for i in range(5)]
+
+
+async def _serve_burst(connection_class, handler, done):
+    """Serve ``handler`` with ``connection_class``, send BURST from a raw client, wait for ``done``."""
+    async with serve(handler, "127.0.0.1", 0, create_connection=connection_class) as srv:
+        port = next(iter(srv.sockets)).getsockname()[1]
+        sock = await asyncio.get_running_loop().run_in_executor(None, _raw_client_burst, port, BURST)
+        await asyncio.wait_for(done.wait(), 10)
+        sock.close()
+
+
 def test_direct_reads_keep_the_order_with_fragments_bursts_and_backpressure():
-    # One TCP write with 20 whole messages, one message in 3 continuation frames, and 5 more: the server
-    # takes up to 16 at once from data_received, the rest (and the fragmented one) through websockets'
-    # assembler and the handler task, and never lets a later message overtake an earlier one.
-    whole = [("text", f"m{i}", True) for i in range(20)]
-    frag = [("text", "f-a", False), ("cont", "f-b", False), ("cont", "f-c", True)]
-    tail = [("text", f"t{i}", True) for i in range(5)]
-    expected = [f"m{i}" for i in range(20)] + ["f-af-bf-c"] + [f"t{i}" for i in range(5)]
+    # The server takes up to 16 messages at once from data_received, the rest (and the fragmented one)
+    # through websockets' assembler and the handler task, and never lets a later message overtake an earlier
+    # one.
+    expected = BURST_MESSAGES
     for ready_after in (None, 5):  # always ready; or backpressure after 5 messages
         got = []
         takes = [0]
@@ -299,12 +312,7 @@ def test_direct_reads_keep_the_order_with_fragments_bursts_and_backpressure():
                     got.append(("task", m))
                     if len(got) >= len(expected):
                         done.set()
-            async with serve(handler, "127.0.0.1", 0, create_connection=BridgeConnection) as srv:
-                port = next(iter(srv.sockets)).getsockname()[1]
-                sock = await asyncio.get_running_loop().run_in_executor(
-                    None, _raw_client_burst, port, whole + frag + tail)
-                await asyncio.wait_for(done.wait(), 10)
-                sock.close()
+            await _serve_burst(BridgeConnection, handler, done)
         asyncio.run(main())
         assert [m for _, m in got] == expected
         paths = [p for p, _ in got]
@@ -321,10 +329,7 @@ def test_the_inbound_rate_paces_messages_in_order_and_loses_none(dropped):
     # in order (whole, fragmented, direct or through the task), none sooner than the rate allows (a floor a
     # busy host can only lengthen); and with the connection dropped (as the stall or ping watchdog does) while
     # messages wait for the rate, what was read is still handed on.
-    whole = [("text", f"m{i}", True) for i in range(20)]
-    frag = [("text", "f-a", False), ("cont", "f-b", False), ("cont", "f-c", True)]
-    tail = [("text", f"t{i}", True) for i in range(5)]
-    expected = [f"m{i}" for i in range(20)] + ["f-af-bf-c"] + [f"t{i}" for i in range(5)]
+    expected = BURST_MESSAGES
     conn = type("Paced", (BridgeConnection,), {"inbound_rate_hz": 200.0, "inbound_burst": 5})
     got, times, held = [], [], {}
 
@@ -351,12 +356,7 @@ def test_the_inbound_rate_paces_messages_in_order_and_loses_none(dropped):
                     note("task", m)
             except ConnectionClosed:
                 pass
-        async with serve(handler, "127.0.0.1", 0, create_connection=conn) as srv:
-            port = next(iter(srv.sockets)).getsockname()[1]
-            sock = await asyncio.get_running_loop().run_in_executor(
-                None, _raw_client_burst, port, whole + frag + tail)
-            await asyncio.wait_for(done.wait(), 10)
-            sock.close()
+        await _serve_burst(conn, handler, done)
     asyncio.run(main())
     assert [m for _, m in got] == expected
     ws = held["ws"]
