@@ -83,7 +83,7 @@ class Scenario:
         session = _interaction(rng, obj)
         t_end = session.duration_s
         k = int(rng.choice([0, 1, 1, 2, 2, 3, 4, 5]))
-        faults = [_fault(rng, str(rng.choice(FAULT_KINDS)), t_end, n) for _ in range(min(k, max_faults))]
+        faults = [make_fault(rng, str(rng.choice(FAULT_KINDS)), t_end, n) for _ in range(min(k, max_faults))]
         faults.sort(key=lambda f: f.t_s)
         return cls(seed, n, topology, mode, policy, rate_hz, obj, session, faults)
 
@@ -107,7 +107,8 @@ def _interaction(rng, obj) -> ScriptedSession:
     return b.build()
 
 
-def _fault(rng, kind: str, t_end: float, n: int) -> Fault:
+def make_fault(rng, kind: str, t_end: float, n: int) -> Fault:
+    """One fault of ``kind`` at a random time in [0, t_end) of a session of ``n`` drones."""
     t = float(rng.uniform(0.0, t_end))
     dur = float(rng.uniform(0.1, 4.0))
     drone = int(rng.integers(n))
