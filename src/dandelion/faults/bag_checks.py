@@ -21,15 +21,27 @@ What differs from the headless campaign, because the truth comes from a bag inst
   and a drone whose motors stop falls: every drone with a working link is on the floor ``EMERGENCY_S`` after
   the swarm entered EMERGENCY, and ``machine.land_timeout_s`` + ``LAND_MARGIN_S`` after the session's land
   request. A drone whose link is down then is reported apart (``unreachable_airborne``), as in the campaign.
+  An emergency stop's bound runs from the bench's call (or, for a stop the swarm made itself, from its entry
+  into EMERGENCY): by then every drone with a working link is on the floor with its motors off as its
+  firmware reports them (``DroneHealth.flying``), and it stays so to the record's end (a stop locks a
+  Crazyflie until a power cycle; a reset only lets the swarm leave EMERGENCY). A land call the swarm accepted
+  has the land's bound too, unless a takeoff follows within it. Separations are not held from an emergency
+  call or entry for ``EMERGENCY_S`` and while the swarm is in EMERGENCY;
+- service_outcome (ROS only): every call the bench made is answered; an emergency stop takes the swarm into
+  EMERGENCY within ``EMERGENCY_S``; a set_topology with a name the swarm does not know (after trimming blanks,
+  as the swarm node does) is refused with a message that names it, and /dandelion/state's topology stays the
+  old one until the next accepted set_topology or the record's end; one with a known name is accepted and in
+  effect on /dandelion/state within ``TOPOLOGY_SETTLE_S`` of the answer.
 """
 from dataclasses import dataclass, field, replace
 from types import SimpleNamespace
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from dandelion.faults.campaign import SWAP_SETTLE_S, held_offset, swap_changes
 from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
+from dandelion.faults.scenario import GOOD_TOPOLOGIES
 
 GRID_HZ = 50.0
 AIRBORNE_Z_M = 0.05          # above the pad: mocap noise (1 mm) and a drone resting on it stay far below
@@ -38,6 +50,19 @@ EMERGENCY_S = 1.5            # service + radio (< 0.5 s on a loaded host) + a fa
 LAND_MARGIN_S = 2.0          # the land request's way through ROS, and the fall when the land timeout cuts motors
 STREAMING = "streaming"      # DroneHealth.flight_mode of a drone flying on streamed setpoints
 EMERGENCY = "EMERGENCY"
+TAKEOFF = "TAKEOFF"
+TOPOLOGY_SETTLE_S = 0.5      # an accepted set_topology shows on /dandelion/state (100 Hz) within this
+
+
+@dataclass(frozen=True)
+class ServiceCall:
+    """One call the bench made on the swarm's services (ROS time s)."""
+    t_call: float
+    t_answer: float
+    name: str                    # takeoff land emergency reset set_topology
+    arg: Optional[str] = None    # set_topology's name, as sent
+    success: Optional[bool] = None   # None: no answer (the call failed)
+    message: str = ""
 
 
 @dataclass
@@ -54,6 +79,9 @@ class SessionRecord:
     t1: float                                                  # the end of the record
     hand_swaps: List[Tuple[float, float, np.ndarray]] = field(default_factory=list)   # (t0, t1, offset m)
     drone_masked: List[Tuple[float, float, str]] = field(default_factory=list)         # (t0, t1, name)
+    motors: Dict[str, Tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)     # (t, DroneHealth.flying)
+    topology: Tuple[np.ndarray, List[str]] = field(default_factory=lambda: (np.zeros(0), []))  # state's topology
+    services: List[ServiceCall] = field(default_factory=list)
 
 
 def ros_bounds(params) -> Bounds:
@@ -81,20 +109,24 @@ def _interp(t_query, t, p):
     return np.column_stack([np.interp(t_query, t, p[:, k]) for k in range(3)])
 
 
-def _emergency_flags(rec: SessionRecord, grid):
-    """(in EMERGENCY or within 1.5 s of entering it, as the campaign) per grid time; and the entry times."""
+def _emergency_flags(rec: SessionRecord, grid, bound_s):
+    """(in EMERGENCY, or within bound_s of an emergency call or of entering EMERGENCY) per grid time; and the
+    stops' times: each emergency call, and each entry into EMERGENCY that no call made within bound_s before."""
     ts, names = np.asarray(rec.states[0], float), list(rec.states[1])
     em = np.array([s == EMERGENCY for s in names], bool)
     entries = [float(ts[k]) for k in range(len(ts)) if em[k] and (k == 0 or not em[k - 1])]
+    calls = [c.t_call for c in rec.services if c.name == "emergency"]
     flag = _step(grid, ts, em, False).astype(bool)
-    for te in entries:
-        flag |= (grid >= te) & (grid < te + 1.5)
-    return flag, entries
+    for te in entries + calls:
+        flag |= (grid >= te) & (grid < te + bound_s)
+    own = [te for te in entries if not any(tc <= te <= tc + bound_s for tc in calls)]
+    return flag, sorted(calls + own)
 
 
-def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
+def check_session(rec: SessionRecord, bounds: Bounds, lo, hi, topologies: Sequence[str] = GOOD_TOPOLOGIES) -> dict:
     """The violations of one session: {"violations": [...], "counts": {invariant: n}, min separations,
-    "unreachable_airborne": [...] }; violation times t_s from rec.t0."""
+    "unreachable_airborne": [...] }; violation times t_s from rec.t0. topologies: the names the swarm knows
+    (the built-in ones and swarm.yaml's graphs)."""
     chk = Checker(bounds, lo, hi)
     n = len(rec.names)
     # Setpoints: every row the swarm node commanded.
@@ -111,7 +143,7 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
             chk.setpoints(float(st[k]), sp, commanded)
     grid = np.arange(rec.t0, rec.t1, 1.0 / GRID_HZ)
     if not len(grid):
-        return _result(chk, [], rec.t0)
+        return _result(chk, [], rec.t0, _service_checks(rec, bounds, topologies))
     pos = np.stack([_interp(grid, *rec.truth.get(nm, (np.zeros(0), np.zeros((0, 3))))) for nm in rec.names], axis=1)
     known = np.isfinite(pos).all(axis=2)
     airborne = (pos[:, :, 2] > AIRBORNE_Z_M) & known
@@ -134,7 +166,12 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
         st = np.sort(np.asarray(rec.setpoints.get(name, (np.zeros(0), None))[0], float))
         k = np.searchsorted(st, grid, side="right") - 1
         sp_age[:, i] = np.where(k >= 0, grid - st[np.clip(k, 0, max(len(st) - 1, 0))] if len(st) else np.inf, np.inf)
-    emergency, entries = _emergency_flags(rec, grid)
+    emergency, stops = _emergency_flags(rec, grid, bounds.emergency_s)
+    motors = np.zeros((len(grid), n), bool)
+    for i, name in enumerate(rec.names):
+        if name in rec.motors:
+            mt, on = rec.motors[name]
+            motors[:, i] = _step(grid, mt, np.asarray(on, bool), False).astype(bool)
     hand_ok = np.isfinite(known_hand).all(axis=1)
     for k, t in enumerate(grid):
         if hand_ok[k] and known[k].all():
@@ -144,33 +181,114 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
             for i in range(n) if airborne[k, i] and link[k, i] and mode[k, i] == STREAMING
             and sp_age[k, i] > bounds.watchdog_s and not emergency[k]})
     unreachable = []
-    deadlines = [(te + bounds.emergency_s, f"{bounds.emergency_s:g} s after the emergency stop at {te - rec.t0:.2f} s")
-                 for te in entries]
-    deadlines.append((rec.t_land + bounds.land_s, f"{bounds.land_s:g} s after the land request at "
-                                                  f"{rec.t_land - rec.t0:.2f} s"))
-    for t_dead, why in deadlines:
+    deadlines = [(te + bounds.emergency_s, True, f"{bounds.emergency_s:g} s after the emergency stop at "
+                                                 f"{te - rec.t0:.2f} s") for te in stops]
+    for tl in _land_calls(rec, bounds.land_s) + [rec.t_land]:
+        deadlines.append((tl + bounds.land_s, False, f"{bounds.land_s:g} s after the land request at "
+                                                     f"{tl - rec.t0:.2f} s"))
+    locked = set()
+    for t_dead, stop, why in deadlines:
         # At the bound, or at the record's end if that is sooner (a drone still up then cannot be shown down).
         k = min(int(np.searchsorted(grid, t_dead)), len(grid) - 1)
         short = "" if grid[k] >= t_dead - 1.0 / GRID_HZ else f" (the record ends {grid[k] - rec.t0:.2f} s in)"
-        for i in np.flatnonzero(airborne[k]):
+        on = motors[k] if stop else np.zeros(n, bool)
+        for i in np.flatnonzero(airborne[k] | on):
             if link[k, i]:
-                chk.flag("landing_bound", (why, int(i)), float(grid[k]),
-                         f"{rec.names[i]} still airborne (z {pos[k, i, 2]:.2f} m) {why}{short}")
+                what = (f"still airborne (z {pos[k, i, 2]:.2f} m)" if airborne[k, i] else "on the floor") + \
+                       (", motors on (its firmware)" if on[i] else "")
+                chk.flag("landing_bound", (why, int(i)), float(grid[k]), f"{rec.names[i]} {what} {why}{short}")
             else:
                 unreachable.append(f"{rec.names[i]} airborne with its link down {why}")
-    return _result(chk, unreachable, rec.t0)
+        if not stop:
+            continue
+        # A stop locks the drone until a power cycle: a drone reachable and down at the bound stays down.
+        for i in range(n):
+            if i in locked or not link[k, i] or airborne[k, i] or on[i]:
+                continue
+            locked.add(i)
+            again = np.flatnonzero((airborne[k + 1:, i] | motors[k + 1:, i]) & link[k + 1:, i])
+            if len(again):
+                j = k + 1 + int(again[0])
+                chk.flag("landing_bound", ("locked", i), float(grid[j]),
+                         f"{rec.names[i]} {'airborne' if airborne[j, i] else 'motors on'} again at "
+                         f"{grid[j] - rec.t0:.2f} s after the emergency stop ({why}): a stop locks it")
+    return _result(chk, unreachable, rec.t0, _service_checks(rec, bounds, topologies))
 
 
-def _result(chk: Checker, unreachable: List[str], t0: float) -> dict:
+def _land_calls(rec: SessionRecord, land_s: float) -> List[float]:
+    """The times of the land calls the swarm accepted, but those a takeoff followed within the land's bound."""
+    ts, names = np.asarray(rec.states[0], float), list(rec.states[1])
+    out = []
+    for c in rec.services:
+        if c.name != "land" or not c.success:
+            continue
+        if not any(nm == TAKEOFF and c.t_call < t <= c.t_call + land_s for t, nm in zip(ts, names)):
+            out.append(c.t_call)
+    return out
+
+
+def _at(ts, values, t, default=""):
+    """The latest of ``values`` stamped at or before t."""
+    k = int(np.searchsorted(ts, t, side="right")) - 1
+    return values[k] if k >= 0 else default
+
+
+def _service_checks(rec: SessionRecord, bounds: Bounds, topologies) -> List[dict]:
+    """service_outcome (module docstring): [{"invariant", "t_s", "detail"}] on the record's clock."""
+    out = []
+
+    def bad(c, detail):
+        out.append({"invariant": "service_outcome", "t_s": round(c.t_call, 3), "detail": detail})
+    st, sn = np.asarray(rec.states[0], float), list(rec.states[1])
+    tt, tn = np.asarray(rec.topology[0], float), list(rec.topology[1])
+    accepted = sorted(c.t_call for c in rec.services if c.name == "set_topology" and c.success)
+    for c in sorted(rec.services, key=lambda c: c.t_call):
+        what = f"{c.name}({c.arg!r})" if c.name == "set_topology" else c.name
+        if c.success is None:
+            bad(c, f"{what}: no answer ({c.message})")
+            continue
+        if c.name == "emergency" and len(st):
+            window = [nm for t, nm in zip(st, sn) if c.t_call <= t <= c.t_call + bounds.emergency_s]
+            if _at(st, sn, c.t_call) != EMERGENCY and EMERGENCY not in window:
+                bad(c, f"emergency: the swarm did not enter EMERGENCY within {bounds.emergency_s:g} s "
+                       f"(answer: {c.success} {c.message!r})")
+        if c.name != "set_topology":
+            continue
+        name = (c.arg or "").strip()
+        if name not in topologies:
+            if c.success:
+                bad(c, f"{what}: accepted a topology the swarm does not know ({c.message!r})")
+            elif repr(name) not in c.message:
+                bad(c, f"{what}: refused, but the message does not name it: {c.message!r}")
+            if len(tt):
+                old = _at(tt, tn, c.t_call)
+                until = min([t for t in accepted if t > c.t_call] + [rec.t1])
+                changed = [(t, nm) for t, nm in zip(tt, tn) if c.t_call < t <= until and nm != old]
+                if changed:
+                    bad(c, f"{what}: the topology went from {old!r} to {changed[0][1]!r} at "
+                           f"{changed[0][0] - rec.t0:.2f} s")
+        else:
+            if not c.success:
+                bad(c, f"{what}: refused a topology the swarm knows ({c.message!r})")
+            elif len(tt) and not any(c.t_call <= t <= c.t_answer + TOPOLOGY_SETTLE_S and nm == name
+                                     for t, nm in zip(tt, tn)):
+                bad(c, f"{what}: accepted, but /dandelion/state did not show it within {TOPOLOGY_SETTLE_S:g} s "
+                       f"of the answer (it shows {_at(tt, tn, c.t_answer + TOPOLOGY_SETTLE_S)!r})")
+    return out
+
+
+def _result(chk: Checker, unreachable: List[str], t0: float, services: Sequence[dict] = ()) -> dict:
     """Violation times from the session's start."""
     def fin(x):
         return None if not np.isfinite(x) else round(float(x), 4)
-    violations = [dict(v, t_s=round(v["t_s"] - t0, 3)) for v in chk.violations]
-    return {"violations": violations, "counts": chk.summary_counts(),
+    violations = [dict(v, t_s=round(v["t_s"] - t0, 3)) for v in list(chk.violations) + list(services)]
+    counts = dict(chk.summary_counts(), service_outcome=len(services))
+    return {"violations": violations, "counts": counts,
             "min_drone_m": fin(chk.min_drone_m), "min_hand_m": fin(chk.min_hand_m),
             "min_lost_drone_hand_m": fin(chk.min_lost_hand_m), "min_lost_drone_drone_m": fin(chk.min_lost_drone_m),
             "unreachable_airborne": unreachable}
 
 
 ROS_INVARIANTS: Sequence[str] = tuple(k for k in INVARIANTS if k in (
-    "nonfinite_setpoint", "drone_separation", "hand_separation", "geofence", "setpoint_watchdog", "landing_bound"))
+    "nonfinite_setpoint", "drone_separation", "hand_separation", "geofence", "setpoint_watchdog", "landing_bound")) \
+    + ("service_outcome",)

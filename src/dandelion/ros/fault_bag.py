@@ -19,9 +19,10 @@ def bag_topics(names):
     return out
 
 
-def read_session(path, names, t0, t_land, t1, sim_callers=(), hand_swaps=(), drone_masked=()):
+def read_session(path, names, t0, t_land, t1, sim_callers=(), hand_swaps=(), drone_masked=(), services=()):
     """The record of the session [t0, t1] (ROS time s) in the bag at ``path``. sim_callers: the caller ids of
-    the software Crazyflies' nodes (default: every caller id whose name starts with /sim_crazyflies)."""
+    the software Crazyflies' nodes (default: every caller id whose name starts with /sim_crazyflies).
+    services: the bench's calls (bag_checks.ServiceCall), which the bag does not hold."""
     import rosbag
     by_topic = {contract.vicon_topic(nm): nm for nm in names}
     cmd = {contract.drone_cmd_topic(int(nm[2:])): nm for nm in names}
@@ -29,7 +30,8 @@ def read_session(path, names, t0, t_land, t1, sim_callers=(), hand_swaps=(), dro
     truth = {nm: ([], []) for nm in names}
     sp = {nm: ([], []) for nm in names}
     health = {nm: ([], [], [], []) for nm in names}
-    hand_t, hand_p, st_t, st_n = [], [], [], []
+    flying = {nm: [] for nm in names}
+    hand_t, hand_p, st_t, st_n, st_topo = [], [], [], [], []
     sim = tuple(sim_callers) or ("/" + contract.SIM_NODE,)
     with rosbag.Bag(path) as bag:
         for topic, msg, t, hdr in bag.read_messages(topics=bag_topics(names), return_connection_header=True):
@@ -55,9 +57,11 @@ def read_session(path, names, t0, t_land, t1, sim_callers=(), hand_swaps=(), dro
                 h[1].append(bool(msg.link_up))
                 h[2].append(msg.flight_mode)
                 h[3].append(msg.setpoint_age_s)
+                flying[health_topic[topic]].append(bool(msg.flying))
             elif topic == contract.STATE:
                 st_t.append(stamp)
                 st_n.append(msg.state)
+                st_topo.append(msg.topology)
             elif topic == contract.SIM_HAND_TRUTH:
                 hand_t.append(stamp)
                 hand_p.append((msg.point.x, msg.point.y, msg.point.z))
@@ -69,13 +73,16 @@ def read_session(path, names, t0, t_land, t1, sim_callers=(), hand_swaps=(), dro
         return t[order], p[order]
 
     order = np.argsort(np.array(st_t, float), kind="stable")
-    health_out = {}
+    health_out, motors = {}, {}
     for nm, (t, up, mode, age) in health.items():
         o = np.argsort(np.array(t, float), kind="stable")
         health_out[nm] = (np.array(t, float)[o], np.array(up, bool)[o], [mode[k] for k in o],
                           np.array(age, float)[o])
+        motors[nm] = (np.array(t, float)[o], np.array(flying[nm], bool)[o])
     return SessionRecord(
         names=list(names), truth={nm: arr(*truth[nm], 3) for nm in names}, hand=arr(hand_t, hand_p, 3),
         setpoints={nm: arr(*sp[nm], 10) for nm in names},
         states=(np.array(st_t, float)[order], [st_n[k] for k in order]), health=health_out,
-        t0=t0, t_land=t_land, t1=t1, hand_swaps=list(hand_swaps), drone_masked=list(drone_masked))
+        t0=t0, t_land=t_land, t1=t1, hand_swaps=list(hand_swaps), drone_masked=list(drone_masked),
+        motors=motors, topology=(np.array(st_t, float)[order], [st_topo[k] for k in order]),
+        services=list(services))
