@@ -20,7 +20,14 @@ Each session is dandelion.faults.scenario.Scenario.generate(campaign.session_see
 headless campaign's session of that index: its 2–4 drones (sim.launch n_drones:=), topology, setpoint mode,
 link-loss policy (machine.link_loss), object, its hand's script (approach, proximity, wait for FOLLOW,
 touches, proximity off, leave) and its faults at their script times. Not used: its loop rate (the swarm node
-runs swarm.yaml's 100 Hz). The fault kinds, as the ROS stack takes them:
+runs swarm.yaml's 100 Hz).
+
+Coverage (--coverage-block B, default 10 for a run of >= 10 sessions): every block of B consecutive sessions
+draws every fault kind and every service variant (takeoff, land, emergency, reset, set_topology with a good
+and with a bad name) that the stack takes at least once: dandelion.faults.coverage adds one fault of a variant
+no session of the block drew to one session of the block, at a seeded random time. The plan depends on the
+seed, the block and B only, so `--seed S --index K --coverage-block B` plays the same scenario as the run;
+the drawn faults are still the headless campaign's. The fault kinds, as the ROS stack takes them:
 
   mocap_dropout     hand: its poses stop.               a drone: NOT mapped (the sim node publishes its truth
   mocap_frozen      hand: its last pose, bit for bit.     and has no command to hide or freeze a subject)
@@ -35,12 +42,14 @@ runs swarm.yaml's 100 Hz). The fault kinds, as the ROS stack takes them:
   link_hang         "cf<i> hang", and "cf<i> unhang" when the scenario brings it back
   link_loss         "cf<i> drop <fraction>" for the duration (datagrams both ways), then "drop 0"
   battery_low       "cf<i> low_battery";  battery_critical: "cf<i> battery 0.0"
-  service           the call on /dandelion/<name> (std_srvs/Trigger; set_topology with the good or bad name)
+  service           the call on /dandelion/<name> (std_srvs/Trigger; set_topology with the good or bad name);
+                    its answer goes to the checks (bag_checks.ServiceCall: service_outcome, the emergency's bound)
   clock_jitter      NOT mapped: the ROS stack runs on the host's clock; the shared host's load is its jitter
 
-After each session: seed, faults, min separations, violations by invariant, the replay command; at the end
-a table, totals and DIR/summary.json (per session too: DIR/session_<k>/ with its bag, swarm.yaml and
-roslaunch log). Exit 1 if an invariant broke. Never judged on wall-clock time. Run it niced, alone:
+After each session: seed, faults (those added for coverage marked), the service calls and their answers, min
+separations, violations by invariant, the replay command; at the end a table, totals, the coverage (sessions
+per fault kind and per service variant) and DIR/summary.json (per session too: DIR/session_<k>/ with its bag,
+swarm.yaml and roslaunch log). Exit 1 if an invariant broke. Never judged on wall-clock time. Run it niced, alone:
 
     nice -n 5 .venv/bin/python bench/bench_faults_ros.py --sessions 30 --seed 1 --out out/faults_ros
     nice -n 5 .venv/bin/python bench/bench_faults_ros.py --quick --out out/faults_ros_quick
@@ -59,9 +68,9 @@ import numpy as np
 import yaml
 
 from dandelion.core.supervisor import SwarmParams
+from dandelion.faults import coverage
 from dandelion.faults import scenario as scen
-from dandelion.faults.bag_checks import AIRBORNE_Z_M, ROS_INVARIANTS, check_session, ros_bounds
-from dandelion.faults.campaign import session_seed
+from dandelion.faults.bag_checks import AIRBORNE_Z_M, ROS_INVARIANTS, ServiceCall, check_session, ros_bounds
 from dandelion.ros import contract
 from dandelion.sim.session import ScriptClock
 from dandelion.testing.processes import stop_process_group
@@ -71,17 +80,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ALL_NAMES = [contract.drone_name(i) for i in range(1, 5)]     # a scenario flies 2 to 4 drones
 HAND_HZ = 100.0
 NOISE_M = 0.001
-UNMAPPED = {"mocap_dropout": "drone", "mocap_frozen": "drone", "clock_jitter": "all"}
+mapped = coverage.ros_takes          # whether the ROS stack can take a fault (module docstring)
 
 
 def drone_of(i):
     return contract.drone_name(int(i) + 1)
-
-
-def mapped(f):
-    """Whether the ROS stack can take this fault (module docstring)."""
-    kind = UNMAPPED.get(f.kind)
-    return not (kind == "all" or (kind == "drone" and f.subject != "hand"))
 
 
 class Lab:
@@ -149,20 +152,26 @@ class Lab:
         self.fault_pub.publish(self.String(text))
 
     def call(self, name, arg=None, timeout_s=5.0):
-        """A service call the way an operator makes it; returns what came back (never raises)."""
+        """A service call the way an operator makes it; returns a bag_checks.ServiceCall (never raises)."""
         from std_srvs.srv import Trigger
         from dandelion.srv import SetTopology
         srv = {"takeoff": contract.TAKEOFF, "land": contract.LAND, "emergency": contract.EMERGENCY,
                "reset": contract.RESET, "set_topology": contract.SET_TOPOLOGY}[name]
+        t_call = self.now()
         try:
             self.rospy.wait_for_service(srv, timeout=timeout_s)
             if name == "set_topology":
                 r = self.rospy.ServiceProxy(srv, SetTopology)(arg)
             else:
                 r = self.rospy.ServiceProxy(srv, Trigger)()
-            return f"{name}({arg!r}): {r.success} {r.message}" if arg is not None else f"{name}: {r.success} {r.message}"
-        except Exception as exc:                 # a refused or failed call is an outcome, not a bench error
-            return f"{name}: failed: {exc}"
+            return ServiceCall(t_call, self.now(), name, arg, bool(r.success), r.message)
+        except Exception as exc:                 # a failed call is an outcome (service_outcome), not a bench error
+            return ServiceCall(t_call, self.now(), name, arg, None, f"failed: {exc}")
+
+
+def call_text(c):
+    what = f"{c.name}({c.arg!r})" if c.name == "set_topology" else c.name
+    return f"{what}: {c.success} {c.message}"
 
 
 class Stack:
@@ -218,6 +227,7 @@ class Session:
         self.proximity = False
         self.last_hand = None
         self.storm = []                  # (script t, (event, surface, direction))
+        self.calls = []                  # bag_checks.ServiceCall, in the order they were answered
         self.flap_next = None
         self.flap_on = False
         self.threads = []
@@ -256,10 +266,15 @@ class Session:
             lab.fault(f"{drone_of(f.subject)} battery 0.0")
         elif f.kind == "service":
             name, arg = f.value
-            th = threading.Thread(target=lambda: self.note(self.clock.t_s, lab.call(name, arg)), daemon=True)
+            th = threading.Thread(target=self.service, args=(name, arg), daemon=True)
             th.start()
             self.threads.append(th)
         self.note(t, "start " + f.describe())
+
+    def service(self, name, arg):
+        c = self.lab.call(name, arg)
+        self.calls.append(c)
+        self.note(self.clock.t_s, call_text(c))
 
     def end_fault(self, f, t):
         now = self.lab.now()
@@ -389,7 +404,7 @@ def bag_subscribed(topic=contract.STATE):
 def one_session(lab, stack, args, index, out):
     """Play session ``index``; returns its summary row (dict)."""
     from dandelion.ros.fault_bag import read_session
-    sc = scen.Scenario.generate(session_seed(args.seed, index))
+    sc, added = coverage.scenario(args.seed, index, args.coverage_block, mapped)
     sdir = os.path.join(out, f"session_{index:03d}")
     os.makedirs(sdir, exist_ok=True)
     for attempt in range(2):
@@ -414,7 +429,8 @@ def one_session(lab, stack, args, index, out):
         timed_out = ses.run()
         t_land = lab.now()
         if lab.state_name() not in ("IDLE", "EMERGENCY"):
-            ses.note(ses.clock.t_s, lab.call("land"))
+            ses.service("land", None)
+            t_land = ses.calls[-1].t_call
         ses.rest_hand(bound.land_s + 1.0)
         t1 = lab.now()
         time.sleep(0.5)
@@ -427,17 +443,21 @@ def one_session(lab, stack, args, index, out):
     stack.stop()
     rec = read_session(bag_path, names, t0, t_land, t1,
                        hand_swaps=[(a, b if b is not None else t_land, o) for a, b, o in ses.hand_swaps],
-                       drone_masked=[(a, b if b is not None else t_land, n) for a, b, n in ses.drone_masked])
+                       drone_masked=[(a, b if b is not None else t_land, n) for a, b, n in ses.drone_masked],
+                       services=ses.calls)
     s = params.control.safety
-    res = check_session(rec, bound, s.geofence_min_m, s.geofence_max_m)
+    res = check_session(rec, bound, s.geofence_min_m, s.geofence_max_m,
+                        topologies=scen.GOOD_TOPOLOGIES + tuple(params.control.graphs))
     row = {"index": index, "scenario_seed": sc.seed, "n_drones": sc.n_drones, "topology": sc.topology,
            "setpoint_mode": sc.setpoint_mode, "link_loss": sc.link_loss,
            "faults": [f.describe() for f in sc.faults], "faults_mapped": [f.kind for f in sc.faults if mapped(f)],
            "faults_not_mapped": [f.describe() for f in sc.faults if not mapped(f)],
+           "faults_added": [f.describe() for f in added], "coverage": coverage.counts([sc.faults], mapped),
+           "service_calls": [dict(c.__dict__) for c in ses.calls],
            "timed_out_barriers": timed_out, "session_s": round(t1 - t0, 1), "script_log": ses.log,
            "states": _sequence(rec.states[1]), "bag": bag_path,
            "replay": f"nice -n 5 .venv/bin/python bench/bench_faults_ros.py --seed {args.seed} --index {index} "
-                     f"--out {out}/replay_{index}"}
+                     f"--coverage-block {args.coverage_block} --out {out}/replay_{index}"}
     row.update(res)
     with open(os.path.join(sdir, "session.json"), "w") as fh:
         json.dump(row, fh, indent=1, default=str)
@@ -479,7 +499,7 @@ def summarize(rows, args, wall_s, launches, params):
         v = [r[key] for r in rows if r[key] is not None]
         return min(v) if v else None
     return {"sessions": len(rows), "seed": args.seed, "violating_sessions": sum(bool(r["violations"]) for r in rows),
-            "violations": viol, "faults_per_kind": kinds,
+            "violations": viol, "faults_per_kind": kinds, "coverage": run_coverage(rows, args.coverage_block),
             "faults_not_mapped": sum(len(r["faults_not_mapped"]) for r in rows),
             "min_drone_m": mins("min_drone_m"), "min_hand_m": mins("min_hand_m"),
             "min_lost_drone_hand_m": mins("min_lost_drone_hand_m"),
@@ -490,13 +510,40 @@ def summarize(rows, args, wall_s, launches, params):
             "replay": {r["index"]: r["replay"] for r in rows if r["violations"]}, "per_session": rows}
 
 
+def run_coverage(rows, block):
+    """Sessions per fault kind and per service variant (faults the stack took), over the run's rows."""
+    out = {"block": block, "faults_added": sum(len(r["faults_added"]) for r in rows)}
+    for key in ("sessions_per_kind", "sessions_per_service", "sessions_not_taken"):
+        out[key] = {}
+        for r in rows:
+            for k, n in r["coverage"][key].items():
+                out[key][k] = out[key].get(k, 0) + n
+    kinds, services = out["sessions_per_kind"], out["sessions_per_service"]
+    out["missing"] = [v for v in coverage.targets(mapped)
+                      if not (services.get(v, 0) if v in coverage.SERVICE_VARIANTS else kinds.get(v, 0))]
+    return out
+
+
+def print_coverage(cov):
+    nt = cov["sessions_not_taken"]
+    print(f"\ncoverage (sessions that drew it; {cov['faults_added']} faults added, "
+          f"{'blocks of %d sessions' % cov['block'] if cov['block'] else 'no coverage plan'}):")
+    print("  fault kinds: " + ", ".join(
+        f"{k} {n}" + (f" (+{nt[k]} not mapped)" if nt.get(k) else "") for k, n in cov["sessions_per_kind"].items()))
+    print("  services:    " + ", ".join(f"{k} {n}" for k, n in cov["sessions_per_service"].items()))
+    print("  never drawn: " + (", ".join(cov["missing"]) or "none") + "  (clock_jitter: not mapped through ROS)")
+
+
 def print_row(r, total):
     v = ", ".join(f"{k} {n}" for k, n in r["counts"].items() if n) or "none"
     print(f"[{r['index'] + 1}/{total}] seed {r['scenario_seed']}: {r['topology']}, {len(r['faults'])} faults, "
           f"min drone {fmt(r['min_drone_m'])} m, min hand {fmt(r['min_hand_m'])} m, violations: {v}; "
           f"{r['session_s']:.0f} s, states {'>'.join(r['states'])}", flush=True)
     for f in r["faults"]:
-        print(f"      {f}" + ("  (not mapped)" if f in r["faults_not_mapped"] else ""), flush=True)
+        print(f"      {f}" + ("  (not mapped)" if f in r["faults_not_mapped"] else "")
+              + ("  (added for coverage)" if f in r["faults_added"] else ""), flush=True)
+    for c in r["service_calls"]:
+        print(f"      call {call_text(ServiceCall(**c))}", flush=True)
     for x in r["violations"]:
         print(f"      VIOLATION {x['invariant']} at {x['t_s']:.2f}: {x['detail']}", flush=True)
     print(f"      replay: {r['replay']}", flush=True)
@@ -516,9 +563,15 @@ def main(argv=None):
     ap.add_argument("--index", type=int, default=None, help="only this session of the seed's campaign")
     ap.add_argument("--ready-s", type=float, default=120.0,
                     help="how long a launch may take to be IDLE with every drone linked (then one more try)")
+    ap.add_argument("--coverage-block", type=int, default=None,
+                    help="every block of this many sessions draws every fault kind and service variant the stack "
+                         f"takes (dandelion.faults.coverage); 0: the random draw alone. Default "
+                         f"{coverage.DEFAULT_BLOCK} for a run of >= {coverage.DEFAULT_BLOCK} sessions, else 0")
     args = ap.parse_args(argv)
     if args.quick:
         args.sessions = min(args.sessions, 3)
+    if args.coverage_block is None:
+        args.coverage_block = coverage.DEFAULT_BLOCK if args.sessions >= coverage.DEFAULT_BLOCK else 0
     indices = [args.index] if args.index is not None else list(range(args.sessions))
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)
@@ -548,6 +601,7 @@ def main(argv=None):
           f"{summary['violations']}, faults {sum(summary['faults_per_kind'].values())} "
           f"({summary['faults_not_mapped']} not mapped), min drone {fmt(summary['min_drone_m'])} m, min hand "
           f"{fmt(summary['min_hand_m'])} m, launches {summary['launches']}, wall {summary['wall_s']:.0f} s")
+    print_coverage(summary["coverage"])
     print(f"summary: {os.path.join(out, 'summary.json')}")
     return 1 if summary["violating_sessions"] else 0
 
