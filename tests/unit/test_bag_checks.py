@@ -261,6 +261,8 @@ def test_a_good_set_topology_must_be_accepted_and_shown_on_the_state():
     call = ServiceCall(5.0, 5.01, "set_topology", "ring", ok, msg)
     assert counts(topology_record([call], [(0.0, "star"), (5.02, "ring")]))["service_outcome"] == 0
     assert counts(topology_record([call], [(0.0, "star"), (6.0, "ring")]))["service_outcome"] == 1
+    # Shown for a moment and then the old one again: not in effect.
+    assert counts(topology_record([call], [(0.0, "star"), (5.02, "ring"), (5.1, "star")]))["service_outcome"] == 1
     refused = ServiceCall(5.0, 5.01, "set_topology", "ring", False, "unknown")
     assert counts(topology_record([refused], [(0.0, "star")]))["service_outcome"] == 1
 

@@ -30,8 +30,8 @@ What differs from the headless campaign, because the truth comes from a bag inst
 - service_outcome (ROS only): every call the bench made is answered; an emergency stop takes the swarm into
   EMERGENCY within ``EMERGENCY_S``; a set_topology with a name the swarm does not know (after trimming blanks,
   as the swarm node does) is refused with a message that names it, and /dandelion/state's topology stays the
-  old one until the next accepted set_topology or the record's end; one with a known name is accepted and in
-  effect on /dandelion/state within ``TOPOLOGY_SETTLE_S`` of the answer.
+  old one until the next accepted set_topology or the record's end; one with a known name is accepted and
+  /dandelion/state shows it ``TOPOLOGY_SETTLE_S`` after the answer (unless another one was accepted by then).
 """
 from dataclasses import dataclass, field, replace
 from types import SimpleNamespace
@@ -270,10 +270,11 @@ def _service_checks(rec: SessionRecord, bounds: Bounds, topologies) -> List[dict
         else:
             if not c.success:
                 bad(c, f"{what}: refused a topology the swarm knows ({c.message!r})")
-            elif len(tt) and not any(c.t_call <= t <= c.t_answer + TOPOLOGY_SETTLE_S and nm == name
-                                     for t, nm in zip(tt, tn)):
-                bad(c, f"{what}: accepted, but /dandelion/state did not show it within {TOPOLOGY_SETTLE_S:g} s "
-                       f"of the answer (it shows {_at(tt, tn, c.t_answer + TOPOLOGY_SETTLE_S)!r})")
+            elif len(tt) and not any(c.t_call < t <= c.t_answer + TOPOLOGY_SETTLE_S for t in accepted):
+                shown = _at(tt, tn, c.t_answer + TOPOLOGY_SETTLE_S)
+                if shown != name:
+                    bad(c, f"{what}: accepted, but /dandelion/state shows {shown!r} {TOPOLOGY_SETTLE_S:g} s after "
+                           f"the answer")
     return out
 
 
