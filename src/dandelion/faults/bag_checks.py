@@ -197,7 +197,7 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi, topologies: Sequen
                 what = (f"still airborne (z {pos[k, i, 2]:.2f} m)" if airborne[k, i] else "on the floor") + \
                        (", motors on (its firmware)" if on[i] else "")
                 chk.flag("landing_bound", (why, int(i)), float(grid[k]), f"{rec.names[i]} {what} {why}{short}")
-            else:
+            elif airborne[k, i]:
                 unreachable.append(f"{rec.names[i]} airborne with its link down {why}")
         if not stop:
             continue
