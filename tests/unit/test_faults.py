@@ -246,3 +246,12 @@ def test_a_drone_the_watchdog_stopped_counts_as_lost_though_its_link_is_back():
     r = run_session(Scenario.generate(session_seed(1, 5578)))
     assert r["violations"] == []
     assert r["min_lost_drone_hand_m"] < 0.15
+
+
+def test_a_blind_drone_re_aimed_clear_of_the_hand_moves_on_from_where_it_flew():
+    """Seed 1: 4117. A drone blind for 3.9 s had moved clear of the hand on its estimate when the hand moved
+    on toward it; its new target was chosen from where it was last seen (back in the hand's column), across a
+    neighbour, and the two met at 0.100 m. It is chosen from where its setpoint took it now (0.19 m)."""
+    r = run_session(Scenario.generate(session_seed(1, 4117)))
+    assert r["violations"] == []
+    assert r["min_drone_separation_m"] > 0.15

@@ -727,6 +727,29 @@ def test_a_blind_drone_moves_clear_of_the_hand_on_its_estimate_before_landing():
     assert t_land < sup.params.land_clear_timeout_s                   # done, not timed out
 
 
+def test_a_blind_drone_s_clearing_is_re_aimed_from_where_its_setpoint_took_it():
+    """Found by the fault campaign (seed 1: 4117): a blind drone had moved clear on its estimate, then the
+    hand moved on toward it and its target had to be chosen again. It was chosen from where the drone was last
+    seen, back in the hand's column, so the new target lay across the hand and the drone was sent back over
+    it (and past a neighbour: 0.100 m). It is chosen from where the drone's setpoint took it: the drone moves
+    on away from the hand."""
+    rng = np.random.default_rng(5)
+    sup = Supervisor(SwarmParams.from_dict({}, "test"), 3, now_s=0.0)
+    h0, h1 = np.array([-0.5, 0.0, 0.6]), np.array([-0.25, 0.0, 0.6])
+    drones = [[-0.4, 0.3, 0.9], [-0.45, 0.02, 0.9], [-0.4, -0.3, 0.9]]
+    sup.set_drone(1, drones[1], 0.0)           # drone 1 seen once, then its mocap is gone
+
+    def hand_at(t):                             # once drone 1 is clear, the hand moves 0.25 m toward it
+        return h0 + (h1 - h0) * min(1.0, max(0.0, (t - 0.7) / 0.4))
+    log = _land_from_hold(sup, h0, drones, rng, seen=[0, 2], hand_at=hand_at)
+    r = sup.params.land_clear_radius_m
+    cleared = next(d for t, d, _, _ in log if t >= 0.7)
+    assert np.linalg.norm(cleared[1, :2] - h0[:2]) > r - 0.01           # clear of the hand where it was
+    after = [np.linalg.norm(d[1, :2] - h[:2]) for t, d, h, _ in log if t >= 0.7]
+    assert min(after) > r - 0.01                 # never back over the hand (0.19 m when aimed from the old pose)
+    assert len(_lands(log)) == 1
+
+
 def test_the_land_watch_takes_a_drone_back_when_the_hand_comes_under_it():
     """Found by the fault campaign: the drones were clear of the hand when their land went to the high-level
     commander, then the hand moved on under one of them (or showed up there: its stream had been stale, or a

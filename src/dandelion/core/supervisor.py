@@ -461,7 +461,7 @@ class Supervisor:
             out.log.append(f"{self.names[i]}: the hand moved off its column")
 
     # -- landing clear of the hand ---------------------------------------------------------------------
-    def _clear_targets(self, now_s: float, drones=None, targets=None) -> Optional[np.ndarray]:
+    def _clear_targets(self, now_s: float, drones=None, targets=None, setpoints=None) -> Optional[np.ndarray]:
         """Where each drone (default: the active ones) goes before landing, at its height; None when no drone
         needs to move. The high-level commander lands straight down, so
         - a drone above (or level with) the last known hand and within land.clear_radius_m of it horizontally
@@ -474,11 +474,17 @@ class Supervisor:
         targets: the ones chosen earlier (the hand may have moved since, or its pose been corrected: a marker
         swap that ended); each is kept while it is outside the column of the hand where it is now, else that
         drone gets a new one. While the hand's stream is suspect (_gate) the hand may be at either pose: the
-        columns of both are cleared."""
+        columns of both are cleared. setpoints (N, 3): the clearing's current setpoints; a drone whose mocap is
+        stale is taken to be at its own (it flies on its onboard estimate, which the setpoints have moved since
+        it was last seen), not where it was last seen."""
         p = self.params
         if self.hand is None or p.land_clear_radius_m <= 0 or p.land_clear_timeout_s <= 0:
             return None
         pos = self._positions()
+        if setpoints is not None:
+            for i in range(self.n):
+                if not self._fresh(i, now_s) and np.all(np.isfinite(setpoints[i])):
+                    pos[i] = setpoints[i]
         ok = np.all(np.isfinite(pos), axis=1)
         members = [i for i in sorted(self.machine.active if drones is None else drones) if ok[i]]
         hands = self._possible_hands()
@@ -583,7 +589,7 @@ class Supervisor:
         t0, targets, reason = self._clearing
         # Against the hand as it is now, not as it was when the land began (a marker swap of the hand that
         # ended since: the drones were cleared of a hand that was not there).
-        moved = self._clear_targets(now_s, targets=targets)
+        moved = self._clear_targets(now_s, targets=targets, setpoints=self._clear_sp)
         if moved is not None:
             targets = moved
             self._clearing = (t0, targets, reason)
@@ -708,7 +714,9 @@ class Supervisor:
             sp = Setpoints(sp.position.copy(), sp.velocity.copy(), sp.acceleration.copy(), sp.mode, sp.yaw_deg)
         for i, (t0, target, reason, spi) in list(self._drone_clearing.items()):
             targets = np.tile(target, (self.n, 1))
-            moved = self._clear_targets(now_s, [i], targets)      # the hand as it is now (see _clear_step)
+            where = np.full((self.n, 3), np.nan)
+            where[i] = spi
+            moved = self._clear_targets(now_s, [i], targets, where)   # the hand as it is now (see _clear_step)
             target = moved[i] if moved is not None else target
             done = self._cleared(i, now_s, pos[i], spi, target)
             timeout = now_s - t0 >= p.land_clear_timeout_s
