@@ -90,7 +90,7 @@ def test_the_hand_too_close_is_flagged_and_a_swap_holds_it_against_the_reported_
 
 def test_a_swap_too_short_to_follow_is_held_against_the_real_hand():
     """A 0.5 s swap: the drones had no time to keep off the reported pose, so the real hand that came close
-    during the second after it is still a violation (the campaign's rule, held_offset)."""
+    during the second after it is still a violation (the campaign's rule, held_hand)."""
     real = np.tile([-0.5, 0.0, 0.7], (len(T), 1))
     close = (T > 6.05) & (T < 6.45)    # within 1 s after the swap ended: the old rule held against the report
     real[close] = [0.1, 0.0, 0.5]

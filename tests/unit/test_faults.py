@@ -10,7 +10,7 @@ import pytest
 
 from dandelion.core.setpoint import Setpoints
 from dandelion.faults.__main__ import main
-from dandelion.faults.campaign import campaign, run_session, session_seed
+from dandelion.faults.campaign import campaign, held_hand, run_session, session_seed, swap_changes
 from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
 from dandelion.faults.plant import HL, OFF, STREAM, Plant
 from dandelion.faults.scenario import FAULT_KINDS, Fault, Scenario
@@ -236,6 +236,27 @@ def test_hand_swaps_the_drones_could_not_follow_are_held_against_the_hand_they_k
     checker, so the pose it held against jumped by the first's offset. Every change of the reported offset now
     counts, and a pose is held only once it has lasted SWAP_SETTLE_S."""
     r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+
+
+def test_an_ended_hand_swap_is_held_where_it_was_last_reported():
+    """The checker's pose to hold the drones off around a hand marker swap (held_hand): the true hand until
+    the swap has lasted SWAP_SETTLE_S, then the reported pose (moving with the hand); after the swap ends, for
+    SWAP_SETTLE_S, the swapped pose where the stream last reported it, then the true hand. Seed 1: 8000 held
+    the drones for that second against the true hand plus the offset, a pose moving on with the hand that no
+    stream reported (the core kept the last swapped pose and the real one): 0.147 m from nothing."""
+    off = np.array([0.2, 0.3, 0.25])
+
+    def hand(t):
+        return np.array([0.2 * t, 0.0, 0.7])
+    changes = swap_changes([(1.0, 3.0, off)], hand_at=hand)
+    assert np.allclose(held_hand(changes, 1.5, hand(1.5)), hand(1.5))            # not settled: the real hand
+    assert np.allclose(held_hand(changes, 2.5, hand(2.5)), hand(2.5) + off)      # the reported pose
+    assert np.allclose(held_hand(changes, 3.5, hand(3.5)), hand(3.0) + off)      # ended: where it stopped
+    assert np.allclose(held_hand(changes, 4.5, hand(4.5)), hand(4.5))            # settled back
+    short = swap_changes([(1.0, 1.5, off)], hand_at=hand)                         # too short to follow
+    assert all(np.allclose(held_hand(short, t, hand(t)), hand(t)) for t in (1.2, 1.7, 2.6))
+    r = run_session(Scenario.generate(session_seed(1, 8000)))
     assert r["violations"] == []
 
 

@@ -9,7 +9,8 @@ What differs from the headless campaign, because the truth comes from a bag inst
   a grid of ``GRID_HZ``; a drone counts as airborne above ``AIRBORNE_Z_M`` (its pad is at 0);
 - the hand is the bench's true hand; from ``SWAP_SETTLE_S`` into a hand marker swap until that long after it
   ends the limits are held against the pose mocap reported (nothing can tell them apart), by the campaign's
-  own rule (``held_offset``: a shorter swap is held against the true hand, overlapping swaps add up); a
+  own rule (``held_hand``: a shorter swap is held against the true hand, overlapping swaps add up, an ended
+  swap's pose stays where it was last reported); a
   drone's mocap corrupted by extra poses (``drone_masked``) is not held during the fault and for
   ``SWAP_SETTLE_S`` after;
 - a drone's link state is its crazyflie node's health (``link_up``); "steered" is a drone the swarm node
@@ -28,7 +29,7 @@ from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
 
-from dandelion.faults.campaign import SWAP_SETTLE_S, held_offset, swap_changes
+from dandelion.faults.campaign import SWAP_SETTLE_S, held_hand, swap_changes
 from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
 
 GRID_HZ = 50.0
@@ -116,8 +117,8 @@ def check_session(rec: SessionRecord, bounds: Bounds, lo, hi) -> dict:
     known = np.isfinite(pos).all(axis=2)
     airborne = (pos[:, :, 2] > AIRBORNE_Z_M) & known
     hand = _interp(grid, *rec.hand)
-    changes = swap_changes(rec.hand_swaps)
-    known_hand = hand + np.array([held_offset(changes, t) for t in grid]).reshape(len(grid), 3) \
+    changes = swap_changes(rec.hand_swaps, lambda t: _interp(np.array([t]), *rec.hand)[0])
+    known_hand = np.array([held_hand(changes, t, h) for t, h in zip(grid, hand)]).reshape(len(grid), 3) \
         if rec.hand_swaps else hand.copy()
     held = airborne.copy()
     for m0, m1, name in rec.drone_masked:

@@ -34,28 +34,39 @@ SERVICE_EVENTS = {"takeoff": EventKind.TAKEOFF_REQUEST, "land": EventKind.LAND_R
                   "emergency": EventKind.EMERGENCY_REQUEST, "reset": EventKind.RESET_REQUEST}
 
 
-def held_offset(changes, t: float) -> np.ndarray:
-    """The pose a subject's neighbours can be held off at t, as an offset from its true pose. changes: the
-    subject's reported offset over time, [(since, offset (3,)), ...] in time order, the first since -inf.
-    The drones need SWAP_SETTLE_S to move off a pose that jumped, so it is the latest offset that held that
-    long, skipping any that changed again sooner (a swap shorter than that, or swaps that overlap)."""
-    for k in range(len(changes) - 1, -1, -1):
-        until = changes[k + 1][0] if k + 1 < len(changes) else t
-        if until - changes[k][0] >= SWAP_SETTLE_S:
-            return changes[k][1]
-    return np.zeros(3)
+def held_hand(changes, t: float, hand) -> np.ndarray:
+    """The pose of the hand its neighbours can be held off at t, the true hand being at ``hand`` (3,) then.
+    changes: the hand's reported offset from its true pose over time, [(since, offset (3,), last), ...] in
+    time order, the first since -inf; ``last`` is the pose the stream reported just before ``since`` (the true
+    hand then plus the offset before; None if unknown). The drones need SWAP_SETTLE_S to move off a pose that
+    jumped, so the limit is the latest offset that held that long, skipping any that changed again sooner (a
+    swap shorter than that, or swaps that overlap). An offset still reported moves with the true hand; a
+    swapped one that has ended since is held where the stream last reported it: that is where the core saw it
+    and the drones were kept off it, and nothing reports a pose that goes on moving with the hand after it."""
+    m = sum(1 for c in changes if c[0] <= t)           # the changes up to t (a record may hold later ones)
+    for k in range(m - 1, -1, -1):
+        since, off = changes[k][0], changes[k][1]
+        until = changes[k + 1][0] if k + 1 < m else t
+        if until - since >= SWAP_SETTLE_S:
+            last = changes[k + 1][2] if k + 1 < m else None
+            return np.asarray(hand, float) + off if last is None or not np.any(off) else np.asarray(last, float)
+    return np.asarray(hand, float)
 
 
-def swap_changes(swaps) -> list:
-    """held_offset's changes from marker swaps [(start, end, offset (3,)), ...] that may overlap: the offsets
-    of the swaps active at each moment add up."""
+def swap_changes(swaps, hand_at=None) -> list:
+    """held_hand's changes from marker swaps [(start, end, offset (3,)), ...] that may overlap: the offsets
+    of the swaps active at each moment add up. hand_at(t): the true hand at t (3,), for the pose reported
+    just before each change (None: unknown, then an ended swap's pose is taken to move with the hand)."""
     events = sorted([(t0, 1, np.asarray(off, float)) for t0, _, off in swaps] +
-                    [(t1, -1, np.asarray(off, float)) for _, t1, off in swaps])
-    changes, cur = [(-math.inf, np.zeros(3))], np.zeros(3)
+                    [(t1, -1, np.asarray(off, float)) for _, t1, off in swaps], key=lambda e: (e[0], e[1]))
+    changes, cur = [(-math.inf, np.zeros(3), None)], np.zeros(3)
     for t, sign, off in events:
+        last = None if hand_at is None else np.asarray(hand_at(t), float) + cur
         cur = cur + sign * off
-        changes.append((t, cur))
+        changes.append((t, cur, last))
     return changes
+
+
 _HAPTICS = None
 
 
@@ -125,7 +136,8 @@ class _Session:
         self.storm: List[tuple] = []
         self.unreachable_hover = 0
         self.swaps = {}                         # drone -> (offset, start, end or None): marker swaps
-        self.hand_offsets = [(-math.inf, np.zeros(3))]   # (since, the hand's reported minus true pose): swaps
+        self.hand_offsets = [(-math.inf, np.zeros(3), None)]   # held_hand's changes: the hand's swaps
+        self.last_hand = None                   # the true hand of the last tick
 
     def log(self, what: str):
         if self.trace is not None:
@@ -218,13 +230,14 @@ class _Session:
         """A hand swap began or ended: the reported hand is now off by the sum of the swaps still active."""
         off = sum((f.value for f, _ in self.active if f.kind == "mocap_jump" and f.subject == "hand"),
                   np.zeros(3))
-        self.hand_offsets.append((self.t, np.asarray(off, float)))
+        last = None if self.last_hand is None else self.last_hand + self.hand_offsets[-1][1]
+        self.hand_offsets.append((self.t, np.asarray(off, float), last))
 
-    def _held_hand_offset(self, t) -> np.ndarray:
+    def _held_hand(self, t, hand) -> np.ndarray:
         h = self.hand_offsets
         if len(h) > 1 and t - h[-1][0] >= SWAP_SETTLE_S and not h[-1][1].any():
-            del h[:-1]                              # settled back on the true hand: the history is done
-        return held_offset(h, t)
+            h[:] = [(-math.inf, h[-1][1], None)]    # settled back on the true hand: the history is done
+        return held_hand(h, t, hand)
 
     # -- mocap -----------------------------------------------------------------------------------------
     def _pose(self, subject, true_p):
@@ -311,6 +324,7 @@ class _Session:
             self._contact(ev, surface, direction)
         self._host()
         hand = self.sc.session.hand(self.script_t)[0]
+        self.last_hand = hand
         p = self._pose("hand", hand)
         if p is not None:
             sup.set_hand(p, t)
@@ -349,9 +363,10 @@ class _Session:
         # last SWAP_SETTLE_S are transitions: at the start the hand is still where the drones were kept off
         # (held against the real hand), at the end it shows up where they were kept off the reported one
         # (held against that); a swapped drone's own estimate moves it at both (its pairs are not held). For the
-        # hand that is one rule over every change of its reported offset (_held_hand_offset): a swap shorter
-        # than SWAP_SETTLE_S, or swaps that overlap, never move the pose the drones are held off before it settled.
-        known_hand = hand + self._held_hand_offset(t)
+        # hand that is one rule over every change of its reported offset (held_hand): a swap shorter than
+        # SWAP_SETTLE_S, or swaps that overlap, never move the pose the drones are held off before it settled,
+        # and an ended swap's pose stays where it was last reported.
+        known_hand = self._held_hand(t, hand)
         known = plant.dyn.position + plant.extpos_offset        # where the drones are as far as the mocap says
         airborne = plant.airborne()
         for subject, (off, t0, t1) in list(self.swaps.items()):
