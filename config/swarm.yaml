@@ -87,6 +87,8 @@ safety:
   a_max_m_s2: 5.0
   hand_brake_m_s2: 0.5      # near the hand, setpoints approach it no faster than the drone stops from at this
                             # deceleration before the keep-out (v <= sqrt(2 a d)); larger: closer, faster, less margin
+  hand_lead_s: 0.5          # a hand coming at a setpoint held on its keep-out pushes it this long ahead of its
+                            # approach (the drone's lag behind a moving setpoint, 2ζ/ω ≈ 0.5 s); 0: off
 
 formation:
   offsets_m: [[0.10, 0.30], [0.20, 0.00], [0.10, -0.30]]   # from the hand (x forward, y left), one per drone

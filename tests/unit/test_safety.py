@@ -244,3 +244,73 @@ def test_a_drone_approaching_the_hand_is_braked_to_stop_outside_its_keep_out():
     assert closest > r, closest
     # and it got there: held where the braking leaves room for the drone's lead on a slowing setpoint
     assert abs(np.linalg.norm(dyn.position[0] - HAND) - (r + f.brake_lead_m)) < 0.01
+
+
+def _held_drone_and_a_hand_coming(lead_s, speed_m_s=0.2, mode=SetpointMode.POSITION, built=False):
+    """A drone held (a constant position setpoint, as HOLD streams) 0.30 m from a hand that comes straight at
+    it at speed_m_s for 1.5 s, in stepped time at 25 Hz against the drone model; the filter is given the
+    hand's velocity. Returns the drone's smallest true distance to the hand and the last hand notes."""
+    from dataclasses import replace
+    from dandelion.core.dynamics import DroneDynamics, DroneModelParams
+    f = SafetyFilter(replace(P, hand_lead_s=lead_s))
+    dt = 0.04
+    held = HAND + [0.30, 0.0, 0.0]
+    dyn = DroneDynamics([held], DroneModelParams(jitter_m=0.0))
+    dyn.motors_on[:] = True
+    hv = np.array([speed_m_s, 0.0, 0.0])
+    closest, notes = np.inf, []
+    for k in range(60):
+        t = k * dt
+        hand = HAND + hv * min(t, 1.5)
+        raw = Setpoints(np.array([held]), mode=mode)
+        out, msgs = f.apply(raw, dyn.position, hand, dt, hand_vel=hv if t < 1.5 else np.zeros(3),
+                            hand_rows=[0 if built else -1])
+        notes += [m for m in msgs if "pushed out" in m]
+        p, v, a = out.effective()
+        dyn.step(dt, p, v, a)
+        closest = min(closest, float(np.linalg.norm(dyn.position[0] - hand)))
+    return closest, notes
+
+
+def test_a_hand_coming_at_a_held_drone_pushes_its_setpoint_ahead_by_the_drone_s_lag():
+    """Found by the fault campaign (seed 1: 4624, 8715, 9822): the filter kept a held drone's setpoint on the
+    keep-out sphere of a hand coming at it at 0.12–0.2 m/s, and the drone, in position mode 2ζ/ω ≈ 0.5 s ×
+    the speed behind a moving setpoint, ended 0.05 m inside (0.137–0.143 m from the hand). The sphere is grown
+    for such a row by the hand's closing speed × hand_lead_s: the drone stays outside it."""
+    r = P.min_hand_separation_m
+    closest, notes = _held_drone_and_a_hand_coming(0.0)
+    assert closest < r - 0.05                          # without the lead: past the campaign's 0.05 m allowance
+    closest, notes = _held_drone_and_a_hand_coming(P.hand_lead_s)
+    assert closest > r - 0.01, closest                 # with it: on the sphere, within a centimetre
+    assert any("lead of 0.10" in m for m in notes)     # 0.5 s × 0.2 m/s
+    closest, _ = _held_drone_and_a_hand_coming(P.hand_lead_s, speed_m_s=0.35)
+    assert closest > r - 0.02, closest
+
+
+def test_the_keep_out_s_lead_leaves_rows_that_move_with_the_hand_alone():
+    """No lead for a row built on the hand (the follow formation moves with it), for a row whose own velocity
+    carries it away at the hand's speed, for a hand moving away, or one of unknown velocity; and the all-clear
+    screen never clears a row the lead would push."""
+    f = SafetyFilter(P)
+    hv = np.array([0.3, 0.0, 0.0])
+    row = HAND + [0.25, 0.0, 0.0]                       # outside r, inside r + 0.5 s × 0.3 m/s
+    def pushed(vel=(0.0, 0.0, 0.0), hand_vel=hv, rows=(-1,), filt=None):
+        g = filt or SafetyFilter(P)
+        out, msgs = g.apply(sp([row], vel=[list(vel)]), [row], HAND, 0.04, hand_vel=hand_vel, hand_rows=list(rows))
+        return float(np.linalg.norm(out.position[0] - HAND)), msgs
+    d, msgs = pushed()
+    assert abs(d - (P.min_hand_separation_m + P.hand_lead_s * 0.3)) < 1e-9 and "lead of 0.150 m" in msgs[-1]
+    assert pushed(rows=(0,))[0] == 0.25                 # built on the hand
+    assert pushed(vel=(0.3, 0.0, 0.0))[0] == 0.25       # carried away at the hand's speed
+    assert pushed(hand_vel=-hv)[0] == 0.25              # the hand moving away
+    assert pushed(hand_vel=None)[0] == 0.25             # unknown velocity
+    assert pushed(hand_vel=np.array([np.nan, 0.0, 0.0]))[0] == 0.25
+    # the screen: the same row, its last output known, with the hand's velocity: never cleared unchanged
+    g = SafetyFilter(P)
+    g.apply(sp([row]), [row], HAND, 0.04)
+    assert abs(pushed(filt=g)[0] - 0.35) < 1e-9
+    # several hands: each hand's own velocity (lead_vel apart from the braking's hand_vel)
+    g = SafetyFilter(P)
+    far = HAND + [5.0, 5.0, 0.0]
+    out, _ = g.apply(sp([row]), [row], np.array([HAND, far]), 0.04, lead_vel=np.array([hv, [0.0, 0.0, 0.0]]))
+    assert abs(np.linalg.norm(out.position[0] - HAND) - 0.35) < 1e-9

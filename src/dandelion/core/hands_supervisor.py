@@ -42,7 +42,7 @@ class _Unfiltered:
     def reset(self):
         self.reset_pending = True
 
-    def apply(self, setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None, hand_rows=None):
+    def apply(self, setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None, hand_rows=None, lead_vel=None):
         return setpoints, []
 
 

@@ -127,6 +127,11 @@ class SafetyParams:
     # Near a hand the setpoints' speed toward it is held to what the drone stops from before the keep-out
     # sphere at this deceleration: v <= sqrt(2 a d), d the drone's (or setpoint's, the nearer) distance to it.
     hand_brake_m_s2: float = _param(0.5, positive=True)
+    # A hand coming at a setpoint held on its keep-out sphere moves the sphere, and a drone lags a moving
+    # setpoint (in position mode by speed × 2ζ/ω ≈ 0.5 s × speed): the sphere is grown, for a row the hand comes
+    # at, by the hand's speed toward it (less the row's own speed away) times this. 0: off. Not for rows built
+    # on the hand (the follow formation moves with it).
+    hand_lead_s: float = _param(0.5, nonneg=True, hi=2.0)
 
     @classmethod
     def from_dict(cls, d, source="swarm.yaml", section="safety"):

@@ -9,7 +9,9 @@ toward the hand less the hand's own speed away from it; its step since the last 
 or, for a setpoint built on that hand's measurement, less the hand's own step away) is held to
 sqrt(2 hand_brake_m_s2 d), d the distance of the drone or of the setpoint (the nearer) to the hand's keep-out
 sphere, so that the drone has room to stop before it rather than arrive at it at speed; setpoints closer than
-min_hand_separation_m to the hand are pushed radially out, pairs of drones closer than min_drone_separation_m
+min_hand_separation_m to the hand are pushed radially out (for a row the hand comes at, further by the hand's
+closing speed times hand_lead_s: the drone lags the setpoint the moving sphere pushes), pairs of drones closer
+than min_drone_separation_m
 are pushed apart symmetrically (a pushed row or pair keeps no feed-forward toward the hand or into each other);
 (4) the geofence box (last, so the output is always inside it). Every intervention is reported as a
 human-readable string.
@@ -89,11 +91,12 @@ class SafetyFilter:
         self.notes.append((kind, msg))
         out.append(msg)
 
-    def _all_clear(self, setpoints: Setpoints, hand_pos, dt_s, drone_pos=None) -> bool:
+    def _all_clear(self, setpoints: Setpoints, hand_pos, dt_s, drone_pos=None, lead_m=0.0) -> bool:
         """True when the full filter would change nothing and report nothing: everything finite, the
         previous setpoint known, every limit met with a margin of 1e-9 relative (far wider than the
         rounding difference between squared and plain norms, or the Gram-matrix distances), inside the
-        geofence. Non-finite values fail the comparisons (NaN compares false) and so are never cleared."""
+        geofence. Non-finite values fail the comparisons (NaN compares false) and so are never cleared.
+        lead_m: how far the hand's keep-out may be grown for its motion (at most hand_lead_s × its speed)."""
         last, last_v = self._last_pos, self._last_vel
         pos, vel, acc = setpoints.position, setpoints.velocity, setpoints.acceleration
         if (last is None or last_v is None or last.shape != pos.shape or last_v.shape != vel.shape
@@ -107,7 +110,7 @@ class SafetyFilter:
                 return False
         if n <= SMALL_N:
             return self._all_clear_small(pos, vel, acc, last, last_v, setpoints.yaw_deg, hand_pos, dt_s,
-                                         drone_pos)
+                                         drone_pos, lead_m)
         yaw = setpoints.yaw_deg
         if not math.isfinite(yaw.sum()):
             return False
@@ -122,6 +125,8 @@ class SafetyFilter:
             scr = self._screen = (n, dt_s, np.empty((5, n, 3)), lim, (p.min_hand_separation_m * (1 + m)) ** 2,
                                   (p.min_drone_separation_m * (1 + m)) ** 2, no_self)
         _, _, b, lim, hand_lim, pair_lim, no_self = scr
+        if lead_m > 0.0:
+            hand_lim = ((self.params.min_hand_separation_m + lead_m) * (1 + 1e-9)) ** 2
         b[0] = vel
         np.subtract(pos, last, out=b[1])           # setpoint step
         np.subtract(vel, last_v, out=b[2])         # velocity change
@@ -158,7 +163,8 @@ class SafetyFilter:
         room = 2.0 * p.hand_brake_m_s2 * (d - p.min_hand_separation_m - self.brake_lead_m) * (1 - 1e-9)
         return bool((np.maximum(sq[0], sq[1] / (dt_s * dt_s)) <= room).all())
 
-    def _all_clear_small(self, pos, vel, acc, last, last_v, yaw, hand_pos, dt_s, drone_pos=None) -> bool:
+    def _all_clear_small(self, pos, vel, acc, last, last_v, yaw, hand_pos, dt_s, drone_pos=None,
+                         lead_m=0.0) -> bool:
         """_all_clear on plain floats, for a few drones (where numpy's per-call overhead dominates): the same
         tests with the same margins; NaN compares false, so non-finite input is never cleared."""
         hx, hy, hz = np.asarray(hand_pos, float).reshape(3).tolist()
@@ -172,6 +178,8 @@ class SafetyFilter:
                                  (p.min_hand_separation_m * (1 + m)) ** 2, (p.min_drone_separation_m * (1 + m)) ** 2,
                                  *self.lo.tolist(), *self.hi.tolist())
         _, v2, s2, dv2, a2, h2, d2, lx, ly, lz, ux, uy, uz = lim
+        if lead_m > 0.0:
+            h2 = ((self.params.min_hand_separation_m + lead_m) * (1 + 1e-9)) ** 2
         pts = pos.tolist()
         brake2, r, inv_dt2 = 2.0 * self.params.hand_brake_m_s2 * (1 - 1e-9), \
             self.params.min_hand_separation_m + self.brake_lead_m, 1.0 / (dt_s * dt_s)
@@ -273,26 +281,50 @@ class SafetyFilter:
                 self._note(msgs, "brake", f"drone {i + 1}: {max(v_in[i], s_in[i]):.2f} m/s toward {names[k]} "
                            f"{d[i]:.3f} m from its keep-out, limited to {allow[i]:.2f} m/s")
 
-    def _keep_off_hands(self, pos, vel, acc, hands, names, msgs, fixed=None):
-        """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place. A
-        pushed row's feed-forward loses its component toward the hand: a setpoint held on the keep-out sphere
-        while its velocity still points in would have the drone fly on past it, into the sphere."""
+    def _lead(self, d, dn, vel, hand_vel, built):
+        """The keep-out's growth (N,) m for a hand whose velocity is hand_vel (3,) m/s (None or NaN: none): a
+        hand that comes at a row (d (N, 3) from the hand to it, dn its norms) at a speed c more than the row's
+        own velocity carries it away grows that row's sphere by hand_lead_s × c. A setpoint held on the sphere
+        moves with it, and a drone lags a moving setpoint (in position mode by about 2ζ/ω × the speed: 0.51 s
+        for the drone model), so without it the drone ends that far inside. Rows built on the hand (built (N,)
+        bool) move with it: none."""
+        if self.params.hand_lead_s <= 0.0 or hand_vel is None or not bool(np.all(np.isfinite(hand_vel))):
+            return None
+        u = d / np.maximum(dn, 1e-9)[:, None]
+        closing = u @ hand_vel - np.maximum(0.0, (vel * u).sum(axis=1))
+        lead = self.params.hand_lead_s * np.maximum(0.0, closing)
+        if built is not None:
+            lead = np.where(built, 0.0, lead)
+        return np.where(np.isfinite(lead), lead, 0.0)
+
+    def _keep_off_hands(self, pos, vel, acc, hands, names, msgs, fixed=None, lead_vels=None, built=None):
+        """Push every row (but fixed ones) radially out to min_hand_separation_m from each hand, in place; a
+        row the hand comes at further, by its lead (_lead; lead_vels (H, 3) the hands' velocities, built (H, N)
+        the rows built on each). A pushed row's feed-forward loses its component toward the hand: a setpoint
+        held on the keep-out sphere while its velocity still points in would have the drone fly on past it,
+        into the sphere."""
         r = self.params.min_hand_separation_m
         for k, hand in enumerate(hands):
             d = pos - hand
             dn = _norm(d)
-            close = dn < r if fixed is None else (dn < r) & ~fixed
+            lead = None if lead_vels is None else self._lead(d, dn, vel, lead_vels[k],
+                                                             None if built is None else built[k])
+            radius = r if lead is None else r + lead
+            close = dn < radius if fixed is None else (dn < radius) & ~fixed
             for i in _rows(close):
                 u = d[i] / dn[i] if dn[i] > 1e-9 else np.array([0.0, 0.0, 1.0])
-                pos[i] = hand + u * r
+                ri = r if lead is None else float(radius[i])
+                pos[i] = hand + u * ri
                 for ff in (vel, acc):
                     inward = float(ff[i] @ u)
                     if inward < 0.0:
                         ff[i] -= inward * u
-                self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {names[k]}, pushed out to {r:.2f} m")
+                why = "" if ri == r else f" ({r:.2f} m and a lead of {ri - r:.3f} m: {names[k]} comes at it)"
+                self._note(msgs, "hand", f"drone {i + 1}: {dn[i]:.3f} m from {names[k]}, pushed out to "
+                           f"{ri:.2f} m{why}")
 
     def apply(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None,
-              hand_rows=None) -> tuple:
+              hand_rows=None, lead_vel=None) -> tuple:
         """(filtered Setpoints, violations). drone_pos (N, 3) m, hand_pos (3,) m (may be NaN: then the hand
         separation is skipped and reported), dt_s the time since the previous call (s). fixed (N,) bool:
         rows that are obstacles, not setpoints (drones out of the swarm, at their measured positions): the
@@ -305,24 +337,34 @@ class SafetyFilter:
         hand_pos (0 for one hand) it is built on — the measured hand plus an offset, as the follow
         controllers make it — or −1 (None: no row is). The step of such a row is measured against that
         hand's own step while the hand's velocity is known (the filter keeps each call's hand positions, so
-        keep a hand in the same row of hand_pos from call to call)."""
+        keep a hand in the same row of hand_pos from call to call). lead_vel, in the shape of hand_vel (default:
+        hand_vel): the hands' velocities the keep-out's lead is grown by (hand_lead_s; a hand whose samples are
+        held back does not move, one whose velocity is unknown, None or NaN, gets none), apart from hand_vel
+        because the braking may only take a velocity it can trust to loosen its bound."""
         self.notes = []
+        if lead_vel is None:
+            lead_vel = hand_vel
         if fixed is not None and np.any(fixed):
             return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, np.asarray(fixed, bool), hand_vel,
-                                    hand_rows)
+                                    hand_rows, lead_vel)
         if hand_pos is not None and np.size(hand_pos) > 3:
-            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel, hand_rows)
-        if self._all_clear(setpoints, hand_pos, dt_s, drone_pos):
+            return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel, hand_rows, lead_vel)
+        lead_m = 0.0
+        if lead_vel is not None and self.params.hand_lead_s > 0.0:
+            lv = np.asarray(lead_vel, float).reshape(-1)
+            if lv.size == 3 and bool(np.all(np.isfinite(lv))):
+                lead_m = self.params.hand_lead_s * float(np.sqrt(lv @ lv))
+        if self._all_clear(setpoints, hand_pos, dt_s, drone_pos, lead_m):
             pos, vel = setpoints.position, setpoints.velocity
             self._last_pos = pos.copy()
             self._last_vel = vel.copy()
             self._last_hands = np.array(hand_pos, float).reshape(-1, 3)
             return Setpoints._owned(pos.copy(), vel.copy(), setpoints.acceleration.copy(), setpoints.mode,
                                     setpoints.yaw_deg.copy()), []
-        return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel, hand_rows)
+        return self._apply_full(setpoints, drone_pos, hand_pos, dt_s, None, hand_vel, hand_rows, lead_vel)
 
     def _apply_full(self, setpoints: Setpoints, drone_pos, hand_pos, dt_s, fixed=None, hand_vel=None,
-                    hand_rows=None) -> tuple:
+                    hand_rows=None, lead_vel=None) -> tuple:
         """apply() without the all-clear screen: every step of the filter, in order."""
         p = self.params
         msgs = []
@@ -402,7 +444,13 @@ class SafetyFilter:
                 built = np.array([rows_on == k for k in np.flatnonzero(seen)]).reshape(len(hands), n)
             self._brake_toward_hands(pos, vel, acc, last, drone_pos, hands, dt, names, msgs, fixed, hv, steps,
                                      built)
-            self._keep_off_hands(pos, vel, acc, hands, names, msgs)
+            lv = None if lead_vel is None else np.asarray(lead_vel, float).reshape(-1, 3)
+            lv = lv[seen] if lv is not None and len(lv) == len(all_hands) else None
+            on = None
+            if hand_rows is not None and np.size(hand_rows) == n:
+                rows_on = np.asarray(hand_rows).reshape(n)
+                on = np.array([rows_on == k for k in np.flatnonzero(seen)]).reshape(len(hands), n)
+            self._keep_off_hands(pos, vel, acc, hands, names, msgs, lead_vels=lv, built=on)
         if fixed is not None:
             pos[fixed] = setpoints.position[fixed]        # obstacles stay where they are
             self._keep_off(pos, fixed, msgs)
@@ -449,7 +497,7 @@ class SafetyFilter:
             self._keep_off(pos, fixed, msgs)
         if several and len(hands):
             # With several hands a push away from one drone or hand can land in another hand: once more.
-            self._keep_off_hands(pos, vel, acc, hands, names, msgs, fixed)
+            self._keep_off_hands(pos, vel, acc, hands, names, msgs, fixed, lead_vels=lv, built=on)
 
         # (4) geofence (last: the output is always inside the box)
         clipped = np.minimum(np.maximum(pos, self.lo), self.hi)

@@ -293,6 +293,8 @@ class Supervisor:
         self._retaken: Dict[int, int] = {}      # drone -> how often the land watch took it back (this land)
         self._blind_at: Dict[int, float] = {}   # blind drone -> when its clearing setpoint reached its target
         self._hand_raw = None                   # (position, t_s) of the last hand pose received (gated or not)
+        self._raw_vel = self.factory.velocity_estimator(params.velocity_window_s)   # the held-back stream's
+        self._raw_v = np.zeros(3)               # its velocity since it last jumped (while the stream is suspect)
         self._hand_suspect_since = None         # the hand stream jumped at this time: its poses are held back
         self.gate_log: List[str] = []           # what the gate decided since the last tick (into its log)
         self._jumped: Dict[int, float] = {}     # drone -> how far (m) its pose jumped from where it rests
@@ -313,6 +315,8 @@ class Supervisor:
         if not np.all(np.isfinite(p)):
             return False
         if not self._gate(p, float(t_s)):
+            if self._hand_suspect_since is not None:
+                self._raw_v = np.asarray(self._raw_vel.update(float(t_s), p), float).reshape(3)
             return False
         self.hand = _sample(self.hand, p, t_s, self.params.mocap_repeated_hand_pose_is_stale)
         return True
@@ -343,6 +347,8 @@ class Supervisor:
                                      f"in {t_s - last_raw[1]:.3f} s (a marker swap?): held back until it has been "
                                      f"continuous for {pr.mocap_hand_reacquire_s:g} s")
             self._hand_suspect_since = t_s
+            self._raw_vel.reset()                   # a new stream from here: its velocity starts afresh
+            self._raw_v = np.zeros(3)
             return False
         if self._hand_suspect_since is None:
             return True
@@ -570,12 +576,14 @@ class Supervisor:
         return moved
 
     def _cleared(self, i: int, now_s: float, q, sp_i, target) -> bool:
-        """Drone i is where its clearing took it: measured within CLEAR_DONE_M of its target horizontally; a blind
-        drone (its mocap stale: nothing measures it) once its setpoint has been at the target for
-        BLIND_SETTLE_S (it lags its setpoint)."""
+        """Drone i is where its clearing took it: its clearing setpoint at the target and the drone measured
+        within CLEAR_DONE_M of it horizontally (the safety filter may have pushed the drone there sooner, off a
+        hand coming at it: the clearing goes on while the hand does); a blind drone (its mocap stale: nothing
+        measures it) once its setpoint has been at the target for BLIND_SETTLE_S (it lags its setpoint)."""
         if self._fresh(i, now_s):
             self._blind_at.pop(i, None)
-            return float(np.linalg.norm(q[:2] - target[:2])) < CLEAR_DONE_M
+            at = not np.all(np.isfinite(sp_i)) or float(np.linalg.norm(sp_i[:2] - target[:2])) <= 1e-3
+            return at and float(np.linalg.norm(q[:2] - target[:2])) < CLEAR_DONE_M
         if not np.all(np.isfinite(sp_i)) or float(np.linalg.norm(sp_i[:2] - target[:2])) > 1e-3:
             self._blind_at.pop(i, None)
             return False
@@ -859,15 +867,20 @@ class Supervisor:
             sp = None
         if sp is not None:
             obstacle_hand = hand_pos if hand_valid else None
+            lead_vel = None
             if self._hand_suspect_since is not None and self._hand_raw is not None:
-                # The hand's stream jumped: until it is taken (or back), the hand may be at either pose.
-                both = [h for h in (hand_pos, self._hand_raw[0]) if np.all(np.isfinite(h))]
-                obstacle_hand = np.array(both) if len(both) > 1 else both[0]
+                # The hand's stream jumped: until it is taken (or back), the hand may be at either pose. The
+                # pose last taken does not move (nothing new is taken); the held-back one moves as its stream.
+                both = [(h, v) for h, v in ((hand_pos, np.zeros(3)), (self._hand_raw[0], self._raw_v))
+                        if np.all(np.isfinite(h))]
+                obstacle_hand = np.array([h for h, _ in both]) if len(both) > 1 else both[0][0]
+                lead_vel = np.array([v for _, v in both]) if len(both) > 1 else both[0][1]
             sp, fixed = self._with_obstacles(sp, pos, active)
             one_hand = obstacle_hand is not None and np.size(obstacle_hand) == 3
             sp, violations = self.safety.apply(sp, pos, obstacle_hand, dt, fixed,
-                                               hand_vel=self._hand_v if one_hand else None,
-                                               hand_rows=np.where(on_hand, 0, -1) if one_hand else None)
+                                               hand_vel=self._hand_v if one_hand and lead_vel is None else None,
+                                               hand_rows=np.where(on_hand, 0, -1) if one_hand else None,
+                                               lead_vel=lead_vel)
             out.on_hand = on_hand & np.isin(np.arange(n), active)
             out.violations = list(violations)
             commanded = np.zeros(n, bool)
