@@ -276,3 +276,14 @@ def test_a_blind_drone_re_aimed_clear_of_the_hand_moves_on_from_where_it_flew():
     r = run_session(Scenario.generate(session_seed(1, 4117)))
     assert r["violations"] == []
     assert r["min_drone_separation_m"] > 0.15
+
+
+@pytest.mark.parametrize("index", (4624, 8715, 9822))
+def test_hand_swaps_ending_or_starting_with_the_hand_coming_at_a_drone_hold(index):
+    """Seed 1: around a hand marker swap (4624 as it began, 8715 and 9822 after it ended) the hand's stream was
+    held back, the safety filter kept a drone's setpoint on the keep-out sphere of the held-back pose, and that
+    pose came at the drone at 0.12–0.2 m/s: the drone, lagging the setpoint the sphere pushed, ended
+    0.137–0.143 m from it. The keep-out's lead (safety.hand_lead_s) pushes such a setpoint ahead."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+    assert r["min_hand_separation_m"] > 0.17
