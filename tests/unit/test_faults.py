@@ -10,7 +10,7 @@ import pytest
 
 from dandelion.core.setpoint import Setpoints
 from dandelion.faults.__main__ import main
-from dandelion.faults.campaign import campaign, run_session, session_seed
+from dandelion.faults.campaign import campaign, held_hand, run_session, session_seed, swap_changes
 from dandelion.faults.invariants import INVARIANTS, Bounds, Checker
 from dandelion.faults.plant import HL, OFF, STREAM, Plant
 from dandelion.faults.scenario import FAULT_KINDS, Fault, Scenario
@@ -239,6 +239,27 @@ def test_hand_swaps_the_drones_could_not_follow_are_held_against_the_hand_they_k
     assert r["violations"] == []
 
 
+def test_an_ended_hand_swap_is_held_where_it_was_last_reported():
+    """The checker's pose to hold the drones off around a hand marker swap (held_hand): the true hand until
+    the swap has lasted SWAP_SETTLE_S, then the reported pose (moving with the hand); after the swap ends, for
+    SWAP_SETTLE_S, the swapped pose where the stream last reported it, then the true hand. Seed 1: 8000 held
+    the drones for that second against the true hand plus the offset, a pose moving on with the hand that no
+    stream reported (the core kept the last swapped pose and the real one): 0.147 m from nothing."""
+    off = np.array([0.2, 0.3, 0.25])
+
+    def hand(t):
+        return np.array([0.2 * t, 0.0, 0.7])
+    changes = swap_changes([(1.0, 3.0, off)], hand_at=hand)
+    assert np.allclose(held_hand(changes, 1.5, hand(1.5)), hand(1.5))            # not settled: the real hand
+    assert np.allclose(held_hand(changes, 2.5, hand(2.5)), hand(2.5) + off)      # the reported pose
+    assert np.allclose(held_hand(changes, 3.5, hand(3.5)), hand(3.0) + off)      # ended: where it stopped
+    assert np.allclose(held_hand(changes, 4.5, hand(4.5)), hand(4.5))            # settled back
+    short = swap_changes([(1.0, 1.5, off)], hand_at=hand)                         # too short to follow
+    assert all(np.allclose(held_hand(short, t, hand(t)), hand(t)) for t in (1.2, 1.7, 2.6))
+    r = run_session(Scenario.generate(session_seed(1, 8000)))
+    assert r["violations"] == []
+
+
 def test_a_drone_the_watchdog_stopped_counts_as_lost_though_its_link_is_back():
     """Seed 1: 5578. A 2.00 s link hang: the firmware's watchdog stopped the drone's motors as the link came
     back, and it fell past the hand (0.071 m). Nothing can steer a drone the watchdog locked, so the checker
@@ -246,3 +267,23 @@ def test_a_drone_the_watchdog_stopped_counts_as_lost_though_its_link_is_back():
     r = run_session(Scenario.generate(session_seed(1, 5578)))
     assert r["violations"] == []
     assert r["min_lost_drone_hand_m"] < 0.15
+
+
+def test_a_blind_drone_re_aimed_clear_of_the_hand_moves_on_from_where_it_flew():
+    """Seed 1: 4117. A drone blind for 3.9 s had moved clear of the hand on its estimate when the hand moved
+    on toward it; its new target was chosen from where it was last seen (back in the hand's column), across a
+    neighbour, and the two met at 0.100 m. It is chosen from where its setpoint took it now (0.19 m)."""
+    r = run_session(Scenario.generate(session_seed(1, 4117)))
+    assert r["violations"] == []
+    assert r["min_drone_separation_m"] > 0.15
+
+
+@pytest.mark.parametrize("index", (4624, 8715, 9822))
+def test_hand_swaps_ending_or_starting_with_the_hand_coming_at_a_drone_hold(index):
+    """Seed 1: around a hand marker swap (4624 as it began, 8715 and 9822 after it ended) the hand's stream was
+    held back, the safety filter kept a drone's setpoint on the keep-out sphere of the held-back pose, and that
+    pose came at the drone at 0.12–0.2 m/s: the drone, lagging the setpoint the sphere pushed, ended
+    0.137–0.143 m from it. The keep-out's lead (safety.hand_lead_s) pushes such a setpoint ahead."""
+    r = run_session(Scenario.generate(session_seed(1, index)))
+    assert r["violations"] == []
+    assert r["min_hand_separation_m"] > 0.17
