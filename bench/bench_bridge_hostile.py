@@ -158,8 +158,18 @@ class Bystander:
                 "p99_gap_ms": 1e3 * pct(gaps, 0.99), "lost": lost}
 
 
+PING_HZ = [400.0]  # --ping-hz: the pinger's rate (0 = back to back)
+
+
 async def ping_pong(ws, n, queue, rtts):
+    """``n`` round trips at PING_HZ: paced, like a lab client's probe, and below every inbound bound compared
+    (back to back, a fast pinger is itself a flood of several thousand messages a second)."""
+    period = 1.0 / PING_HZ[0] if PING_HZ[0] > 0 else 0.0
+    due = time.perf_counter()
     for i in range(n):
+        if period:
+            due += period
+            await asyncio.sleep(max(0.0, due - time.perf_counter()))
         t = time.perf_counter()
         await send(ws, op="publish", topic="/hb/ping", msg={"data": f"p{i}"})
         while True:
@@ -233,6 +243,15 @@ async def flood_apart(bridge, procs, args):
         out["flood_delivered_hz"] = (flooded() - n0) / (time.monotonic() - t0)
     finally:
         procs.stop(p)
+    # The sink may still be working through what an unbounded flood queued: wait until it is done, so the
+    # next phase's idle figures are not measured beside it.
+    last, deadline = -1, time.monotonic() + 30
+    while time.monotonic() < deadline:
+        n = flooded()
+        if n == last:
+            break
+        last = n
+        await asyncio.sleep(0.5)
     return out
 
 
@@ -412,6 +431,8 @@ def main():
     ap.add_argument("--stalled-client-timeout-s", type=float, default=10.0)
     ap.add_argument("--stall-kb", type=int, default=10, help="size of the 100 Hz stream the stalled client gets")
     ap.add_argument("--only", default="flood,rates,stall,vanish,cpu,soak")
+    ap.add_argument("--ping-hz", type=float, default=PING_HZ[0],
+                    help="the pinger's round trips a second (0 = back to back, as before this option)")
     ap.add_argument("--inbound-rates", default="0,500,1000,2000,5000",
                     type=lambda t: [float(x) for x in t.split(",")],
                     help="max_inbound_rate_hz values the rates phase compares (0 = no bound)")
@@ -424,6 +445,7 @@ def main():
     if args.flood_sink:
         flood_sink()
         return 0
+    PING_HZ[0] = args.ping_hz
     phases = args.only.split(",")
     from dandelion.testing.roscore import private_roscore
     procs = Procs()

@@ -147,7 +147,10 @@ def main():
     try:
         procs.append(ReadyProcess([sys.executable, __file__, "--ros-side"], "ros_side", "ros side ready", env,
                                   cwd=ROOT))
-        bridge = ReadyProcess([sys.executable, "-m", "unity_bridge", "--port", "0"], "unity_bridge",
+        # The pinger goes back to back (thousands a second), which the bridge's default per-client inbound
+        # bound would pace; the question here is what the page costs the other client, so the bound is off.
+        bridge = ReadyProcess([sys.executable, "-m", "unity_bridge", "--port", "0", "--max-inbound-rate-hz", "0"],
+                              "unity_bridge",
                               "listening on ws://", env, cwd=ROOT)
         procs.append(bridge)
         port = int(re.search(r"ws://[0-9.]+:([0-9]+)", bridge.lines[-1]).group(1))
