@@ -3,7 +3,7 @@
 Runs `roslaunch dandelion sim.launch headless:=true script:=demo` on its own roscore (a free port, so it
 runs beside anything else), prints the swarm's state transitions, the contacts and the haptic patterns as
 they happen (dandelion.ros.session_watch, the only part that talks ROS), waits for the session to end (the
-swarm back in IDLE after landing), stops every process it started, turns the session's rosbag into tables and plots (dandelion.experiment.bag2tables) and prints the
+swarm back in IDLE after landing; with two hands, both hands' sessions), stops every process it started, turns the session's rosbag into tables and plots (dandelion.experiment.bag2tables) and prints the
 summary and where the files are.
 
     python -m dandelion.demo [--script demo|short|square|circle|hand_dropout] [--topology star] [--out out/demo]

@@ -107,3 +107,39 @@ def test_stamped_positions_of_a_pose_topic(tmp_path):
     t, p = stamped_positions(path, "/dandelion/hand")
     assert t == pytest.approx([5.0, 5.01, 5.02])
     assert np.allclose(p, [[0.0, 0.0, 0.7], [0.1, 0.0, 0.7], [0.2, 0.0, 0.7]])
+
+
+def test_two_hands_count_each_drone_only_while_its_own_hand_follows(tmp_path):
+    """Two hands: the right hand follows while the left hand's drones still sit on the floor, 1.5 m from their
+    formation points (the error the swarm node publishes for them). Their error is not the right hand's
+    tracking error: each drone counts while its own hand is in FOLLOW, and Tables I/II are the default
+    hand's drones."""
+    from dandelion.msg import HandState
+    bag = str(tmp_path / "two.bag")
+    plan = [("FOLLOW", "IDLE", 3.0), ("FOLLOW", "FOLLOW", 3.0), ("LAND", "LAND", 1.0), ("IDLE", "IDLE", 0.5)]
+    t = 100.0
+    with rosbag.Bag(bag, "w") as b:
+        for right, left, dur in plan:
+            for _ in range(int(dur * 100)):
+                m = SwarmState()
+                m.header.stamp = rospy.Time.from_sec(t)
+                m.state, m.topology = right, "star"
+                m.hand.position.z = 0.7
+                for name, st in (("right", right), ("left", left)):
+                    h = HandState()
+                    h.name, h.state = name, st
+                    m.hands.append(h)
+                for i, (hand, lag) in enumerate((("right", 0.03), ("right", 0.03), ("left", 0.04), ("left", 0.04))):
+                    d = DroneState()
+                    d.name, d.hand = f"cf{i + 1}", hand
+                    grounded = hand == "left" and left == "IDLE"
+                    d.error.x = 1.5 if grounded else lag
+                    d.position.x, d.position.z = 0.2 + d.error.x, 0.7
+                    m.drones.append(d)
+                m.min_drone_separation_m = m.min_hand_separation_m = 0.3
+                b.write("/dandelion/state", m, m.header.stamp)
+                t += 0.01
+    s = bag_to_tables(bag, str(tmp_path / "out"), plots=True)
+    assert s["follow_error_m"]["max"] == pytest.approx(0.04)            # not the grounded drones' 1.5 m
+    assert s["follow_error_m"]["per_drone_max"] == pytest.approx([0.03, 0.03, 0.04, 0.04])
+    assert s["tables"]["mean_err_x"] == pytest.approx(0.03, abs=1e-6)   # the default (right) hand's drones

@@ -45,6 +45,7 @@ def summarize(states, contacts, played, health) -> dict:
     dh = np.array([m.min_hand_separation_m for _, m in states])
     follow = np.array([n == "FOLLOW" for n in names])
     err = np.array([[np.linalg.norm([d.error.x, d.error.y, d.error.z]) for d in m.drones] for _, m in states])
+    following = follow_mask(states)
     out = {
         "duration_s": round(float(t[-1]), 2),
         "transitions": transitions,
@@ -52,8 +53,9 @@ def summarize(states, contacts, played, health) -> dict:
         "time_in_state_s": {k: round(v, 2) for k, v in time_in.items()},
         "min_drone_separation_m": _min_valid(dd[flying]),
         "min_hand_separation_m": _min_valid(dh[flying]),
-        "follow_error_m": ({"mean": float(err[follow].mean()), "max": float(err[follow].max()),
-                            "per_drone_max": err[follow].max(axis=0).round(4).tolist()} if follow.any() else None),
+        "follow_error_m": ({"mean": float(err[following].mean()), "max": float(err[following].max()),
+                            "per_drone_max": np.where(following, err, 0.0).max(axis=0).round(4).tolist()}
+                           if following.any() else None),
         "contacts": [{"t_s": round(ts - t0, 3), "event": "BEGIN" if m.event == 0 else "END", "surface": m.surface,
                       "direction": m.direction} for ts, m in contacts],
         "haptics_played": [{"t_s": round(ts - t0, 3), "pattern": m.pattern, "surface": m.surface,
@@ -73,9 +75,20 @@ def _min_valid(a):
     return float(a.min()) if a.size else None
 
 
+def follow_mask(states):
+    """(ticks, drones) bool: the drone's own hand was in FOLLOW. With one hand that is the swarm's state; with
+    several, each drone's hand's (SwarmState.hands), so a drone on the floor or taking off for the other hand
+    is not counted as a tracking error of the one that follows."""
+    rows = []
+    for _, m in states:
+        by_hand = {h.name: h.state for h in m.hands} if len(m.hands) > 1 else {}
+        rows.append([by_hand.get(d.hand, m.state) == "FOLLOW" for d in m.drones])
+    return np.array(rows, dtype=bool).reshape(len(states), -1)
+
+
 def follow_runlog(states):
-    """The longest FOLLOW stretch as a RunLog (offsets recovered from the published errors:
-    error = drone − (hand + offset))."""
+    """The longest FOLLOW stretch of the default hand as a RunLog of that hand's drones (offsets recovered from
+    the published errors: error = drone − (hand + offset))."""
     names = [m.state for _, m in states]
     best, cur = (0, 0), None
     for k, n in enumerate(names + ["END"]):
@@ -94,8 +107,12 @@ def follow_runlog(states):
     seg = [x for x, k in zip(seg, keep) if k]
     t = np.array([s for s, _ in seg])
     hand = np.array([[m.hand.position.x, m.hand.position.y, m.hand.position.z] for _, m in seg])
-    drones = np.array([[[d.position.x, d.position.y, d.position.z] for d in m.drones] for _, m in seg])
-    err = np.array([[[d.error.x, d.error.y, d.error.z] for d in m.drones] for _, m in seg])
+    first = seg[0][1]
+    default = first.hands[0].name if len(first.hands) > 1 else None
+    mine = [j for j, d in enumerate(first.drones) if default is None or d.hand == default]
+    drones = np.array([[[m.drones[j].position.x, m.drones[j].position.y, m.drones[j].position.z] for j in mine]
+                       for _, m in seg])
+    err = np.array([[[m.drones[j].error.x, m.drones[j].error.y, m.drones[j].error.z] for j in mine] for _, m in seg])
     offsets = np.median(drones - hand[:, None, :] - err, axis=0)
     return RunLog(t - t[0], hand, drones, offsets, controller=seg[0][1].topology)
 
@@ -119,8 +136,7 @@ def plot_session(path, states):
     ax[0].set_title("swarm state")
     ax[1].plot(t, z)
     ax[1].set_ylabel("drone z (m)")
-    follow = np.array([m.state == "FOLLOW" for _, m in states])
-    e = np.where(follow[:, None], err, np.nan)
+    e = np.where(follow_mask(states), err, np.nan)
     ax[2].plot(t, e)
     ax[2].set_ylabel("|error| in FOLLOW (m)")
     ax[3].plot(t, np.where(dd >= 0, dd, np.nan), label="min drone–drone")

@@ -2,7 +2,7 @@
 
 watch_session(master_uri, alive, t0, timeout_s) waits for the master, joins it as an anonymous node, prints
 the swarm's state transitions, the contacts and the haptic patterns played, and returns once the session has
-ended (the swarm back in IDLE after a LAND) or timeout_s after t0 (time.monotonic()). alive() says whether
+ended (the swarm back in IDLE after a LAND; with several hands, every hand's session) or timeout_s after t0 (time.monotonic()). alive() says whether
 the launch is still running; when it is not, RuntimeError. Returns (ended, the state sequence seen).
 """
 import time
@@ -17,7 +17,8 @@ class Printer:
         import rospy
         from dandelion.msg import Contact, HapticsPlayed, SwarmState
         self.t0 = t0
-        self.sequence = []
+        self.sequence = []        # the default hand's states (SwarmState.state)
+        self.hand_sequences = {}  # with more than one hand: each hand's, by name
         self.last = None
         self.contacts = 0
         self.played = 0
@@ -30,10 +31,18 @@ class Printer:
 
     def on_state(self, m):
         self.last = m
+        if len(m.hands) > 1:  # more than one hand: each hand's session, named
+            for h in m.hands:
+                seq = self.hand_sequences.setdefault(h.name, [])
+                if not seq or seq[-1] != h.state:
+                    seq.append(h.state)
+                    extra = f" ({h.last_event})" if h.last_event else ""
+                    print(f"[{self.t():6.1f} s] state {h.name}: {h.state}{extra}", flush=True)
         if not self.sequence or self.sequence[-1] != m.state:
             self.sequence.append(m.state)
-            extra = f" ({m.last_event})" if m.last_event else ""
-            print(f"[{self.t():6.1f} s] state {m.state}{extra}", flush=True)
+            if len(m.hands) <= 1:
+                extra = f" ({m.last_event})" if m.last_event else ""
+                print(f"[{self.t():6.1f} s] state {m.state}{extra}", flush=True)
 
     def on_contact(self, m):
         self.contacts += 1
@@ -48,8 +57,23 @@ class Printer:
               f"{m.direction}, {m.actuator_mode}; onsets {onsets}", flush=True)
 
     def done(self):
-        s = self.sequence
-        return len(s) >= 3 and s[-1] == "IDLE" and "LAND" in s and s.index("LAND") > 0
+        return session_ended(self.sequence, self.hand_sequences)
+
+
+def session_ended(sequence, hand_sequences):
+    """The session has ended: the swarm flew, landed and is back in IDLE (``sequence``, the default hand's
+    states). With several hands (``hand_sequences``, each hand's states by name), every hand: each one that
+    flew has landed and is in IDLE, one that never left IDLE is still there, and at least one flew (the default
+    hand's session ending alone may leave the other hand's drones in the air)."""
+    if not hand_sequences:
+        return ended(sequence)
+    seqs = list(hand_sequences.values())
+    return any(ended(s) for s in seqs) and all(ended(s) or s == ["IDLE"] for s in seqs)
+
+
+def ended(s):
+    """A state sequence that took off, landed and came back to IDLE."""
+    return len(s) >= 3 and s[-1] == "IDLE" and "LAND" in s and s.index("LAND") > 0
 
 
 def watch_session(master_uri, alive, t0, timeout_s, master_timeout_s=60.0):
