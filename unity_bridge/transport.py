@@ -65,10 +65,11 @@ class BridgeConnection(ServerConnection):
     Direct reads (``direct_read``): see ``read_directly`` and ``process_event``.
 
     Inbound rate (``max_inbound_rate_hz``, ``inbound_burst``): every complete message takes a token of the
-    connection's bucket (inbound_rate.py); when it runs dry, reading stops for as long as the debt takes to
-    pay off. Reading is paused for two reasons, the bucket and websockets' own assembler (its queue of
-    messages the handler has not taken); ``_hold``/``_release`` keep both, so one cannot resume what the
-    other paused."""
+    connection's bucket (inbound_rate.py). A message that finds none, and every frame read after it, waits in
+    order in ``_paced`` with reading paused; ``_drain`` hands them on as the tokens come (``_PACED_BATCH`` at a
+    time) and resumes reading once none waits. Reading is paused for two reasons, the bucket and websockets'
+    own assembler (its queue of messages the handler has not taken); ``_hold``/``_release`` keep both, so one
+    cannot resume what the other paused."""
 
     quickack = True
     direct_write = True
@@ -87,7 +88,7 @@ class BridgeConnection(ServerConnection):
     rate_holds = 0       # times reading was paused for the rate
     rate_held_s = 0.0    # and for how long in all
     _paced = ()          # frames read that wait for the rate (a deque once bounded)
-    on_rate_hold = None  # called (seconds) when a pause for the rate starts: the handler's log
+    on_rate_hold = None  # called (the first wait, s) when a pause for the rate starts: the handler's log
 
     def connection_made(self, transport):
         super().connection_made(transport)
@@ -185,10 +186,11 @@ class BridgeConnection(ServerConnection):
         while paced:
             event = paced[0]
             if event.fin:
+                now = time.monotonic()
                 if self.transport.is_closing():
                     pass  # the rest goes on now: the connection ends, its messages still count
-                elif rate.wait_s(time.monotonic()):
-                    self._schedule_drain(rate.wait_s(time.monotonic(), min(len(paced), _PACED_BATCH)))
+                elif rate.wait_s(now):
+                    self._schedule_drain(rate.wait_s(now, min(len(paced), _PACED_BATCH)))
                     return
                 rate.take()
             paced.popleft()

@@ -108,8 +108,9 @@ class _UnityProtocol(asyncio.Protocol):
         conn, pending, rate = self.conn, self._frames, self.rate
         for _ in range(min(_READ_BURST, len(pending))):
             if rate is not None:
-                if rate.wait_s(time.monotonic()):
-                    self._wait_for_rate(rate.wait_s(time.monotonic(), min(len(pending), _READ_BURST)))
+                now = time.monotonic()
+                if rate.wait_s(now):
+                    self._wait_for_rate(rate.wait_s(now, min(len(pending), _READ_BURST)))
                     return
                 rate.take()
             conn.receive(*pending.popleft())
