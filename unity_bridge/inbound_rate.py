@@ -46,7 +46,7 @@ class HeldLog:
         self.every_s, self.clock = every_s, clock
         self.last = None
 
-    def __call__(self, wait_s=None):
+    def __call__(self):
         now = self.clock()
         if self.last is not None and now - self.last < self.every_s:
             return

@@ -88,7 +88,7 @@ class BridgeConnection(ServerConnection):
     rate_holds = 0       # times reading was paused for the rate
     rate_held_s = 0.0    # and for how long in all
     _paced = ()          # frames read that wait for the rate (a deque once bounded)
-    on_rate_hold = None  # called (the first wait, s) when a pause for the rate starts: the handler's log
+    on_rate_hold = None  # called when a pause for the rate starts: the handler's log (HeldLog)
 
     def connection_made(self, transport):
         super().connection_made(transport)
@@ -170,7 +170,7 @@ class BridgeConnection(ServerConnection):
         self._hold("rate")
         self.rate_holds += 1
         if self.on_rate_hold is not None:
-            self.on_rate_hold(wait_s)
+            self.on_rate_hold()
         self._schedule_drain(wait_s)
         return True
 

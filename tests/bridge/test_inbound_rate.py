@@ -1,7 +1,7 @@
 """The per-client inbound rate (unity_bridge/inbound_rate.py), in stepped time: burst, average, waits."""
 import pytest
 
-from unity_bridge.inbound_rate import InboundRate
+from unity_bridge.inbound_rate import HeldLog, InboundRate
 
 
 def drain(r, t, n):
@@ -58,3 +58,21 @@ def test_a_clock_that_steps_back_mints_nothing():
 def test_bad_bounds_name_the_problem(rate, burst):
     with pytest.raises(ValueError, match="inbound rate"):
         InboundRate(rate, burst)
+
+
+def test_the_held_client_warning_comes_once_then_at_most_every_10_s():
+    class Log:
+        lines = []
+
+        def warning(self, fmt, *args):
+            self.lines.append(fmt % args)
+    clock, counts = [0.0], [(1, 0.01)]
+    held = HeldLog(Log(), "client 3 (127.0.0.1:5000)", 2000.0, lambda: counts[0], clock=lambda: clock[0])
+    for t in (0.0, 3.0, 9.9):
+        clock[0] = t
+        held()
+    assert len(Log.lines) == 1 and "client 3 (127.0.0.1:5000) publishes faster than max_inbound_rate_hz (2000 " \
+        "messages/s): reading paused 1 times" in Log.lines[0]
+    clock[0], counts[0] = 10.0, (7, 1.5)
+    held()
+    assert len(Log.lines) == 2 and "reading paused 7 times so far (1.5 s)" in Log.lines[1]

@@ -2,8 +2,9 @@
 
 watch_session(master_uri, alive, t0, timeout_s) waits for the master, joins it as an anonymous node, prints
 the swarm's state transitions, the contacts and the haptic patterns played, and returns once the session has
-ended (the swarm back in IDLE after a LAND; with several hands, every hand's session) or timeout_s after t0 (time.monotonic()). alive() says whether
-the launch is still running; when it is not, RuntimeError. Returns (ended, the state sequence seen).
+ended (the swarm back in IDLE after a LAND; with several hands, every hand's session) or timeout_s after t0
+(time.monotonic()). alive() says whether the launch is still running; when it is not, RuntimeError. Returns
+(ended, the state sequence seen).
 """
 import time
 
@@ -31,18 +32,19 @@ class Printer:
 
     def on_state(self, m):
         self.last = m
-        if len(m.hands) > 1:  # more than one hand: each hand's session, named
-            for h in m.hands:
-                seq = self.hand_sequences.setdefault(h.name, [])
-                if not seq or seq[-1] != h.state:
-                    seq.append(h.state)
-                    extra = f" ({h.last_event})" if h.last_event else ""
-                    print(f"[{self.t():6.1f} s] state {h.name}: {h.state}{extra}", flush=True)
-        if not self.sequence or self.sequence[-1] != m.state:
-            self.sequence.append(m.state)
-            if len(m.hands) <= 1:
-                extra = f" ({m.last_event})" if m.last_event else ""
-                print(f"[{self.t():6.1f} s] state {m.state}{extra}", flush=True)
+        several = len(m.hands) > 1  # then each hand's session is printed, by name
+        for h in (m.hands if several else ()):
+            self._transition(self.hand_sequences.setdefault(h.name, []), h.state, h.last_event, f"{h.name}: ")
+        self._transition(self.sequence, m.state, m.last_event, None if several else "")
+
+    def _transition(self, seq, state, event, label):
+        """Append ``state`` to ``seq`` when it changed, and print it (``label`` None: not printed)."""
+        if seq and seq[-1] == state:
+            return
+        seq.append(state)
+        if label is not None:
+            extra = f" ({event})" if event else ""
+            print(f"[{self.t():6.1f} s] state {label}{state}{extra}", flush=True)
 
     def on_contact(self, m):
         self.contacts += 1
